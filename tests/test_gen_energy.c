@@ -518,7 +518,10 @@ static void test_properties(void)
                     we = fmax(we, fabs(g[i] - gb[ch * tq + i]) / fmax(1.0, fabs(g[i])));
             }
             printf("batch C=%d %s vs separate: worst rel %.2e\n", C, mode_name(mode), we);
-            CHECK(we <= 1e-13, "batch %s = separate (worst %.3g)", mode_name(mode), we);
+            /* the batch calls BLAS on other shapes than the single-chain path, so OpenBLAS's
+             * blocking (chosen per CPU: DYNAMIC_ARCH) orders the sums differently: 1e-13 held
+             * on one CI machine, an AMD EPYC (Zen kernels) gives 8.0e-13 joint, 2.0e-13 markov */
+            CHECK(we <= 1e-11, "batch %s = separate (worst %.3g)", mode_name(mode), we);
         }
         double keep[5];
         memcpy(keep, Eb, sizeof keep);

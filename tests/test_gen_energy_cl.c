@@ -391,7 +391,8 @@ static void test_args(gpdm_cl_ctx *ctx, const model *m)
           "eval of NULL provider refused");
 }
 
-/* Other work-group sizes, tiles and product kernels (tiled / double8) give the same
+/* Other work-group sizes, tiles and product kernels (tiled / double8 / packed double8 with
+ * 1, 7 and 16 columns per work-item: T = 23 leaves partial column blocks) give the same
  * results (to rounding: the reductions' trees change with the group size). */
 static void test_tiles(gpdm_cl_ctx *ctx, const model *m, uint64_t *rs)
 {
@@ -404,12 +405,11 @@ static void test_tiles(gpdm_cl_ctx *ctx, const model *m, uint64_t *rs)
     gpdm_dyn_work w;
     gpdm_dyn_work_init(&w, &m->d, T, C, NULL);
     gpdm_dyn_energy_batch(&m->d, GPDM_DYN_JOINT, Xh, C, T, Eref, gref, &w, NULL);
-    static const char *const cfg[5][3] = {{"16", "8:2", "tiled"},
-                                          {"128", "32:8", "v8x16"},
-                                          {"1", "16:4", "tiled"},
-                                          {"64", "16:16", "tiled"},
-                                          {"32", "16:4", "v8"}};
-    for (int i = 0; i < 5; i++) {
+    static const char *const cfg[][3] = {{"16", "8:2", "tiled"},  {"128", "32:8", "v8x16"},
+                                         {"1", "16:4", "tiled"},  {"64", "16:16", "tiled"},
+                                         {"32", "16:4", "v8"},    {"64", "16:4", "p8x1"},
+                                         {"16", "16:4", "p8x7"},  {"64", "16:4", "p8x16"}};
+    for (size_t i = 0; i < sizeof cfg / sizeof cfg[0]; i++) {
         setenv("GPDM_GEN_WG", cfg[i][0], 1);
         setenv("GPDM_GEN_GEMM", cfg[i][2], 1);
         setenv("GPDM_CL_GEMM", cfg[i][1], 1);

@@ -216,50 +216,143 @@ __kernel void gpdm_gemm_v8(const int M, const int N, const int K, const REAL alp
     }
 }
 
-/* CPU-friendly transposed product (added for the trajectory energy), double8 over k:
+/* CPU product with A packed (the form that reaches the dgemm rate on PoCL; nothing above
+ * changes). A_b (M x K) is held in panels of 8 rows, each panel k-major, so that one k step
+ * of a work-item reads 8 consecutive, aligned values:
+ *
+ *   A_b(i, k) = Ap[b * sa + (i / 8 * K + k) * 8 + i % 8]      (rows M .. 8 ceil(M/8) - 1 zero)
+ *
+ *   C_b = alpha * A_b * B_b        B_b K x N column-major (ldb, batch stride sb)
+ *
+ * C_b is column-major (ldc, sc) when pn == 0; when pn > 0 it is written packed like A, with
+ * the N columns taken as consecutive batches of pn columns (column j: batch j / pn, panel
+ * column j % pn, batch stride 8 ceil(M/8) pn): the next product can then read it as its A.
+ * Work-item (p, jb, b) computes rows 8p .. 8p + 7 and columns GEMM_P8_NB jb .. + NB - 1 into
+ * NB double8 accumulators; the unrolled loops keep them in registers (without the unroll
+ * LLVM keeps the array in memory and the kernel runs at a third of the rate). tri: 0 dense;
+ * 1 A lower triangular (k < 8p + 8 only); 2 upper (k >= 8p only). Any launch shape works (no
+ * local memory, no barriers); every element sums its products in k order: deterministic. */
+#ifndef GEMM_P8_NB
+#define GEMM_P8_NB 6
+#endif
+__kernel void gpdm_gemm_p8(const int M, const int N, const int K, const REAL alpha,
+                           __global const REAL *Ap, const long sa, const int tri,
+                           __global const REAL *B, const int ldb, const long sb,
+                           __global REAL *C, const int ldc, const long sc, const int pn)
+{
+    const int p = (int)get_global_id(0), j0 = (int)get_global_id(1) * GEMM_P8_NB;
+    const int i0 = p * 8;
+    const size_t b = get_global_id(2);
+    if (i0 >= M || j0 >= N) return;
+    __global const REAL *ap = Ap + b * (size_t)sa + (size_t)p * (size_t)K * 8;
+    __global const REAL *Bb = B + b * (size_t)sb;
+    const int kbeg = tri == 2 ? i0 : 0;
+    const int kend = tri == 1 ? min(K, i0 + 8) : K;
+    const int nj = min(GEMM_P8_NB, N - j0);
+    __global const REAL *bc[GEMM_P8_NB];
+    GEMM_REAL8 acc[GEMM_P8_NB];
+    _Pragma("unroll") for (int j = 0; j < GEMM_P8_NB; j++)
+    {
+        bc[j] = Bb + (size_t)(j0 + min(j, nj - 1)) * (size_t)ldb;
+        acc[j] = (GEMM_REAL8)((REAL)0);
+    }
+    for (int k = kbeg; k < kend; k++) {
+        const GEMM_REAL8 a = vload8(k, ap);
+        _Pragma("unroll") for (int j = 0; j < GEMM_P8_NB; j++)
+            acc[j] = fma(a, (GEMM_REAL8)(bc[j][k]), acc[j]);
+    }
+    if (pn > 0) {
+        const size_t pstride = (size_t)((M + 7) / 8) * (size_t)pn * 8;
+        for (int j = 0; j < nj; j++) {
+            const int jj = j0 + j;
+            __global REAL *cc = C + b * (size_t)sc + (size_t)(jj / pn) * pstride +
+                                ((size_t)p * (size_t)pn + (size_t)(jj % pn)) * 8;
+            vstore8(alpha * acc[j], 0, cc);
+        }
+        return;
+    }
+    const int ni = min(8, M - i0);
+    __global REAL *Cb = C + b * (size_t)sc;
+    for (int j = 0; j < nj; j++) {
+        __global REAL *cc = Cb + GPDM_CM(i0, j0 + j, ldc);
+        if (ni == 8) {
+            vstore8(alpha * acc[j], 0, cc);
+        } else {
+            REAL t[8];
+            vstore8(alpha * acc[j], 0, t);
+            for (int r = 0; r < ni; r++) cc[r] = t[r];
+        }
+    }
+}
+
+/* CPU-friendly transposed product (added for the trajectory energy), vectors over k:
  *
  *   C_b = alpha * A_b^T * B_b + beta * Cin_b     A K x M, B K x N (columns contiguous in k)
  *
- * Work-item (gi, gj, b) computes the 4 x 4 block at rows 4 gi, columns 4 gj of batch b.
- * lower != 0: only elements with row >= column are computed and stored. Cin may be C.
- * Each element: eight partial sums over k = 8l + r (r = lane), added lane by lane in a
- * fixed order, then the k tail: deterministic and independent of the launch shape. */
+ * Work-item (gi, gj, b) computes the GEMM_TN_R x GEMM_TN_C block at rows GEMM_TN_R gi,
+ * columns GEMM_TN_C gj of batch b, with vectors of GEMM_TN_W (4 or 8) values over k; the
+ * default is 4 x 4 double8 (the host sets all three; on 2 Zen cores smaller blocks that fit
+ * AVX2's 16 registers - 4 x 2 or 3 x 3 double4, 2 x 2 double8 - measured no faster). lower != 0: only elements with row >= column are computed
+ * and stored. Cin may be C. Each element: W partial sums over k = W l + r (r = lane), added
+ * in a fixed tree, then the k tail: deterministic and independent of the launch shape. */
+#ifndef GEMM_TN_R
+#define GEMM_TN_R 4
+#endif
+#ifndef GEMM_TN_C
+#define GEMM_TN_C 4
+#endif
+#ifndef GEMM_TN_W
+#define GEMM_TN_W 8
+#endif
+#if GEMM_TN_W == 8
+#define GEMM_TN_VT GEMM_REAL8
+#define GEMM_TN_LOAD vload8
+#define GEMM_TN_HSUM(a) (((a).s0 + (a).s1) + ((a).s2 + (a).s3)) + (((a).s4 + (a).s5) + ((a).s6 + (a).s7))
+#elif GEMM_TN_W == 4
+#ifndef GPDM_REAL_FLOAT
+#define GEMM_TN_VT double4
+#else
+#define GEMM_TN_VT float4
+#endif
+#define GEMM_TN_LOAD vload4
+#define GEMM_TN_HSUM(a) (((a).s0 + (a).s1) + ((a).s2 + (a).s3))
+#else
+#error "GEMM_TN_W must be 4 or 8"
+#endif
 __kernel void gpdm_gemm_v8tn(const int M, const int N, const int K, const REAL alpha,
                              __global const REAL *A, const int lda, const long sa,
                              __global const REAL *B, const int ldb, const long sb,
                              const REAL beta, __global const REAL *Cin, __global REAL *C,
                              const int ldc, const long sc, const int lower)
 {
-    const int i0 = (int)get_global_id(0) * 4, j0 = (int)get_global_id(1) * 4;
+    const int i0 = (int)get_global_id(0) * GEMM_TN_R, j0 = (int)get_global_id(1) * GEMM_TN_C;
     const size_t b = get_global_id(2);
-    if (i0 >= M || j0 >= N || (lower && i0 + 3 < j0)) return;
-    __global const REAL *ai[4], *bj[4];
-    for (int r = 0; r < 4; r++) {
+    if (i0 >= M || j0 >= N || (lower && i0 + GEMM_TN_R - 1 < j0)) return;
+    __global const REAL *ai[GEMM_TN_R], *bj[GEMM_TN_C];
+    _Pragma("unroll") for (int r = 0; r < GEMM_TN_R; r++)
         ai[r] = A + b * (size_t)sa + (size_t)min(i0 + r, M - 1) * (size_t)lda;
-        bj[r] = B + b * (size_t)sb + (size_t)min(j0 + r, N - 1) * (size_t)ldb;
-    }
-    GEMM_REAL8 acc[4][4];
-    for (int r = 0; r < 4; r++)
-        for (int c = 0; c < 4; c++) acc[r][c] = (GEMM_REAL8)((REAL)0);
-    const int k8 = K - K % 8;
-    for (int k = 0; k < k8; k += 8) {
-        GEMM_REAL8 av[4], bv[4];
-        for (int r = 0; r < 4; r++) {
-            av[r] = vload8(0, ai[r] + k);
-            bv[r] = vload8(0, bj[r] + k);
-        }
-        for (int r = 0; r < 4; r++)
-            for (int c = 0; c < 4; c++) acc[r][c] = fma(av[r], bv[c], acc[r][c]);
+    _Pragma("unroll") for (int c = 0; c < GEMM_TN_C; c++)
+        bj[c] = B + b * (size_t)sb + (size_t)min(j0 + c, N - 1) * (size_t)ldb;
+    GEMM_TN_VT acc[GEMM_TN_R][GEMM_TN_C];
+    _Pragma("unroll") for (int r = 0; r < GEMM_TN_R; r++)
+        _Pragma("unroll") for (int c = 0; c < GEMM_TN_C; c++) acc[r][c] = (GEMM_TN_VT)((REAL)0);
+    const int kw = K - K % GEMM_TN_W;
+    for (int k = 0; k < kw; k += GEMM_TN_W) {
+        GEMM_TN_VT av[GEMM_TN_R], bv[GEMM_TN_C];
+        _Pragma("unroll") for (int r = 0; r < GEMM_TN_R; r++) av[r] = GEMM_TN_LOAD(0, ai[r] + k);
+        _Pragma("unroll") for (int c = 0; c < GEMM_TN_C; c++) bv[c] = GEMM_TN_LOAD(0, bj[c] + k);
+        _Pragma("unroll") for (int r = 0; r < GEMM_TN_R; r++)
+            _Pragma("unroll") for (int c = 0; c < GEMM_TN_C; c++)
+                acc[r][c] = fma(av[r], bv[c], acc[r][c]);
     }
     __global REAL *Cb = C + b * (size_t)sc;
     __global const REAL *Cib = Cin + b * (size_t)sc;
-    for (int r = 0; r < 4; r++)
-        for (int c = 0; c < 4; c++) {
+    for (int r = 0; r < GEMM_TN_R; r++)
+        for (int c = 0; c < GEMM_TN_C; c++) {
             const int i = i0 + r, j = j0 + c;
             if (i >= M || j >= N || (lower && i < j)) continue;
-            const GEMM_REAL8 a = acc[r][c];
-            REAL s = ((a.s0 + a.s1) + (a.s2 + a.s3)) + ((a.s4 + a.s5) + (a.s6 + a.s7));
-            for (int k = k8; k < K; k++) s += ai[r][k] * bj[c][k];
+            REAL s = GEMM_TN_HSUM(acc[r][c]);
+            for (int k = kw; k < K; k++) s += ai[r][k] * bj[c][k];
             REAL v = alpha * s;
             if (beta != (REAL)0) v += beta * Cib[GPDM_CM(i, j, ldc)];
             Cb[GPDM_CM(i, j, ldc)] = v;

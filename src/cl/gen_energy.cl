@@ -46,6 +46,35 @@ static void gen_reduce(__local REAL *red, const int nv, const int lid)
     }
 }
 
+#ifndef GPDM_REAL_FLOAT
+#define GEN_REAL8 double8
+#else
+#define GEN_REAL8 float8
+#endif
+static REAL gen_hsum8(const GEN_REAL8 a)
+{
+    return ((a.s0 + a.s1) + (a.s2 + a.s3)) + ((a.s4 + a.s5) + (a.s6 + a.s7));
+}
+
+/* y[0..n) -= a x[0..n), 8 at a time (PoCL's CPU device vectorises REAL8, not this loop). */
+static void gen_axmy(const int n, const REAL a, __global const REAL *x, __global REAL *y)
+{
+    int i = 0;
+    for (; i + 8 <= n; i += 8) vstore8(vload8(0, y + i) - a * vload8(0, x + i), 0, y + i);
+    for (; i < n; i++) y[i] -= a * x[i];
+}
+
+/* sum x[i] y[i], i < n: eight lane sums, a fixed tree, then the tail (deterministic). */
+static REAL gen_dot(const int n, __global const REAL *x, __global const REAL *y)
+{
+    GEN_REAL8 acc = (GEN_REAL8)((REAL)0);
+    int i = 0;
+    for (; i + 8 <= n; i += 8) acc += vload8(0, x + i) * vload8(0, y + i);
+    REAL s = gen_hsum8(acc);
+    for (; i < n; i++) s += x[i] * y[i];
+    return s;
+}
+
 /* One work-item per chain: the new inputs u^ and the finiteness check of x. */
 __kernel void gen_gather(const int C, const int np, __global const REAL *x,
                          __global const REAL *starts, __global REAL *Uh,
@@ -202,6 +231,58 @@ void gen_chol(const int np, __global REAL *S, __global const REAL *R, __global i
     }
 }
 
+/* gen_chol for a CPU device: one work-item per chain c < C, the same factorisation in
+ * right-looking column form (each update a contiguous REAL8 axmy down a column). */
+__kernel void gen_chol_v8(const int np, const int C, __global REAL *S, __global const REAL *R,
+                          __global int *fail, __global REAL *Bt, __global REAL *Ep)
+{
+    const int c = (int)get_global_id(0);
+    if (c >= C) return;
+    __global REAL *Sc = S + (size_t)c * np * np;
+    __global REAL *Ec = Ep + (size_t)c * np;
+    for (int m = 0; m < np; m++) Ec[m] = (REAL)0;
+    if (fail[c]) {
+        Ec[0] = INFINITY;
+        return;
+    }
+    REAL ldet = (REAL)0;
+    for (int j = 0; j < np; j++) {
+        __global REAL *cj = Sc + (size_t)j * np;
+        const REAL d = cj[j];
+        if (!(d > (REAL)0) || !isfinite(d)) {
+            fail[c] = 1;
+            Ec[0] = INFINITY;
+            return;
+        }
+        const REAL ljj = sqrt(d);
+        ldet += log(ljj);
+        cj[j] = ljj;
+        for (int i = j + 1; i < np; i++) cj[i] /= ljj;
+        for (int k = j + 1; k < np; k++)
+            gen_axmy(np - k, cj[k], cj + k, Sc + (size_t)k * np + k);
+    }
+    __global REAL *Bc = Bt + (size_t)c * np * GEN_Q;
+    __global const REAL *Rc = R + (size_t)c * np * GEN_Q;
+    REAL tr = (REAL)0;
+    for (int k = 0; k < GEN_Q; k++) {
+        for (int i = 0; i < np; i++) Bc[i * GEN_Q + k] = Rc[i * GEN_Q + k];
+        for (int j = 0; j < np; j++) { /* L y = r, column form */
+            const REAL y = Bc[j * GEN_Q + k] / Sc[GPDM_CM(j, j, np)];
+            Bc[j * GEN_Q + k] = y;
+            for (int i = j + 1; i < np; i++) Bc[i * GEN_Q + k] -= Sc[GPDM_CM(i, j, np)] * y;
+        }
+        for (int j = np - 1; j >= 0; j--) { /* L^T b = y, dot form */
+            REAL s = Bc[j * GEN_Q + k];
+            for (int i = j + 1; i < np; i++) s -= Sc[GPDM_CM(i, j, np)] * Bc[i * GEN_Q + k];
+            Bc[j * GEN_Q + k] = s / Sc[GPDM_CM(j, j, np)];
+        }
+    }
+    for (int i = 0; i < np * GEN_Q; i++) tr += Rc[i] * Bc[i];
+    const REAL e = (REAL)0.5 * GEN_Q * ((REAL)2 * ldet) + (REAL)0.5 * tr;
+    Ec[0] = isfinite(e) ? e : INFINITY;
+    if (!isfinite(e)) fail[c] = 1;
+}
+
 /* Joint form: W = L^-1 per chain, one work-item per (column j, chain c): column j of L^-1
  * by forward substitution (axpy form, contiguous in memory). */
 __kernel void gen_trinv(const int C, const int np, __global const REAL *S,
@@ -215,8 +296,7 @@ __kernel void gen_trinv(const int C, const int np, __global const REAL *S,
     for (int k = j; k < np; k++) {
         const REAL xk = w[k] / L[GPDM_CM(k, k, np)];
         w[k] = xk;
-        __global const REAL *lk = L + (size_t)k * np;
-        for (int i = k + 1; i < np; i++) w[i] -= lk[i] * xk;
+        gen_axmy(np - k - 1, xk, L + (size_t)k * np + k + 1, w + k + 1);
     }
 }
 
@@ -230,8 +310,7 @@ __kernel void gen_ginv(const int C, const int np, __global const REAL *W,
     const int j = idx / np, i = idx - j * np;
     if (i < j) return;
     __global const REAL *Wc = W + (size_t)c * np * np;
-    REAL g = (REAL)0;
-    for (int k = i; k < np; k++) g += Wc[GPDM_CM(k, i, np)] * Wc[GPDM_CM(k, j, np)];
+    const REAL g = gen_dot(np - i, Wc + GPDM_CM(i, i, np), Wc + GPDM_CM(i, j, np));
     __global const REAL *bi = Bt + ((size_t)c * np + i) * GEN_Q;
     __global const REAL *bj = Bt + ((size_t)c * np + j) * GEN_Q;
     REAL bb = (REAL)0;
@@ -335,6 +414,146 @@ void gen_contract(const int nd, const int np, const int joint, __global const RE
                                       a2 * red[3 * GEN_Q2] * um[d] + (REAL)2 * a3 * gmm * um[d] +
                                       red[2 * GEN_Q2 + d];
     }
+}
+
+/* ---- CPU forms of gen_rows and gen_contract ------------------------------------------------
+ * One work-item per column cm (no local memory, no barriers) with REAL8 vectors over 8
+ * training pairs at a time, over the training data packed in panels of 8 rows (the host packs
+ * them once, as gemm.cl's gpdm_gemm_p8 does): Up[(p 2q + d) 8 + r] = U(8p + r, d),
+ * Ap[(p q + k) 8 + r] = A(8p + r, k), rows past nd zero. PoCL on a CPU vectorises explicit
+ * vector types (exp included) but not a work-group loop around barriers: these are the
+ * kernels its CPU device runs; GPUs keep the work-group forms above. Same maths and failure
+ * rule; the sums over the training pairs run in lanes then a fixed tree, so they differ
+ * from the work-group forms only in rounding, and are deterministic. */
+/* The n < 8 leading elements of p, zeros after. */
+static GEN_REAL8 gen_load8(__global const REAL *p, const int n)
+{
+    if (n >= 8) return vload8(0, p);
+    REAL t[8];
+    for (int r = 0; r < 8; r++) t[r] = r < n ? p[r] : (REAL)0;
+    return vload8(0, t);
+}
+
+static void gen_store8(const GEN_REAL8 v, __global REAL *p, const int n)
+{
+    if (n >= 8) {
+        vstore8(v, 0, p);
+        return;
+    }
+    REAL t[8];
+    vstore8(v, 0, t);
+    for (int r = 0; r < n; r++) p[r] = t[r];
+}
+
+/* gen_rows for one column cm = get_global_id(0) < CM. */
+__kernel void gen_rows_v8(const int nd, const int np, const int CM, __global const REAL *Up,
+                          __global const REAL *Ap, __global const REAL *Uh,
+                          __global const REAL *x, __global const int *fail, const REAL a1,
+                          const REAL ha2, const REAL a3, __global REAL *Ks, __global REAL *Kr,
+                          __global REAL *R)
+{
+    const int cm = (int)get_global_id(0);
+    if (cm >= CM) return;
+    const int c = cm / np, m = cm - c * np;
+    const int bad = fail[c];
+    REAL u[GEN_Q2];
+    GEN_REAL8 acc[GEN_Q];
+    _Pragma("unroll") for (int d = 0; d < GEN_Q2; d++) u[d] = Uh[(size_t)cm * GEN_Q2 + d];
+    _Pragma("unroll") for (int k = 0; k < GEN_Q; k++) acc[k] = (GEN_REAL8)((REAL)0);
+    __global REAL *ks = Ks + (size_t)cm * (size_t)nd, *kr = Kr + (size_t)cm * (size_t)nd;
+    const int P = (nd + 7) / 8;
+    for (int p = 0; p < P; p++) {
+        GEN_REAL8 r2 = (GEN_REAL8)((REAL)0), dot = (GEN_REAL8)((REAL)0);
+        _Pragma("unroll") for (int d = 0; d < GEN_Q2; d++)
+        {
+            const GEN_REAL8 ui = vload8((size_t)p * GEN_Q2 + d, Up), df = ui - u[d];
+            r2 += df * df;
+            dot += ui * u[d];
+        }
+        GEN_REAL8 k = a1 * exp(-ha2 * r2), kv = k + a3 * dot;
+        if (bad) k = kv = (GEN_REAL8)((REAL)0);
+        _Pragma("unroll") for (int q = 0; q < GEN_Q; q++)
+            acc[q] += kv * vload8((size_t)p * GEN_Q + q, Ap);
+        gen_store8(k, kr + 8 * p, nd - 8 * p);
+        gen_store8(kv, ks + 8 * p, nd - 8 * p);
+    }
+    for (int k = 0; k < GEN_Q; k++) {
+        const REAL xo = x[(size_t)c * (size_t)np * GEN_Q + (size_t)m * GEN_Q + k];
+        R[(size_t)cm * GEN_Q + k] = bad ? (REAL)0 : xo - gen_hsum8(acc[k]);
+    }
+}
+
+/* gen_contract for one column cm = get_global_id(0) < CM. */
+__kernel void gen_contract_v8(const int nd, const int np, const int CM, const int joint,
+                              __global const REAL *Up, __global const REAL *Ap,
+                              __global const REAL *Kr, __global const REAL *HP,
+                              __global const REAL *Bt, __global const REAL *G,
+                              __global const REAL *Uh, __global const int *fail, const REAL a1,
+                              const REAL a2, const REAL a3, __global REAL *dU)
+{
+    const int cm = (int)get_global_id(0);
+    if (cm >= CM) return;
+    const int c = cm / np, m = cm - c * np;
+    if (fail[c]) return;
+    REAL um[GEN_Q2], bm[GEN_Q], ak[GEN_Q2];
+    GEN_REAL8 ah[GEN_Q2], aw[GEN_Q2], as = (GEN_REAL8)((REAL)0);
+    _Pragma("unroll") for (int d = 0; d < GEN_Q2; d++)
+    {
+        um[d] = Uh[(size_t)cm * GEN_Q2 + d];
+        ak[d] = (REAL)0;
+        ah[d] = aw[d] = (GEN_REAL8)((REAL)0);
+    }
+    _Pragma("unroll") for (int k = 0; k < GEN_Q; k++) bm[k] = Bt[(size_t)cm * GEN_Q + k];
+    __global const REAL *Gc = G + (size_t)c * np * np;
+    const REAL gmm = joint ? Gc[GPDM_CM(m, m, np)] : G[cm];
+    const REAL hs = joint ? (REAL)1 : (REAL)-2 * gmm;
+    __global const REAL *hp = HP + (size_t)cm * nd, *kr = Kr + (size_t)cm * nd;
+    const int P = (nd + 7) / 8;
+    for (int p = 0; p < P; p++) {
+        const int n = nd - 8 * p;
+        GEN_REAL8 h = hs * gen_load8(hp + 8 * p, n);
+        _Pragma("unroll") for (int k = 0; k < GEN_Q; k++)
+            h -= vload8((size_t)p * GEN_Q + k, Ap) * bm[k];
+        const GEN_REAL8 w = h * gen_load8(kr + 8 * p, n);
+        as += w;
+        _Pragma("unroll") for (int d = 0; d < GEN_Q2; d++)
+        {
+            const GEN_REAL8 ud = vload8((size_t)p * GEN_Q2 + d, Up);
+            ah[d] += ud * h;
+            aw[d] += ud * w;
+        }
+    }
+    if (joint) {
+        /* the other pairs s of the chain, 8 at a time (G_sm = 0 stands in for s = m and for
+         * the lanes past np); the row of G is column m, contiguous */
+        GEN_REAL8 akv[GEN_Q2];
+        _Pragma("unroll") for (int d = 0; d < GEN_Q2; d++) akv[d] = (GEN_REAL8)((REAL)0);
+        __global const REAL *uc = Uh + (size_t)c * np * GEN_Q2, *gm = Gc + (size_t)m * np;
+        for (int s0 = 0; s0 < np; s0 += 8) {
+            REAL t[8], ud[GEN_Q2][8];
+            for (int r = 0; r < 8; r++) {
+                const int s = s0 + r, ok = s < np && s != m;
+                t[r] = ok ? (REAL)2 * gm[s] : (REAL)0;
+                for (int d = 0; d < GEN_Q2; d++) ud[d][r] = ok ? uc[(size_t)s * GEN_Q2 + d] : um[d];
+            }
+            const GEN_REAL8 gs = vload8(0, t);
+            GEN_REAL8 us[GEN_Q2], r2 = (GEN_REAL8)((REAL)0);
+            _Pragma("unroll") for (int d = 0; d < GEN_Q2; d++)
+            {
+                us[d] = vload8(0, ud[d]);
+                const GEN_REAL8 df = um[d] - us[d];
+                r2 += df * df;
+            }
+            const GEN_REAL8 k = a1 * exp((REAL)-0.5 * a2 * r2);
+            _Pragma("unroll") for (int d = 0; d < GEN_Q2; d++)
+                akv[d] += gs * (-a2 * k * (um[d] - us[d]) + a3 * us[d]);
+        }
+        _Pragma("unroll") for (int d = 0; d < GEN_Q2; d++) ak[d] = gen_hsum8(akv[d]);
+    }
+    const REAL sw = gen_hsum8(as);
+    for (int d = 0; d < GEN_Q2; d++)
+        dU[(size_t)cm * GEN_Q2 + d] = a3 * gen_hsum8(ah[d]) + a2 * gen_hsum8(aw[d]) -
+                                      a2 * sw * um[d] + (REAL)2 * a3 * gmm * um[d] + ak[d];
 }
 
 /* One work-group per chain: E[c] = sum of its energy terms and dE/dx_t = Beta_{t-2} +

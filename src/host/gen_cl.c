@@ -32,11 +32,11 @@ typedef struct gcl {
     gpdm_dyn_mode mode;
     int Nd, q, T, C, np, n, CM;
     double a[4];
-    int wg, gts, gwpt, v8, v8nb;
-    char defines[160], gdefines[96];
-    cl_kernel k_gather, k_rows, k_kss, k_bgemm, k_v8, k_v8tn, k_chol, k_trinv, k_ginv, k_markov,
-        k_contract, k_assemble;
-    cl_mem dU, dA, dLinv, dLinvT, dstarts, dUh, dfail, dB1, dKr, dB2, dR, dBt, dS, dW, dEp, dgd, ddU;
+    int wg, gts, gwpt, v8, v8nb, p8, p8nb, Pn, tnr, tnc, tnw; /* Pn: 8-row panels of N_d */
+    char defines[160], gdefines[160];
+    cl_kernel k_gather, k_rows, k_kss, k_bgemm, k_v8, k_p8, k_v8tn, k_chol, k_trinv, k_ginv, k_markov,
+        k_contract, k_assemble, k_rows8, k_contract8, k_chol8;
+    cl_mem dU, dA, dUp, dAp, dLinv, dLinvT, dLinvP, dLinvTP, dstarts, dUh, dfail, dB1, dKr, dB2, dR, dBt, dS, dW, dEp, dgd, ddU;
     cl_mem dx, dE, dgrad; /* for gpdm_gen_cl_energy_eval */
     /* profiling */
     int prof;
@@ -153,6 +153,40 @@ fail:
     return status;
 }
 
+/* C_b = alpha A_b B_b for b < nb with A_b packed in 8-row panels (gpdm_gemm_p8; sa its batch
+ * stride): C column-major (ldc, sc), or packed in batches of pn columns when pn > 0. */
+static int p8_gemm(gcl *s, int stage, int M, int N, int K, double alpha, cl_mem Ap, long sa,
+                   int tri, cl_mem B, int ldb, long sb, cl_mem C, int ldc, long sc, int pn, int nb,
+                   gpdm_err *err)
+{
+    int status = GPDM_OK;
+    cl_kernel k = s->k_p8;
+    const cl_int cM = M, cN = N, cK = K, ctri = tri, cldb = ldb, cldc = ldc, cpn = pn;
+    const cl_long csa = sa, csb = sb, csc = sc;
+    const cl_double ca = alpha;
+    ARG(k, 0, cM);
+    ARG(k, 1, cN);
+    ARG(k, 2, cK);
+    ARG(k, 3, ca);
+    ARG(k, 4, Ap);
+    ARG(k, 5, csa);
+    ARG(k, 6, ctri);
+    ARG(k, 7, B);
+    ARG(k, 8, cldb);
+    ARG(k, 9, csb);
+    ARG(k, 10, C);
+    ARG(k, 11, cldc);
+    ARG(k, 12, csc);
+    ARG(k, 13, cpn);
+    {
+        const size_t nbv = (size_t)s->p8nb;
+        const size_t global[3] = {((size_t)M + 7) / 8, ((size_t)N + nbv - 1) / nbv, (size_t)nb};
+        status = launch(s, k, 3, global, NULL, stage, err);
+    }
+fail:
+    return status;
+}
+
 static int gcl_enqueue(gpdm_cl_energy *self, cl_mem x, cl_mem E, cl_mem grad, gpdm_err *err)
 {
     int status = GPDM_OK;
@@ -181,29 +215,50 @@ static int gcl_enqueue(gpdm_cl_energy *self, cl_mem x, cl_mem E, cl_mem grad, gp
         const size_t l = 64, g = round_up(C, l);
         if ((status = launch(s, k, 1, &g, &l, GS_GATHER, err))) goto fail;
     }
-    /* K_*, K_rbf, R */
-    k = s->k_rows;
-    ARG(k, 0, cnd);
-    ARG(k, 1, cnp);
-    ARG(k, 2, s->dU);
-    ARG(k, 3, s->dA);
-    ARG(k, 4, s->dUh);
-    ARG(k, 5, x);
-    ARG(k, 6, s->dfail);
-    ARG(k, 7, a1);
-    ARG(k, 8, ha2);
-    ARG(k, 9, a3);
-    ARG(k, 10, s->dB1);
-    ARG(k, 11, s->dKr);
-    ARG(k, 12, s->dR);
-    {
+    /* K_*, K_rbf, R: one work-group per column, or on a CPU one work-item per column */
+    if (s->v8) {
+        const cl_int cCM = s->CM;
+        k = s->k_rows8;
+        ARG(k, 0, cnd);
+        ARG(k, 1, cnp);
+        ARG(k, 2, cCM);
+        ARG(k, 3, s->dUp);
+        ARG(k, 4, s->dAp);
+        ARG(k, 5, s->dUh);
+        ARG(k, 6, x);
+        ARG(k, 7, s->dfail);
+        ARG(k, 8, a1);
+        ARG(k, 9, ha2);
+        ARG(k, 10, a3);
+        ARG(k, 11, s->dB1);
+        ARG(k, 12, s->dKr);
+        ARG(k, 13, s->dR);
+        if ((status = launch(s, k, 1, &CM, NULL, GS_ROWS, err))) goto fail;
+    } else {
+        k = s->k_rows;
+        ARG(k, 0, cnd);
+        ARG(k, 1, cnp);
+        ARG(k, 2, s->dU);
+        ARG(k, 3, s->dA);
+        ARG(k, 4, s->dUh);
+        ARG(k, 5, x);
+        ARG(k, 6, s->dfail);
+        ARG(k, 7, a1);
+        ARG(k, 8, ha2);
+        ARG(k, 9, a3);
+        ARG(k, 10, s->dB1);
+        ARG(k, 11, s->dKr);
+        ARG(k, 12, s->dR);
         const size_t g = CM * wg;
         if ((status = launch(s, k, 1, &g, &wg, GS_ROWS, err))) goto fail;
     }
     /* V = L^-1 K_* for every chain at once (L^-1 lower: half the k-tiles) into B2 */
-    if ((status = nn_gemm(s, GS_GEMM, s->Nd, s->CM, s->Nd, 1.0, s->dLinv, NULL, s->Nd, 0, 1,
-                          s->dB1, s->Nd, 0, 0.0, s->dB2, s->Nd, 0, 1, err)))
-        goto fail;
+    if (s->p8) status = p8_gemm(s, GS_GEMM, s->Nd, s->CM, s->Nd, 1.0, s->dLinvP, 0, 1, s->dB1,
+                                s->Nd, 0, s->dB2, s->Nd, 0, 0, 1, err);
+    else
+        status = nn_gemm(s, GS_GEMM, s->Nd, s->CM, s->Nd, 1.0, s->dLinv, NULL, s->Nd, 0, 1,
+                         s->dB1, s->Nd, 0, 0.0, s->dB2, s->Nd, 0, 1, err);
+    if (status) goto fail;
     if (joint) {
         k = s->k_kss;
         ARG(k, 0, cC);
@@ -240,7 +295,7 @@ static int gcl_enqueue(gpdm_cl_energy *self, cl_mem x, cl_mem E, cl_mem grad, gp
             ARG(k, 13, cnp);
             ARG(k, 14, ss);
             ARG(k, 15, cc1);
-            const size_t g4 = (np + 3) / 4, global[3] = {g4, g4, C};
+            const size_t global[3] = {(np + s->tnr - 1) / s->tnr, (np + s->tnc - 1) / s->tnc, C};
             if ((status = launch(s, k, 3, global, NULL, GS_SPROD, err))) goto fail;
         } else if ((status = bgemm(s, GS_SPROD, s->np, s->np, s->Nd, -1.0, s->dB2, s->Nd,
                             (long)(Nd * np), 1, 0, s->dB2, s->Nd, (long)(Nd * np), 1.0, s->dS,
@@ -264,20 +319,34 @@ static int gcl_enqueue(gpdm_cl_energy *self, cl_mem x, cl_mem E, cl_mem grad, gp
             if ((status = launch(s, k, 1, &g, &wg, GS_MARKOV, err))) goto fail;
         }
     }
-    /* P = L^-T V = K_X^-1 K_* (op(A) = (L^-1)^T upper) into B1 */
-    if ((status = nn_gemm(s, GS_GEMM, s->Nd, s->CM, s->Nd, 1.0, s->dLinvT, s->dLinv, s->Nd, 0,
-                          2, s->dB2, s->Nd, 0, 0.0, s->dB1, s->Nd, 0, 1, err)))
-        goto fail;
+    /* P = L^-T V = K_X^-1 K_* (op(A) = (L^-1)^T upper) into B1; on the packed path P is
+     * written packed per chain in the joint form, as the A of H = -2 P G below */
+    if (s->p8) status = p8_gemm(s, GS_GEMM, s->Nd, s->CM, s->Nd, 1.0, s->dLinvTP, 0, 2, s->dB2,
+                                s->Nd, 0, s->dB1, s->Nd, 0, joint ? s->np : 0, 1, err);
+    else
+        status = nn_gemm(s, GS_GEMM, s->Nd, s->CM, s->Nd, 1.0, s->dLinvT, s->dLinv, s->Nd, 0, 2,
+                         s->dB2, s->Nd, 0, 0.0, s->dB1, s->Nd, 0, 1, err);
+    if (status) goto fail;
     if (joint) {
-        k = s->k_chol;
-        ARG(k, 0, cnp);
-        ARG(k, 1, s->dS);
-        ARG(k, 2, s->dR);
-        ARG(k, 3, s->dfail);
-        ARG(k, 4, s->dBt);
-        ARG(k, 5, s->dEp);
-        GPDM_CL_TRY(clSetKernelArg(k, 6, np * sizeof(cl_double), NULL));
-        {
+        if (s->v8) { /* one work-item per chain */
+            k = s->k_chol8;
+            ARG(k, 0, cnp);
+            ARG(k, 1, cC);
+            ARG(k, 2, s->dS);
+            ARG(k, 3, s->dR);
+            ARG(k, 4, s->dfail);
+            ARG(k, 5, s->dBt);
+            ARG(k, 6, s->dEp);
+            if ((status = launch(s, k, 1, &C, NULL, GS_CHOL, err))) goto fail;
+        } else { /* one work-group per chain */
+            k = s->k_chol;
+            ARG(k, 0, cnp);
+            ARG(k, 1, s->dS);
+            ARG(k, 2, s->dR);
+            ARG(k, 3, s->dfail);
+            ARG(k, 4, s->dBt);
+            ARG(k, 5, s->dEp);
+            GPDM_CL_TRY(clSetKernelArg(k, 6, np * sizeof(cl_double), NULL));
             const size_t g = C * wg;
             if ((status = launch(s, k, 1, &g, &wg, GS_CHOL, err))) goto fail;
         }
@@ -303,29 +372,54 @@ static int gcl_enqueue(gpdm_cl_energy *self, cl_mem x, cl_mem E, cl_mem grad, gp
             if ((status = launch(s, k, 2, global, local, GS_INV, err))) goto fail;
         }
         /* H = -2 P G per chain (into B2) */
-        if ((status = nn_gemm(s, GS_HPROD, s->Nd, s->np, s->np, -2.0, s->dB1, NULL, s->Nd,
-                              (long)(Nd * np), 0, s->dS, s->np, (long)(np * np), 0.0, s->dB2,
-                              s->Nd, (long)(Nd * np), s->C, err)))
-            goto fail;
+        if (s->p8)
+            status = p8_gemm(s, GS_HPROD, s->Nd, s->np, s->np, -2.0, s->dB1,
+                             (long)((size_t)s->Pn * 8 * np), 0, s->dS, s->np, (long)(np * np),
+                             s->dB2, s->Nd, (long)(Nd * np), 0, s->C, err);
+        else
+            status = nn_gemm(s, GS_HPROD, s->Nd, s->np, s->np, -2.0, s->dB1, NULL, s->Nd,
+                             (long)(Nd * np), 0, s->dS, s->np, (long)(np * np), 0.0, s->dB2,
+                             s->Nd, (long)(Nd * np), s->C, err);
+        if (status) goto fail;
     }
-    k = s->k_contract;
     cl_mem hp = joint ? s->dB2 : s->dB1, gg = joint ? s->dS : s->dgd;
-    ARG(k, 0, cnd);
-    ARG(k, 1, cnp);
-    ARG(k, 2, cjoint);
-    ARG(k, 3, s->dU);
-    ARG(k, 4, s->dA);
-    ARG(k, 5, s->dKr);
-    ARG(k, 6, hp);
-    ARG(k, 7, s->dBt);
-    ARG(k, 8, gg);
-    ARG(k, 9, s->dUh);
-    ARG(k, 10, s->dfail);
-    ARG(k, 11, a1);
-    ARG(k, 12, a2);
-    ARG(k, 13, a3);
-    ARG(k, 14, s->ddU);
-    {
+    if (s->v8) {
+        const cl_int cCM = s->CM;
+        k = s->k_contract8;
+        ARG(k, 0, cnd);
+        ARG(k, 1, cnp);
+        ARG(k, 2, cCM);
+        ARG(k, 3, cjoint);
+        ARG(k, 4, s->dUp);
+        ARG(k, 5, s->dAp);
+        ARG(k, 6, s->dKr);
+        ARG(k, 7, hp);
+        ARG(k, 8, s->dBt);
+        ARG(k, 9, gg);
+        ARG(k, 10, s->dUh);
+        ARG(k, 11, s->dfail);
+        ARG(k, 12, a1);
+        ARG(k, 13, a2);
+        ARG(k, 14, a3);
+        ARG(k, 15, s->ddU);
+        if ((status = launch(s, k, 1, &CM, NULL, GS_CONTRACT, err))) goto fail;
+    } else {
+        k = s->k_contract;
+        ARG(k, 0, cnd);
+        ARG(k, 1, cnp);
+        ARG(k, 2, cjoint);
+        ARG(k, 3, s->dU);
+        ARG(k, 4, s->dA);
+        ARG(k, 5, s->dKr);
+        ARG(k, 6, hp);
+        ARG(k, 7, s->dBt);
+        ARG(k, 8, gg);
+        ARG(k, 9, s->dUh);
+        ARG(k, 10, s->dfail);
+        ARG(k, 11, a1);
+        ARG(k, 12, a2);
+        ARG(k, 13, a3);
+        ARG(k, 14, s->ddU);
         const size_t g = CM * wg;
         if ((status = launch(s, k, 1, &g, &wg, GS_CONTRACT, err))) goto fail;
     }
@@ -413,7 +507,7 @@ long gpdm_gen_cl_energy_stages(const gpdm_cl_energy *e, gpdm_gen_cl_stage *out)
 
 const char *gpdm_gen_cl_energy_config(const gpdm_cl_energy *e)
 {
-    static char buf[300];
+    static char buf[400];
     if (!e || !e->state) return "";
     const gcl *s = e->state;
     snprintf(buf, sizeof buf, "%s | %s", s->defines, s->gdefines);
@@ -442,7 +536,7 @@ static void gcl_free_state(gpdm_cl_energy *self)
     if (!self || !self->state) return;
     gcl *s = self->state;
     release_events(s);
-    cl_mem *bufs[] = {&s->dU,  &s->dA, &s->dLinv, &s->dLinvT, &s->dstarts, &s->dUh, &s->dfail, &s->dB1,
+    cl_mem *bufs[] = {&s->dU,  &s->dA, &s->dUp, &s->dAp, &s->dLinv, &s->dLinvT, &s->dLinvP, &s->dLinvTP, &s->dstarts, &s->dUh, &s->dfail, &s->dB1,
                       &s->dKr, &s->dB2, &s->dR,    &s->dBt,     &s->dS,  &s->dW,    &s->dEp,
                       &s->dgd, &s->ddU, &s->dx,   &s->dE,      &s->dgrad};
     for (size_t i = 0; i < sizeof bufs / sizeof bufs[0]; i++)
@@ -469,6 +563,20 @@ static int parse_tile(const char *name, int *ts, int *wpt, gpdm_err *err)
     *ts = a;
     *wpt = b;
     return GPDM_OK;
+}
+
+/* The M x K column-major A (lda = M) in gpdm_gemm_p8's packed form (also the training data
+ * U and A for gen_energy.cl's *_v8 kernels): panels of 8 rows, each k-major, rows past M
+ * zero; out holds 8 ceil(M/8) K values. */
+static void pack8(const double *A, int M, int K, double *out)
+{
+    const size_t P = ((size_t)M + 7) / 8;
+    for (size_t p = 0; p < P; p++)
+        for (size_t k = 0; k < (size_t)K; k++)
+            for (size_t r = 0; r < 8; r++) {
+                const size_t i = 8 * p + r;
+                out[(p * (size_t)K + k) * 8 + r] = i < (size_t)M ? A[i + k * (size_t)M] : 0.0;
+            }
 }
 
 static int mkbuf(gcl *s, cl_mem *m, size_t bytes, const void *host, gpdm_err *err)
@@ -548,21 +656,50 @@ int gpdm_gen_cl_energy_create(struct gpdm_cl_ctx *ctx, const gpdm_dyn *dyn, int 
         }
     }
     if ((status = parse_tile("GPDM_CL_GEMM", &s->gts, &s->gwpt, err))) goto fail;
-    /* dense products: double8 register blocks on a CPU device, local-memory tiles elsewhere;
-     * env GPDM_GEN_GEMM=v8 | v8x16 | tiled overrides */
+    /* dense products: on a CPU device double8 register blocks over a packed A (p8, the
+     * default) or over A as stored (v8, v8x16), local-memory tiles elsewhere (tiled); env
+     * GPDM_GEN_GEMM=p8 | p8xNB | v8 | v8x16 | tiled overrides */
     s->v8 = (ctx->info.type & CL_DEVICE_TYPE_CPU) != 0;
+    s->p8 = s->v8;
     s->v8nb = 16; /* 8 x 16 blocks: 1.35x faster than 8 x 8 on PoCL (bench_energy) */
+    s->p8nb = 6;  /* 8 x 6: 12 of AVX2's 16 registers hold the block (bench_energy) */
+    s->Pn = (s->Nd + 7) / 8;
+    s->tnr = 4, s->tnc = 4, s->tnw = 8; /* S = K_** - V^T V blocks (gpdm_gemm_v8tn; 4x2x4, 3x3x4, 2x4x4 measured no faster) */
+    {
+        const char *v = getenv("GPDM_GEN_TN");
+        int r = 0, c = 0, w = 0;
+        char extra;
+        if (v && *v) {
+            if (sscanf(v, "%dx%dx%d%c", &r, &c, &w, &extra) != 3 || r < 1 || r > 8 || c < 1 ||
+                c > 8 || (w != 4 && w != 8)) {
+                status = gpdm_err_set(err, GPDM_ERR_INVALID,
+                                      "GPDM_GEN_TN='%s': want RxCxW, R and C in 1..8, W 4 or 8", v);
+                goto fail;
+            }
+            s->tnr = r, s->tnc = c, s->tnw = w;
+        }
+    }
     {
         const char *v = getenv("GPDM_GEN_GEMM");
+        int nbv = 0;
+        char extra;
         if (v && *v) {
-            if (!strcmp(v, "v8") || !strcmp(v, "v8x16")) {
+            if (!strcmp(v, "p8")) {
+                s->v8 = s->p8 = 1;
+            } else if (sscanf(v, "p8x%d%c", &nbv, &extra) == 1 && nbv >= 1 && nbv <= 16) {
+                s->v8 = s->p8 = 1;
+                s->p8nb = nbv;
+            } else if (!strcmp(v, "v8") || !strcmp(v, "v8x16")) {
                 s->v8 = 1;
+                s->p8 = 0;
                 s->v8nb = v[2] ? 16 : 8;
             } else if (!strcmp(v, "tiled")) {
-                s->v8 = 0;
+                s->v8 = s->p8 = 0;
             } else {
                 status = gpdm_err_set(err, GPDM_ERR_INVALID,
-                                      "GPDM_GEN_GEMM='%s': want v8, v8x16 or tiled", v);
+                                      "GPDM_GEN_GEMM='%s': want p8, p8xNB (NB 1..16), v8, "
+                                      "v8x16 or tiled",
+                                      v);
                 goto fail;
             }
         }
@@ -576,8 +713,10 @@ int gpdm_gen_cl_energy_create(struct gpdm_cl_ctx *ctx, const gpdm_dyn *dyn, int 
         goto fail;
     }
     snprintf(s->defines, sizeof s->defines, "GEN_Q=%d GEN_WG=%d", q, s->wg);
-    snprintf(s->gdefines, sizeof s->gdefines, "GEMM_TS=%d GEMM_WPT=%d GEMM_V8_NB=%d", s->gts,
-             s->gwpt, s->v8nb);
+    snprintf(s->gdefines, sizeof s->gdefines,
+             "GEMM_TS=%d GEMM_WPT=%d GEMM_V8_NB=%d GEMM_P8_NB=%d GEMM_TN_R=%d GEMM_TN_C=%d "
+             "GEMM_TN_W=%d",
+             s->gts, s->gwpt, s->v8nb, s->p8nb, s->tnr, s->tnc, s->tnw);
     {
         struct {
             const char *name;
@@ -586,7 +725,9 @@ int gpdm_gen_cl_energy_create(struct gpdm_cl_ctx *ctx, const gpdm_dyn *dyn, int 
                   {"gen_kss", &s->k_kss},
                   {"gen_chol", &s->k_chol},     {"gen_trinv", &s->k_trinv},
                   {"gen_ginv", &s->k_ginv},     {"gen_markov", &s->k_markov},
-                  {"gen_contract", &s->k_contract}, {"gen_assemble", &s->k_assemble}};
+                  {"gen_contract", &s->k_contract}, {"gen_assemble", &s->k_assemble},
+                  {"gen_rows_v8", &s->k_rows8},     {"gen_contract_v8", &s->k_contract8},
+                  {"gen_chol_v8", &s->k_chol8}};
         for (size_t i = 0; i < sizeof ks / sizeof ks[0]; i++)
             if ((status = gpdm_cl_kernel_get(ctx, "gen_energy.cl", s->defines, ks[i].name,
                                              ks[i].k, err)))
@@ -595,6 +736,8 @@ int gpdm_gen_cl_energy_create(struct gpdm_cl_ctx *ctx, const gpdm_dyn *dyn, int 
                                          &s->k_bgemm, err)) ||
             (status = gpdm_cl_kernel_get(ctx, "gemm.cl", s->gdefines, "gpdm_gemm_v8", &s->k_v8,
                                          err)) ||
+            (status = gpdm_cl_kernel_get(ctx, "gemm.cl", s->gdefines, "gpdm_gemm_p8", &s->k_p8,
+                                         err)) ||
             (status = gpdm_cl_kernel_get(ctx, "gemm.cl", s->gdefines, "gpdm_gemm_v8tn",
                                          &s->k_v8tn, err)))
             goto fail;
@@ -602,7 +745,10 @@ int gpdm_gen_cl_energy_create(struct gpdm_cl_ctx *ctx, const gpdm_dyn *dyn, int 
 
     /* L^-1 from the predictor's factor (of K_X + jitter I, as the reference), zeros above */
     const size_t Nd = (size_t)s->Nd, np = (size_t)s->np, CM = (size_t)s->CM, dsz = sizeof(double);
-    linv = calloc(2 * Nd * Nd, dsz); /* L^-1, then its transpose */
+    const size_t Np = (size_t)s->Pn * 8; /* N_d rounded up to whole panels */
+    const size_t qq = (size_t)q;
+    /* L^-1, its transpose, both packed; U and A packed */
+    linv = calloc(2 * Nd * Nd + 2 * Np * Nd + Np * 3 * qq, dsz);
     if (!linv) {
         status = gpdm_err_set(err, GPDM_ERR_NOMEM, "gen_cl: out of memory (L^-1)");
         goto fail;
@@ -624,17 +770,26 @@ int gpdm_gen_cl_energy_create(struct gpdm_cl_ctx *ctx, const gpdm_dyn *dyn, int 
             }
         for (size_t j = 0; j < Nd; j++)
             for (size_t i = 0; i < Nd; i++) linv[Nd * Nd + j + i * Nd] = linv[i + j * Nd];
+        pack8(linv, s->Nd, s->Nd, linv + 2 * Nd * Nd);
+        pack8(linv + Nd * Nd, s->Nd, s->Nd, linv + 2 * Nd * Nd + Np * Nd);
     }
     const int joint = mode == GPDM_DYN_JOINT;
-    const size_t qq = (size_t)q;
+    double *Upk = linv + 2 * Nd * Nd + 2 * Np * Nd, *Apk = Upk + Np * 2 * qq;
+    pack8(dyn->U, s->Nd, 2 * q, Upk);
+    pack8(dyn->A, s->Nd, q, Apk);
     if ((status = mkbuf(s, &s->dU, Nd * 2 * qq * dsz, dyn->U, err)) ||
         (status = mkbuf(s, &s->dA, Nd * qq * dsz, dyn->A, err)) ||
+        (status = mkbuf(s, &s->dUp, Np * 2 * qq * dsz, Upk, err)) ||
+        (status = mkbuf(s, &s->dAp, Np * qq * dsz, Apk, err)) ||
         (status = mkbuf(s, &s->dLinv, Nd * Nd * dsz, linv, err)) ||
         (status = mkbuf(s, &s->dLinvT, Nd * Nd * dsz, linv + Nd * Nd, err)) ||
+        (status = mkbuf(s, &s->dLinvP, s->p8 ? Np * Nd * dsz : 0, s->p8 ? linv + 2 * Nd * Nd : NULL, err)) ||
+        (status = mkbuf(s, &s->dLinvTP, s->p8 ? Np * Nd * dsz : 0,
+                        s->p8 ? linv + 2 * Nd * Nd + Np * Nd : NULL, err)) ||
         (status = mkbuf(s, &s->dstarts, (size_t)C * 2 * qq * dsz, starts, err)) ||
         (status = mkbuf(s, &s->dUh, CM * 2 * qq * dsz, NULL, err)) ||
         (status = mkbuf(s, &s->dfail, (size_t)C * sizeof(cl_int), NULL, err)) ||
-        (status = mkbuf(s, &s->dB1, Nd * CM * dsz, NULL, err)) ||
+        (status = mkbuf(s, &s->dB1, (s->p8 ? Np : Nd) * CM * dsz, NULL, err)) ||
         (status = mkbuf(s, &s->dKr, Nd * CM * dsz, NULL, err)) ||
         (status = mkbuf(s, &s->dB2, Nd * CM * dsz, NULL, err)) ||
         (status = mkbuf(s, &s->dR, CM * qq * dsz, NULL, err)) ||

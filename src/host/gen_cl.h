@@ -27,17 +27,27 @@
  * (relative) on a small-noise test model; V^T V with V = L^-1 K_* is what the reference's
  * dtrsm computes and matches it to 1e-11. The two triangular products together cost
  * 2 N_d^2 C (T-2) flops, the same as one dense K_X^-1 K_*.
- * Products: on a CPU device gpdm_gemm_v8 / gpdm_gemm_v8tn (double8 register blocks: PoCL
- * vectorises explicit vector types; measured 4x faster than the tiles there), elsewhere the
- * local-memory tiled gpdm_gemm_batched.
+ * CPU devices (PoCL) get their own kernel forms, chosen at create from the device type:
+ * PoCL vectorises explicit vector types but neither a work-item loop around an inner k loop
+ * nor a work-group loop around barriers. The products run gpdm_gemm_p8 (A packed in 8-row
+ * panels once at create - L^-1, L^-T - or by the previous product - P for H = -2 P G -, 8 x 6
+ * double8 register blocks, unrolled so they stay in registers: the triangular pair at the
+ * OpenBLAS dgemm rate on 2 Zen cores, 3.2x the unpacked gpdm_gemm_v8) and gpdm_gemm_v8tn
+ * (S = K_** - V^T V, vectors over k); the per-column and per-chain steps run one work-item per
+ * column or chain with double8 over the training pairs (gen_rows_v8, gen_contract_v8,
+ * gen_chol_v8). Other devices get the work-group forms above and the local-memory tiled
+ * gpdm_gemm_batched. Figures: bench/bench_energy (--gemm p8,v8x16,tiled).
  * Failure rule (as the reference): a chain with a non-finite x, an S that is not positive
  * definite (no jitter), a non-positive S_tt (markov), or a non-finite E or gradient gets
  * E = +INFINITY and a zero gradient; the other chains are unaffected.
  *
  * Work-group sizes are -D defines (defaults in gen_energy.cl / gemm.cl); env overrides for
  * tuning, read at create: GPDM_GEN_WG=W (power of two 1..1024, the per-column and per-chain
- * kernels, default 64), GPDM_GEN_GEMM=v8 | v8x16 | tiled (product kernel: 8 x 8 or 8 x 16
- * double8 blocks, or tiles; default v8x16 on CPU devices, tiled elsewhere), GPDM_CL_GEMM=TS:WPT
+ * kernels, default 64), GPDM_GEN_GEMM=p8 | p8xNB | v8 | v8x16 | tiled (product kernel: packed
+ * 8 x 6 or 8 x NB, NB 1..16, unpacked 8 x 8 or 8 x 16 double8 blocks - these four also select
+ * the CPU forms of the other steps -, or tiles with the work-group forms; default p8 on CPU
+ * devices, tiled elsewhere), GPDM_GEN_TN=RxCxW (gpdm_gemm_v8tn's block and vector width,
+ * default 4x4x8), GPDM_CL_GEMM=TS:WPT
  * (the tiled kernel's tile, default 16:4, the objective's variable).
  *
  * Allocation: every device buffer is created in create (plus x, E, grad buffers for the
