@@ -39,6 +39,30 @@ if command -v ffmpeg >/dev/null 2>&1 || [ -x /usr/bin/ffmpeg ]; then
 else
   echo "SKIP: no ffmpeg, mp4 output not checked"
 fi
+# a model's learning curve (PNG of the stated size, not blank; SVG); the report links it
+"$GPDM" learn -q -a "$D/cmu/07.asf" -m "$D/cmu/07_01.amc" --subsample 4 --iters 30 -o "$T/m.gpdm" && ok || bad "learn a small model"
+"$GPDM" preview -q --learning-curve "$T/m.gpdm" -o "$T/curve.png" 2>"$T/e" && [ "$(png_size "$T/curve.png")" = 760x840 ] && [ ! -s "$T/e" ] && ok || { bad "learning curve png 760x840"; cat "$T/e"; }
+python3 - "$T/curve.png" <<'PY' && ok || bad "learning curve png is not blank"
+import struct, sys, zlib
+d = open(sys.argv[1], "rb").read()
+i, idat, w = 8, b"", 0
+while i < len(d):
+    n, t = struct.unpack(">I4s", d[i:i + 8])
+    if t == b"IHDR": w = struct.unpack(">I", d[i + 8:i + 12])[0]; bpp = {6: 4, 2: 3}[d[i + 17]]
+    if t == b"IDAT": idat += d[i + 8:i + 8 + n]
+    i += 12 + n
+raw = zlib.decompress(idat)
+stride = w * bpp + 1
+# distinct byte patterns of filtered rows: a blank picture compresses to a few kinds of row
+rows = {raw[k:k + stride] for k in range(0, len(raw), stride)}
+assert len(rows) > 200, len(rows)
+PY
+"$GPDM" preview -q --learning-curve "$T/m.gpdm" -o "$T/curve.svg" && python3 -c "import sys,xml.dom.minidom as m; m.parse(sys.argv[1])" "$T/curve.svg" && ok || bad "learning curve svg"
+sed '/^curve /,/^end$/{/^end$/!d}' "$T/m.gpdm" >"$T/old.gpdm"
+"$GPDM" preview --learning-curve "$T/old.gpdm" -o "$T/none.png" 2>"$T/e"; rc=$?
+[ $rc -eq 1 ] && [ "$(wc -l <"$T/e")" -eq 1 ] && grep -q "^gpdm: $T/old.gpdm: the model holds no learning curve" "$T/e" && [ ! -e "$T/none.png" ] && ok || { bad "model without a curve: exit $rc"; cat "$T/e"; }
+"$GPDM" preview --learning-curve "$T/m.gpdm" -m "$D/cmu/07_01.amc" -o "$T/none.png" 2>/dev/null; [ $? -eq 2 ] && ok || bad "--learning-curve with -m is a usage error"
+rm -f "$T/old.gpdm" "$T/m.gpdm"
 # report over the folder
 "$GPDM" report -q "$T" && [ -s "$T/index.html" ] && ok || bad "report"
 python3 - "$T/index.html" <<'PY' && ok || bad "report links resolve, no http"

@@ -66,6 +66,32 @@ rc=$?
 ! grep -q "gpdm-checkpoint" "$T/m.gpdm" && finite "$T/m.gpdm" && ok || bad "final model: plain, finite"
 no_tmp && ok || bad "temporary file left"
 echo "note: L uninterrupted $(key objective "$T/full.gpdm"), interrupted at 25 + resumed $(key objective "$T/m.gpdm")"
+# the learning curve (optional 'curve' matrix): the checkpoint holds rows 0..25, the
+# resumed model rows 0..60 with no gap, the checkpoint's rows unchanged, L never rising, the
+# last row the saved objective; the uninterrupted model has 61 rows too
+curve_ok() { # MODEL ROWS [CKPT]
+  python3 - "$@" <<'PY'
+import sys
+def curve(p):
+    lines = open(p).read().split("\n")
+    i = next(k for k, l in enumerate(lines) if l.startswith("curve "))
+    n = int(lines[i].split()[1])
+    rows = [[float(v) for v in l.split()] for l in lines[i + 1:i + 1 + n]]
+    obj = float(next(l.split()[1] for l in lines if l.startswith("objective ")))
+    return rows, obj
+rows, obj = curve(sys.argv[1])
+ok = len(rows) == int(sys.argv[2]) and all(len(r) == 4 for r in rows)
+ok = ok and [r[0] for r in rows] == list(range(len(rows)))
+ok = ok and all(b[1] <= a[1] for a, b in zip(rows, rows[1:])) and rows[-1][1] == obj
+if len(sys.argv) > 3:
+    ck, _ = curve(sys.argv[3])
+    ok = ok and rows[:len(ck) - 1] == ck[:-1]
+sys.exit(0 if ok else 1)
+PY
+}
+curve_ok "$T/full.gpdm" 61 && ok || bad "uninterrupted model: a curve of 61 rows"
+curve_ok "$T/copy.ckpt" 26 && ok || bad "checkpoint: a curve of 26 rows"
+curve_ok "$T/m.gpdm" 61 "$T/copy.ckpt" && ok || bad "resumed model: curve continuous from the checkpoint's"
 # resuming from the same checkpoint again: byte-identical
 "$GPDM" learn --resume="$T/copy.ckpt" -o "$T/again.gpdm" --checkpoint "$T/again.ckpt" -q 2>"$T/e" && cmp -s "$T/m.gpdm" "$T/again.gpdm" && ok || { bad "resume twice: models differ"; cat "$T/e"; }
 # without -q: a summary that says it was resumed

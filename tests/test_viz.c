@@ -391,6 +391,81 @@ static void test_plots(const char *dir)
         img_free(&im);
     }
     CHECK(gpdm_viz_plot_learning_curve(p, f, 0, NULL, &err) == GPDM_ERR_INVALID, "empty curve refused");
+
+    /* the model's learning curve (row-major rows iteration, L, |g|, rms as gpdm_model.h) */
+    {
+        double rows[N * 4];
+        for (int i = 0; i < N; i++) {
+            rows[4 * i] = 100 + i; /* a resumed curve need not start at 0 */
+            rows[4 * i + 1] = f[i];
+            rows[4 * i + 2] = 1;
+            rows[4 * i + 3] = i == 7 ? -1 : 2.0 * exp(-i / 30.0) + 0.4; /* -1: unknown */
+        }
+        gpdm_viz_learning lc = {rows, rows + 1, rows + 3, N, 4};
+        snprintf(p, sizeof p, "%s/learning.png", dir);
+        CHECK(gpdm_viz_plot_learning(p, &lc, "curve", &err) == GPDM_OK, "learning: %s", err.msg);
+        check_png(p, GPDM_VIZ_LEARNING_W, GPDM_VIZ_LEARNING_H, 0.05, 20);
+        /* the RMS panel holds the third palette colour; the two others do not have it */
+        img li;
+        if (img_load(&li, p)) {
+            int top = 0, bottom = 0;
+            for (int y = 0; y < li.h; y++)
+                for (int x = 0; x < li.w; x++) {
+                    int rgb[3];
+                    px_rgb(&li, x, y, rgb);
+                    if (!near_col(rgb, gpdm_viz_palette(2), 3)) continue;
+                    if (y < 2 * li.h / 3) top++;
+                    else bottom++;
+                }
+            CHECK(bottom > 200 && top == 0, "learning: rms in the bottom panel (%d, %d above)",
+                  bottom, top);
+            img_free(&li);
+        }
+        lc.rms = NULL; /* no RMS: two panels */
+        snprintf(p, sizeof p, "%s/learning2.svg", dir);
+        CHECK(gpdm_viz_plot_learning(p, &lc, NULL, &err) == GPDM_OK && exists(p), "learning svg");
+        snprintf(p, sizeof p, "%s/learning2.png", dir);
+        CHECK(gpdm_viz_plot_learning(p, &lc, NULL, &err) == GPDM_OK, "learning 2 panels");
+        check_png(p, GPDM_VIZ_LEARNING_W, 2 * (GPDM_VIZ_LEARNING_H / 3), 0.05, 20);
+        lc.n = 0;
+        CHECK(gpdm_viz_plot_learning(p, &lc, NULL, &err) == GPDM_ERR_INVALID, "empty refused");
+    }
+
+    /* a band: shaded pixels (the series colour blended with white) between lo and hi */
+    {
+        double lo[N], hi[N], mid[N];
+        for (int i = 0; i < N; i++) {
+            mid[i] = sin(i * 0.1);
+            lo[i] = mid[i] - 0.4;
+            hi[i] = mid[i] + 0.4;
+        }
+        gpdm_viz_series b = {.y = mid, .n = N, .color = 0, .lo = lo, .hi = hi, .width = 1};
+        snprintf(p, sizeof p, "%s/band.png", dir);
+        CHECK(gpdm_viz_canvas_open(&cv, p, 500, 300, NULL) == GPDM_OK, "canvas");
+        gpdm_viz_plot_opts_init(&o);
+        o.ymin = -2;
+        o.ymax = 2;
+        gpdm_viz_plot_draw(cv.cr, r, &o, &b, 1, &a);
+        gpdm_viz_canvas_commit(&cv, NULL);
+        if (img_load(&im, p)) {
+            gpdm_viz_rgb c = gpdm_viz_palette(0), tint = gpdm_viz_mix((gpdm_viz_rgb){1, 1, 1}, c, 0.22);
+            int shaded = 0, outside = 0;
+            for (int y = 0; y < im.h; y++)
+                for (int x = 0; x < im.w; x++) {
+                    int rgb[3];
+                    px_rgb(&im, x, y, rgb);
+                    if (!near_col(rgb, tint, 4)) continue;
+                    shaded++;
+                    /* y of the band centre at this x: the band is 0.8 of 4 units high */
+                    double t = (x - a.x) / a.w, yc = a.y + a.h * (0.5 - 0.25 * sin(t * (N - 1) * 0.1));
+                    if (fabs(y - yc) > 0.1 * a.h + 3) outside++;
+                }
+            CHECK(shaded > 0.1 * a.w * a.h && outside == 0,
+                  "band: %d shaded pixels (area %g), %d away from the band", shaded, a.w * a.h,
+                  outside);
+            img_free(&im);
+        }
+    }
 }
 
 static void test_latent(const char *dir)

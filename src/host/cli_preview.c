@@ -9,6 +9,7 @@
 #include "cli.h"
 #include "gpdm_io.h"
 #include "mocap.h"
+#include "model_io.h"
 #include "viz.h"
 
 #define PREVIEW_MAX 16
@@ -19,10 +20,14 @@ static void usage(FILE *f)
             "usage: gpdm preview -m MOTION [-m MOTION ...] [-a SKEL.asf ...] -o OUT.png|.svg|.mp4\n"
             "                    [--every K] [--view side|front|top|three-quarter] [--size WxH]\n"
             "                    [--fps F] [--centred|--advancing] [--overlay] [--title T]\n"
+            "       gpdm preview --learning-curve MODEL -o OUT.png|.svg [--title T]\n"
             "\n"
             "Draws stick figures of motions (AMC with its ASF, or BVH): a filmstrip of every\n"
             "K-th frame (.png, .svg) or an animation (.mp4, needs ffmpeg). Several -m are drawn\n"
             "side by side (one row or panel each) at one scale.\n"
+            "With --learning-curve: the learning curve a model file holds (L, L - min L and the\n"
+            "reconstruction RMS per iteration, %dx%d; docs/model-format.md); a model written\n"
+            "before curves were recorded has none (an error).\n"
             "\n"
             "  -m, --motion FILE     motion (.amc or .bvh); repeat for side by side (max %d)\n"
             "  -a, --skeleton FILE   ASF of the AMC files: one for all, or one per -m in order\n"
@@ -41,9 +46,10 @@ static void usage(FILE *f)
             "                        motions that travel)\n"
             "      --overlay         several motions overlaid in one row, one colour each\n"
             "      --title T         title (default: the motion file name)\n"
+            "      --learning-curve MODEL  draw MODEL's learning curve instead (no -m)\n"
             "  -q, --quiet           no 'wrote' line\n"
             "  -h, --help            this help\n",
-            PREVIEW_MAX);
+            GPDM_VIZ_LEARNING_W, GPDM_VIZ_LEARNING_H, PREVIEW_MAX);
 }
 
 static const char *base_name(const char *p)
@@ -65,7 +71,44 @@ static int parse_size(const char *s, int *w, int *h)
     return 1;
 }
 
-enum { O_VIEW = 1000, O_SIZE, O_FPS, O_CENTRED, O_ADVANCING, O_OVERLAY, O_TITLE, O_PERSP };
+enum { O_VIEW = 1000, O_SIZE, O_FPS, O_CENTRED, O_ADVANCING, O_OVERLAY, O_TITLE, O_PERSP, O_CURVE };
+
+/* --learning-curve MODEL -o OUT */
+static int learning_curve(const char *model, const char *out, const char *title, int quiet)
+{
+    gpdm_err err;
+    gpdm_err_clear(&err);
+    gpdm_model m;
+    gpdm_model_init(&m);
+    int rc = gpdm_model_io_load(model, &m, &err);
+    if (!rc && m.curve_n < 1)
+        rc = gpdm_err_set(&err, GPDM_ERR_INVALID,
+                          "%s: the model holds no learning curve (written before curves were "
+                          "recorded)",
+                          model);
+    if (!rc) {
+        gpdm_viz_format fmt = gpdm_viz_format_of(out);
+        if (fmt != GPDM_VIZ_FMT_PNG && fmt != GPDM_VIZ_FMT_SVG)
+            rc = gpdm_err_set(&err, GPDM_ERR_INVALID, "%s: a learning curve is .png or .svg", out);
+    }
+    if (!rc) {
+        char ttl[512];
+        if (!title) {
+            snprintf(ttl, sizeof ttl, "Learning curve of %.300s (%d iterations, %s, %s)",
+                     base_name(model), m.iterations, m.settings.optimizer, m.stop_reason);
+            title = ttl;
+        }
+        gpdm_viz_learning lc = {m.curve, m.curve + 1, m.curve + 3, m.curve_n,
+                                GPDM_MODEL_CURVE_COLS};
+        rc = gpdm_viz_plot_learning(out, &lc, title, &err);
+    }
+    int n = m.curve_n;
+    gpdm_model_free(&m);
+    if (rc) return gpdm_cli_fail(&err);
+    if (!quiet && gpdm_cli_verbosity > 0)
+        fprintf(stderr, "gpdm: wrote %s (learning curve, %d rows)\n", out, n);
+    return 0;
+}
 
 int gpdm_cli_preview(int argc, char **argv)
 {
@@ -82,10 +125,12 @@ int gpdm_cli_preview(int argc, char **argv)
                                          {"overlay", no_argument, 0, O_OVERLAY},
                                          {"title", required_argument, 0, O_TITLE},
                                          {"perspective", no_argument, 0, O_PERSP},
+                                         {"learning-curve", required_argument, 0, O_CURVE},
                                          {"quiet", no_argument, 0, 'q'},
                                          {"help", no_argument, 0, 'h'},
                                          {0, 0, 0, 0}};
     const char *motions[PREVIEW_MAX], *skels[PREVIEW_MAX], *out = NULL, *title = NULL;
+    const char *curve = NULL;
     int nm = 0, ns = 0, every = 0, w = -1, h = -1, centred = -1, overlay = 0, persp = 0;
     int quiet = 0, c;
     double fps = 30;
@@ -126,6 +171,7 @@ int gpdm_cli_preview(int argc, char **argv)
         case O_OVERLAY: overlay = 1; break;
         case O_TITLE: title = optarg; break;
         case O_PERSP: persp = 1; break;
+        case O_CURVE: curve = optarg; break;
         case 'q': quiet = 1; break;
         case 'h': usage(stdout); return 0;
         default:
@@ -133,6 +179,11 @@ int gpdm_cli_preview(int argc, char **argv)
         }
     }
     if (optind != argc) return gpdm_cli_usage_error("preview", "unexpected argument '%s'", argv[optind]);
+    if (curve) {
+        if (nm) return gpdm_cli_usage_error("preview", "--learning-curve takes no -m");
+        if (!out) return gpdm_cli_usage_error("preview", "no output (-o)");
+        return learning_curve(curve, out, title, quiet);
+    }
     if (!nm) return gpdm_cli_usage_error("preview", "no motion (-m)");
     if (!out) return gpdm_cli_usage_error("preview", "no output (-o)");
     if (ns > 1 && ns != nm)

@@ -49,8 +49,37 @@ void gpdm_model_free(gpdm_model *m)
     free(m->w);
     free(m->X);
     free(m->Y);
+    free(m->curve);
     gpdm_pose_codec_free(&m->codec);
     memset(m, 0, sizeof *m);
+}
+
+int gpdm_model_curve_push(gpdm_model *m, double iteration, double f, double gnorm_inf, double rms,
+                          gpdm_err *err)
+{
+    if (m->curve_n >= m->curve_cap) {
+        if (m->curve_cap > (1 << 26)) /* 2^26 rows of 4 doubles: 2 GiB */
+            return gpdm_err_set(err, GPDM_ERR_NOMEM, "model: learning curve too long");
+        int cap = m->curve_cap ? 2 * m->curve_cap : 256;
+        double *nc = realloc(m->curve, (size_t)cap * GPDM_MODEL_CURVE_COLS * sizeof *nc);
+        if (!nc) return gpdm_err_set(err, GPDM_ERR_NOMEM, "model: out of memory (learning curve)");
+        m->curve = nc;
+        m->curve_cap = cap;
+    }
+    double *r = m->curve + (size_t)m->curve_n * GPDM_MODEL_CURVE_COLS;
+    r[0] = iteration;
+    r[1] = f;
+    r[2] = gnorm_inf;
+    r[3] = rms;
+    m->curve_n++;
+    return GPDM_OK;
+}
+
+void gpdm_model_curve_clear(gpdm_model *m)
+{
+    free(m->curve);
+    m->curve = NULL;
+    m->curve_n = m->curve_cap = 0;
 }
 
 int gpdm_model_alloc(gpdm_model *m, int N, int D, int q, int S, int nmotion, gpdm_err *err)
@@ -185,6 +214,58 @@ done:
     return rc;
 }
 
+static int is_angle_col(const gpdm_model *m, int j)
+{
+    return m->codec.col_role &&
+           (m->codec.col_role[j] == GPDM_POSE_ROOT_ROT || m->codec.col_role[j] == GPDM_POSE_ANGLE);
+}
+
+size_t gpdm_model_recon_rms_work_size(const gpdm_model *m)
+{
+    if (!m || m->N < 1 || m->D < 1) return 0;
+    return (size_t)m->N * (size_t)m->N + (size_t)m->N * (size_t)m->D + (size_t)m->N;
+}
+
+int gpdm_model_recon_rms(const gpdm_model *m, double *work, double *rms, gpdm_err *err)
+{
+    const size_t need = gpdm_model_recon_rms_work_size(m);
+    if (!need || !m->X || !m->Y || !rms)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "recon rms: empty model");
+    double *own = NULL;
+    if (!work) {
+        work = own = malloc(need * sizeof *work);
+        if (!own) return gpdm_err_set(err, GPDM_ERR_NOMEM, "recon rms: out of memory");
+    }
+    const int N = m->N, D = m->D;
+    double *K = work, *B = K + (size_t)N * N, *scr = B + (size_t)N * D;
+    double b[3];
+    for (int i = 0; i < 3; i++)
+        b[i] = fmin(fmax(m->b[i], GPDM_OBJ_HYP_MIN), GPDM_OBJ_HYP_MAX);
+    int na = 0;
+    for (int j = 0; j < D; j++)
+        if (is_angle_col(m, j)) na++;
+    const int all = na == 0;
+    if (all) na = D;
+    double jit = 0;
+    int rc = gpdm_kern_rbf_compute(m->X, N, m->q, b, K, N, err);
+    if (!rc) rc = gpdm_linalg_chol(N, K, N, GPDM_LINALG_JITTER_MAX_REL, scr, &jit, err);
+    if (!rc) {
+        for (int j = 0, a = 0; j < D; j++)
+            if (all || is_angle_col(m, j))
+                memcpy(B + (size_t)a++ * N, m->Y + (size_t)j * N, (size_t)N * sizeof *B);
+        rc = gpdm_linalg_chol_solve(N, na, K, N, B, N, err);
+    }
+    if (!rc) {
+        double s = 0;
+        for (size_t k = 0; k < (size_t)N * na; k++)
+            s += B[k] * B[k];
+        *rms = (1.0 / b[2] + jit) * sqrt(s / ((double)N * na));
+        if (!isfinite(*rms)) rc = gpdm_err_set(err, GPDM_ERR_NUMERIC, "recon rms: not finite");
+    }
+    free(own);
+    return rc;
+}
+
 static int all_finite(const double *v, size_t n)
 {
     for (size_t i = 0; i < n; i++)
@@ -218,5 +299,8 @@ int gpdm_model_check(const gpdm_model *m, gpdm_err *err)
             return gpdm_err_set(err, GPDM_ERR_INVALID, "model: w%d = %g", k + 1, m->w[k]);
     if (!all_finite(m->X, (size_t)m->N * m->q) || !all_finite(m->Y, (size_t)m->N * m->D))
         return gpdm_err_set(err, GPDM_ERR_INVALID, "model: non-finite X or Y");
+    if (m->curve_n < 0 || (m->curve_n > 0 && !m->curve) ||
+        !all_finite(m->curve, (size_t)m->curve_n * GPDM_MODEL_CURVE_COLS))
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "model: bad learning curve");
     return GPDM_OK;
 }

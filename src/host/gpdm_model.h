@@ -13,6 +13,13 @@
  * Hyperparameters a[4], b[3] are the values in use (held ones included), all in
  * [GPDM_OBJ_HYP_MIN, GPDM_OBJ_HYP_MAX].
  *
+ * LEARNING CURVE (optional). curve holds curve_n rows of GPDM_MODEL_CURVE_COLS doubles,
+ * ROW-MAJOR (row r at curve[r * GPDM_MODEL_CURVE_COLS]): iteration (cumulative, strictly
+ * increasing), L after that iteration, |dL/dtheta|_inf there, and the reconstruction RMS
+ * (gpdm_model_recon_rms, degrees; -1 when it could not be computed). Row 0 of a run that
+ * started from PCA is iteration 0 (L = objective_init); learn.h says how rows are added.
+ * curve_n = 0 (curve NULL): no curve (a model file written before the curve existed).
+ *
  * OWNERSHIP. gpdm_model owns every array and the codec; gpdm_model_free releases them, is
  * idempotent, accepts a zeroed struct and leaves it zeroed. gpdm_model_alloc frees first.
  * gpdm_model_problem fills an objective problem that BORROWS the model's Y, starts and w:
@@ -24,8 +31,10 @@
 #include "gpdm_status.h"
 #include "pose.h"
 
-#define GPDM_MODEL_PATH_MAX 4096
-#define GPDM_MODEL_STR_MAX  256
+#define GPDM_MODEL_PATH_MAX   4096
+#define GPDM_MODEL_CURVE_COLS 4 /* iteration, L, |g|_inf, reconstruction RMS (see LEARNING CURVE)  \
+                                 */
+#define GPDM_MODEL_STR_MAX 256
 
 /* Learning defaults (see gpdm_learn_settings_init and docs/model-format.md). */
 #define GPDM_LEARN_ITERS   1000
@@ -95,12 +104,21 @@ typedef struct gpdm_model {
     int iterations;
     char stop_reason[32];      /* gpdm_opt_strstatus names */
     double jitter_y, jitter_x; /* largest jitter any accepted evaluation used */
+    /* learning curve (see LEARNING CURVE; owned; may be empty) */
+    int curve_n, curve_cap;
+    double *curve;
 } gpdm_model;
 
 void gpdm_model_init(gpdm_model *m);
 void gpdm_model_free(gpdm_model *m);
 /* Allocates starts, w (set to 1), X, Y (zeroed), motion_path for these sizes. */
 int gpdm_model_alloc(gpdm_model *m, int N, int D, int q, int S, int nmotion, gpdm_err *err);
+
+/* Appends one learning-curve row (iteration, f, gnorm_inf, rms), growing the array.
+ * GPDM_ERR_NOMEM. gpdm_model_curve_clear drops all rows (keeps nothing allocated). */
+int gpdm_model_curve_push(gpdm_model *m, double iteration, double f, double gnorm_inf, double rms,
+                          gpdm_err *err);
+void gpdm_model_curve_clear(gpdm_model *m);
 
 /* Objective problem over the model (borrows m->Y, m->starts, m->w; see OWNERSHIP). */
 void gpdm_model_problem(const gpdm_model *m, gpdm_obj_problem *p /* OUT */);
@@ -117,6 +135,15 @@ int gpdm_model_terms(const gpdm_model *m, gpdm_obj_terms *t /* OUT */, gpdm_err 
  * noise term (x treated as new points). Yq: T x D, ld T (OUT). */
 int gpdm_model_reconstruct(const gpdm_model *m, const double *Xq, int T, double *Yq /* OUT */,
                            gpdm_err *err);
+
+/* Reconstruction RMS of the training poses at the model's X and b: the RMS over all N
+ * frames and the ANGLE columns (root orientation and joint angles, degrees; all columns
+ * when there are none) of Y - mu_Y(X), mu_Y as gpdm_model_reconstruct. Computed without the
+ * cross-kernel product: with K_Y = K + (1/b3 + j) I (j: the jitter the factorisation needed),
+ * Y - K K_Y^-1 Y = (1/b3 + j) K_Y^-1 Y, so one Cholesky and one solve. work: NULL (allocated
+ * here) or gpdm_model_recon_rms_work_size(m) doubles. */
+size_t gpdm_model_recon_rms_work_size(const gpdm_model *m);
+int gpdm_model_recon_rms(const gpdm_model *m, double *work, double *rms /* OUT */, gpdm_err *err);
 
 /* Structural consistency (sizes, sequences, finite positive hyperparameters, codec D, every
  * value finite). GPDM_ERR_INVALID with a message. */

@@ -298,7 +298,42 @@ typedef struct run_ctx {
     int plateau_n;          /* iterations recorded since the run (or resume) began */
     int plateau_hit;        /* the rule asked the optimiser to stop */
     int user_stop;          /* progress or snapshot asked to stop */
+    /* learning curve (gpdm_model.h LEARNING CURVE): a row per iteration into m->curve */
+    double *rms_work;       /* gpdm_model_recon_rms workspace */
+    double rms, rms_f;      /* the last RMS and the best f it was computed at */
+    int curve_off;          /* recording failed (out of memory): no curve is kept */
 } run_ctx;
+
+/* Reconstruction RMS at theta (the optimiser's best point), recomputed only when the best f
+ * changed since the last time (a rejected step leaves the point as it was). -1: failed. */
+static double curve_rms(run_ctx *c, const double *theta, double f)
+{
+    if (c->rms_f == f && c->rms != -2) return c->rms;
+    gpdm_model_set_theta(c->m, c->p, theta);
+    double r;
+    c->rms = gpdm_model_recon_rms(c->m, c->rms_work, &r, NULL) == GPDM_OK ? r : -1;
+    c->rms_f = f;
+    return c->rms;
+}
+
+/* Appends (or, replace = 1, overwrites the last row with) a curve row. */
+static void curve_row(run_ctx *c, int iteration, double f, double gnorm, double rms, int replace)
+{
+    gpdm_model *m = c->m;
+    if (c->curve_off) return;
+    if (replace && m->curve_n > 0 &&
+        m->curve[(size_t)(m->curve_n - 1) * GPDM_MODEL_CURVE_COLS] == iteration) {
+        double *r = m->curve + (size_t)(m->curve_n - 1) * GPDM_MODEL_CURVE_COLS;
+        r[1] = f;
+        r[2] = gnorm;
+        r[3] = rms;
+        return;
+    }
+    if (gpdm_model_curve_push(m, iteration, f, gnorm, rms, NULL)) {
+        c->curve_off = 1;
+        gpdm_model_curve_clear(m);
+    }
+}
 
 /* Records L after the next iteration; 1 when L fell by less than tol * max(1, |L|) over
  * the last k iterations (needs k + 1 values). */
@@ -351,6 +386,8 @@ static int run_progress(void *inst, const gpdm_opt_report *r)
 {
     run_ctx *c = inst;
     c->beta = r->beta;
+    curve_row(c, c->offset + r->iteration, r->f, r->gnorm_inf, curve_rms(c, c->theta, c->best_f),
+              0);
     int plat = plateau_step(c, r->f);
     int every = c->hk ? c->hk->snapshot_every : 0;
     if (!c->progress && !(every > 0 && c->hk->snapshot)) return plat;
@@ -461,6 +498,7 @@ int gpdm_learn_run_hooked(gpdm_model *m, const gpdm_learn_hooks *hooks, gpdm_lea
     c.m = m;
     c.p = &p;
     c.best_f = c.best_g = HUGE_VAL;
+    c.rms = -2; /* none computed yet */
     if (resume) c.w_updates = r.w_updates = hooks->w_updates;
     gpdm_obj_work ww; /* reference workspace for the W update */
     memset(&ww, 0, sizeof ww);
@@ -473,7 +511,8 @@ int gpdm_learn_run_hooked(gpdm_model *m, const gpdm_learn_hooks *hooks, gpdm_lea
     c.plateau_k = set->plateau_k;
     c.plateau_tol = set->plateau_tol;
     if (c.plateau_k > 0) c.plateau_f = malloc(((size_t)c.plateau_k + 1) * sizeof *c.plateau_f);
-    if (!theta || !g || !wsave || !scg || (c.plateau_k > 0 && !c.plateau_f)) {
+    c.rms_work = malloc(gpdm_model_recon_rms_work_size(m) * sizeof *c.rms_work);
+    if (!theta || !g || !wsave || !scg || (c.plateau_k > 0 && !c.plateau_f) || !c.rms_work) {
         rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "learn: out of memory (%d parameters)", n);
         goto done;
     }
@@ -498,6 +537,17 @@ int gpdm_learn_run_hooked(gpdm_model *m, const gpdm_learn_hooks *hooks, gpdm_lea
     }
     r.f_init = f;
     r.gnorm_inf = inf_norm(g, np);
+    /* the curve: a fresh run starts it at iteration 0 (this point); a resumed one goes on
+     * from the loaded curve, whose rows past the saved state (none normally) are dropped */
+    {
+        const int it0 = resume ? m->iterations : 0;
+        if (!resume || r.x_reinit) gpdm_model_curve_clear(m);
+        while (m->curve_n > 0 && m->curve[(size_t)(m->curve_n - 1) * GPDM_MODEL_CURVE_COLS] > it0)
+            m->curve_n--;
+        int have = m->curve_n > 0 &&
+                   m->curve[(size_t)(m->curve_n - 1) * GPDM_MODEL_CURVE_COLS] == it0;
+        if (!have) curve_row(&c, it0, f, r.gnorm_inf, curve_rms(&c, theta, f), 0);
+    }
     r.status = GPDM_OPT_MAX_ITER;
     if (set->max_iter > 0 && r.gnorm_inf <= set->gtol) r.status = GPDM_OPT_CONVERGED_GRAD;
 
@@ -558,6 +608,9 @@ int gpdm_learn_run_hooked(gpdm_model *m, const gpdm_learn_hooks *hooks, gpdm_lea
             c.w_updates = ++r.w_updates;
             f = f2;
             r.gnorm_inf = inf_norm(g, np);
+            /* the curve's row of this iteration: L with the new W */
+            c.rms = -2;
+            curve_row(&c, done_iter, f, r.gnorm_inf, curve_rms(&c, theta, f), 1);
         } else {
             memcpy(m->w, wsave, (size_t)m->D * sizeof *wsave);
         }
@@ -582,6 +635,13 @@ int gpdm_learn_run_hooked(gpdm_model *m, const gpdm_learn_hooks *hooks, gpdm_lea
     m->objective = f;
     m->gnorm_inf = r.gnorm_inf;
     m->iterations = done_iter;
+    /* the last row is the saved state (the optimiser keeps its best point, which can lie a
+     * hair below its last report when a curvature probe was the best) */
+    if (m->curve_n > 0 &&
+        m->curve[(size_t)(m->curve_n - 1) * GPDM_MODEL_CURVE_COLS] == done_iter) {
+        c.rms = -2;
+        curve_row(&c, done_iter, f, r.gnorm_inf, curve_rms(&c, theta, f), 1);
+    }
     m->jitter_y = c.jy;
     m->jitter_x = c.jx;
     snprintf(m->stop_reason, sizeof m->stop_reason, "%s", gpdm_opt_strstatus(r.status));
@@ -605,6 +665,7 @@ done:
     free(wsave);
     free(scg);
     free(c.plateau_f);
+    free(c.rms_work);
     return rc;
 }
 

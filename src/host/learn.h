@@ -31,6 +31,13 @@
  *   any non-finite value) is a rejected step inside SCG; the best (lowest L) point ever
  *   evaluated is what the model keeps, so no failure leaves a NaN model. The largest jitter
  *   any successful evaluation needed is recorded in the model and the result.
+ *   Learning curve (gpdm_model.h LEARNING CURVE, m->curve): a fresh run clears it and adds
+ *   row 0 (the start: L, |g|_inf, reconstruction RMS); every iteration adds a row (L and
+ *   |g|_inf as reported to progress, the RMS at the best point, recomputed only when that
+ *   point changed); a kept closed-form W update rewrites the row of its iteration; at the end
+ *   the last row becomes the saved state (objective, gnorm_inf). A resumed run keeps the
+ *   loaded rows up to m->iterations and appends (a model without a curve starts one there).
+ *   A degenerate X re-initialised from PCA (below) starts a fresh curve.
  *   The progress callback is called once per SCG iteration with the cumulative iteration
  *   number, L and |g|_inf at the current (best) point and the trial step; a non-zero return
  *   cancels the run, which returns GPDM_ERR_CANCELLED with the model at its best state

@@ -170,6 +170,16 @@ int gpdm_model_io_write(FILE *fp, const gpdm_model *mc, gpdm_err *err)
     write_matrix(fp, "W", m->w, 1, m->D, 1);
     write_matrix(fp, "X", m->X, m->N, m->q, m->N);
     write_matrix(fp, "Y", m->Y, m->N, m->D, m->N);
+    if (m->curve_n > 0) { /* optional (a file without it has no learning curve) */
+        fprintf(fp, "curve %d %d\n", m->curve_n, GPDM_MODEL_CURVE_COLS);
+        for (int r = 0; r < m->curve_n; r++) {
+            const double *row = m->curve + (size_t)r * GPDM_MODEL_CURVE_COLS;
+            fprintf(fp, "%.17g", row[0]);
+            for (int k = 1; k < GPDM_MODEL_CURVE_COLS; k++)
+                fprintf(fp, " %.17g", row[k]);
+            fputc('\n', fp);
+        }
+    }
     fprintf(fp, "end\n");
     if (ferror(fp)) return gpdm_err_set(err, GPDM_ERR_IO, "model: write failed");
     return GPDM_OK;
@@ -343,10 +353,13 @@ int gpdm_model_io_load(const char *path, gpdm_model *m, gpdm_err *err)
     kv tab[MAX_KEYS];
     int nk = build_table(m, tab);
     set_pre_key_values(m);
-    mat mats[4] = {{"starts", 0, 0, 0, NULL},
-                   {"W", 0, 0, 0, NULL},
-                   {"X", 0, 0, 0, NULL},
-                   {"Y", 0, 0, 0, NULL}};
+    /* the first 4 are required; "curve" (the learning curve) is optional */
+    enum { NMAT = 5, NMAT_REQUIRED = 4, MAT_CURVE = 4 };
+    mat mats[NMAT] = {{"starts", 0, 0, 0, NULL},
+                      {"W", 0, 0, 0, NULL},
+                      {"X", 0, 0, 0, NULL},
+                      {"Y", 0, 0, 0, NULL},
+                      {"curve", 0, 0, 0, NULL}};
     int nmot_read = 0, codec_line = 0, end_line = 0;
     char(*mpaths)[GPDM_MODEL_PATH_MAX] = NULL;
     char *line;
@@ -403,9 +416,9 @@ int gpdm_model_io_load(const char *path, gpdm_model *m, gpdm_err *err)
             continue;
         }
         int mi;
-        for (mi = 0; mi < 4; mi++)
+        for (mi = 0; mi < NMAT; mi++)
             if (!strcmp(key, mats[mi].name)) break;
-        if (mi < 4) {
+        if (mi < NMAT) {
             mat *mt = &mats[mi];
             long r, c;
             if (mt->line) FAIL(ln, "matrix '%s' given twice (first on line %d)", key, mt->line);
@@ -443,7 +456,7 @@ int gpdm_model_io_load(const char *path, gpdm_model *m, gpdm_err *err)
     for (int k = 0; k < nk; k++)
         if (!tab[k].line && !tab[k].optional) FAIL(end_line, "missing key '%s'", tab[k].key);
     if (!codec_line) FAIL(end_line, "missing the pose codec block ('pose_codec')");
-    for (int i = 0; i < 4; i++)
+    for (int i = 0; i < NMAT_REQUIRED; i++)
         if (!mats[i].line) FAIL(end_line, "missing matrix '%s'", mats[i].name);
     if (nmot_read != m->nmotion)
         FAIL(end_line, "%d 'motion' lines, 'motions' says %d", nmot_read, m->nmotion);
@@ -454,6 +467,22 @@ int gpdm_model_io_load(const char *path, gpdm_model *m, gpdm_err *err)
             if (mats[i].rows != want[i][0] || mats[i].cols != want[i][1])
                 FAIL(mats[i].line, "matrix '%s' is %d x %d, the model needs %d x %d", mats[i].name,
                      mats[i].rows, mats[i].cols, want[i][0], want[i][1]);
+    }
+    if (mats[MAT_CURVE].line) { /* learning curve: see gpdm_model.h, LEARNING CURVE */
+        const mat *cv = &mats[MAT_CURVE];
+        if (cv->cols != GPDM_MODEL_CURVE_COLS)
+            FAIL(cv->line, "matrix 'curve' has %d columns, it needs %d (iteration, L, |g|, rms)",
+                 cv->cols, GPDM_MODEL_CURVE_COLS);
+        for (int r = 0; r < cv->rows; r++) {
+            const double it = cv->a[r], gn = cv->a[r + 2 * (size_t)cv->rows],
+                         rms = cv->a[r + 3 * (size_t)cv->rows];
+            if (!(it >= 0) || it != floor(it) || it > m->iterations ||
+                (r > 0 && !(it > cv->a[r - 1])))
+                FAIL(cv->line, "curve row %d: iteration %.17g (whole numbers, increasing, at most "
+                     "'iterations' %d)", r + 1, it, m->iterations);
+            if (!(gn >= 0) || !(rms >= 0 || rms == -1))
+                FAIL(cv->line, "curve row %d: |g| %.17g or rms %.17g out of range", r + 1, gn, rms);
+        }
     }
     if (strcmp(m->settings.optimizer, "scg") && strcmp(m->settings.optimizer, "lbfgs"))
         FAIL(line_of(tab, nk, m->settings.optimizer), "'learn.optimizer' must be scg or lbfgs");
@@ -489,6 +518,12 @@ int gpdm_model_io_load(const char *path, gpdm_model *m, gpdm_err *err)
         memcpy(m->w, mats[1].a, (size_t)m->D * sizeof *m->w);
         memcpy(m->X, mats[2].a, (size_t)m->N * (size_t)m->q * sizeof *m->X);
         memcpy(m->Y, mats[3].a, (size_t)m->N * (size_t)m->D * sizeof *m->Y);
+        const mat *cv = &mats[MAT_CURVE];
+        for (int r = 0; r < cv->rows && !rc; r++)
+            rc = gpdm_model_curve_push(m, cv->a[r], cv->a[r + (size_t)cv->rows],
+                                       cv->a[r + 2 * (size_t)cv->rows],
+                                       cv->a[r + 3 * (size_t)cv->rows], err);
+        if (rc) goto fail;
     }
     rc = gpdm_model_check(m, err);
     if (rc) {
@@ -498,12 +533,12 @@ int gpdm_model_io_load(const char *path, gpdm_model *m, gpdm_err *err)
         FAIL(end_line, "%s", msg);
     }
 #undef FAIL
-    for (int i = 0; i < 4; i++)
+    for (int i = 0; i < NMAT; i++)
         free(mats[i].a);
     gpdm_text_close(&t);
     return GPDM_OK;
 fail:
-    for (int i = 0; i < 4; i++)
+    for (int i = 0; i < NMAT; i++)
         free(mats[i].a);
     free(mpaths);
     gpdm_text_close(&t);

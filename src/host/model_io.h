@@ -35,6 +35,9 @@
  *   W 1 D          per-dimension scales
  *   X N q          latent trajectory, row i = frame i
  *   Y N D          training poses, mean-subtracted (the mean is the codec's pose.col MEAN)
+ *   curve K 4      OPTIONAL: the learning curve (gpdm_model.h LEARNING CURVE): rows
+ *                  iteration L |g|_inf rms, iteration whole, increasing, <= iterations;
+ *                  |g| >= 0, rms >= 0 or -1 (unknown); absent = no curve (older files)
  *
  * LOADING REJECTS, each with "MODEL:LINE: what is wrong" (GPDM_ERR_PARSE): a wrong magic,
  * a version newer than GPDM_MODEL_VERSION (or not a number), an unknown key, a duplicated

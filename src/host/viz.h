@@ -217,6 +217,8 @@ typedef struct gpdm_viz_series {
     int dashed;
     int points;         /* 1: dots at the samples too */
     double width;       /* line width px (0: 2) */
+    const double *lo, *hi; /* both non-NULL: a shaded band from lo[i] to hi[i] under the line
+                              (same x as y; non-finite values break it) */
 } gpdm_viz_series;
 
 typedef struct gpdm_viz_plot_opts {
@@ -240,6 +242,22 @@ int gpdm_viz_plot_write(const char *path, const gpdm_viz_plot_opts *o,
 /* Learning curve: objective f[i] per iteration i (0..n-1). */
 int gpdm_viz_plot_learning_curve(const char *path, const double *f, int n, const char *title,
                                  gpdm_err *err);
+/* The whole learning curve of a model (gpdm_model.h LEARNING CURVE), GPDM_VIZ_LEARNING_W x
+ * GPDM_VIZ_LEARNING_H: the objective L per iteration (top), L - min L on a log axis (middle:
+ * the late progress the top panel flattens; the minimum itself is not drawn), and the
+ * reconstruction RMS in degrees (bottom; values < 0 mean unknown and are skipped; without
+ * rms the panel is left out and the picture is 2/3 as high). iter NULL: 0, 1, ...;
+ * rms may be NULL. */
+#define GPDM_VIZ_LEARNING_W 760
+#define GPDM_VIZ_LEARNING_H 840
+typedef struct gpdm_viz_learning {
+    const double *iter, *f, *rms; /* n values each (iter, rms may be NULL) */
+    int n;
+    int stride;                   /* distance between consecutive values (0: 1), so the
+                                   * row-major model curve can be passed as it is */
+} gpdm_viz_learning;
+int gpdm_viz_plot_learning(const char *path, const gpdm_viz_learning *lc, const char *title,
+                           gpdm_err *err);
 /* HMC warm-up: acceptance rate (top, 0..1, dashed target line when target is finite) and
  * step size (bottom, log axis) for nchains chains over n warm-up iterations, chain-major. */
 int gpdm_viz_plot_warmup(const char *path, const double *accept, const double *step, int n,

@@ -84,7 +84,16 @@ static void series_x(const gpdm_viz_series *s, int i, double *x)
     *x = s->x ? s->x[i] : s->x0 + i * (s->dx != 0 ? s->dx : 1);
 }
 
-/* data range over all series; returns 0 when nothing is finite */
+/* 1 when the band of series s can be drawn at sample i */
+static int band_ok(const gpdm_viz_plot_opts *o, const gpdm_viz_series *s, int i)
+{
+    double x;
+    series_x(s, i, &x);
+    double lo = s->lo[i], hi = s->hi[i];
+    return isfinite(x) && isfinite(lo) && isfinite(hi) && (!o->logy || (lo > 0 && hi > 0));
+}
+
+/* data range over all series (bands included); returns 0 when nothing is finite */
 static int data_range(const gpdm_viz_series *s, int ns, int logy, double *x0, double *x1,
                       double *y0, double *y1)
 {
@@ -102,6 +111,21 @@ static int data_range(const gpdm_viz_series *s, int ns, int logy, double *x0, do
             if (y < *y0) *y0 = y;
             if (y > *y1) *y1 = y;
         }
+    for (int k = 0; k < ns; k++)
+        if (s[k].lo && s[k].hi)
+            for (int i = 0; i < s[k].n; i++) {
+                double x, v[2] = {s[k].lo[i], s[k].hi[i]};
+                series_x(&s[k], i, &x);
+                if (!isfinite(x)) continue;
+                for (int e = 0; e < 2; e++) {
+                    if (!isfinite(v[e]) || (logy && !(v[e] > 0))) continue;
+                    any = 1;
+                    if (x < *x0) *x0 = x;
+                    if (x > *x1) *x1 = x;
+                    if (v[e] < *y0) *y0 = v[e];
+                    if (v[e] > *y1) *y1 = v[e];
+                }
+            }
     return any;
 }
 
@@ -281,6 +305,35 @@ static void plot_draw_ex(cairo_t *cr, gpdm_viz_rect r, const gpdm_viz_plot_opts 
         cairo_stroke(cr);
         cairo_set_dash(cr, NULL, 0, 0);
     }
+    /* bands (under every line) */
+    for (int k = 0; k < ns; k++) {
+        if (!s[k].lo || !s[k].hi) continue;
+        gpdm_viz_rgb c = gpdm_viz_palette(gpdm_viz_color_index(s[k].color, k));
+        cairo_set_source_rgba(cr, c.r, c.g, c.b, 0.22);
+        for (int i = 0; i < s[k].n;) { /* one polygon per finite run */
+            int j = i;
+            while (j < s[k].n && band_ok(o, &s[k], j)) j++;
+            if (j - i >= 2) {
+                double bx, px, py;
+                for (int t = i; t < j; t++) {
+                    series_x(&s[k], t, &bx);
+                    px = a.x + ax_t(&ax, bx) * a.w;
+                    py = a.y + a.h - ax_t(&ay, s[k].hi[t]) * a.h;
+                    if (t == i) cairo_move_to(cr, px, py);
+                    else cairo_line_to(cr, px, py);
+                }
+                for (int t = j - 1; t >= i; t--) {
+                    series_x(&s[k], t, &bx);
+                    px = a.x + ax_t(&ax, bx) * a.w;
+                    py = a.y + a.h - ax_t(&ay, s[k].lo[t]) * a.h;
+                    cairo_line_to(cr, px, py);
+                }
+                cairo_close_path(cr);
+                cairo_fill(cr);
+            }
+            i = j > i ? j : i + 1;
+        }
+    }
     /* series */
     cairo_set_line_join(cr, CAIRO_LINE_JOIN_ROUND);
     cairo_set_line_cap(cr, CAIRO_LINE_CAP_ROUND);
@@ -372,6 +425,70 @@ int gpdm_viz_plot_learning_curve(const char *path, const double *f, int n, const
     o.legend = 0;
     gpdm_viz_series s = {.y = f, .n = n, .color = 0, .points = n <= 60, .width = 2};
     return gpdm_viz_plot_write(path, &o, &s, 1, err);
+}
+
+int gpdm_viz_plot_learning(const char *path, const gpdm_viz_learning *lc, const char *title,
+                           gpdm_err *err)
+{
+    if (!lc || !lc->f || lc->n < 1)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "%s: empty learning curve", path);
+    const int n = lc->n, st = lc->stride > 0 ? lc->stride : 1;
+    double *buf = malloc(sizeof(double) * 4 * (size_t)n);
+    if (!buf) return gpdm_err_set(err, GPDM_ERR_NOMEM, "%s: out of memory", path);
+    double *x = buf, *f = buf + n, *df = buf + 2 * (size_t)n, *rms = buf + 3 * (size_t)n;
+    double fmin = INFINITY;
+    int have_rms = 0;
+    for (int i = 0; i < n; i++) {
+        x[i] = lc->iter ? lc->iter[(size_t)i * st] : i;
+        f[i] = lc->f[(size_t)i * st];
+        if (isfinite(f[i]) && f[i] < fmin) fmin = f[i];
+        rms[i] = lc->rms ? lc->rms[(size_t)i * st] : NAN;
+        if (!(rms[i] >= 0)) rms[i] = NAN;
+        else have_rms = 1;
+    }
+    for (int i = 0; i < n; i++)
+        df[i] = f[i] - fmin > 0 ? f[i] - fmin : NAN;
+    const int W = GPDM_VIZ_LEARNING_W, P = GPDM_VIZ_LEARNING_H / 3, H = have_rms ? 3 * P : 2 * P;
+    gpdm_viz_canvas cv;
+    int rc = gpdm_viz_canvas_open(&cv, path, W, H, err);
+    if (rc) {
+        free(buf);
+        return rc;
+    }
+    char ttl[200];
+    snprintf(ttl, sizeof ttl, "%s", title ? title : "Learning curve");
+    gpdm_viz_plot_opts o;
+    gpdm_viz_plot_opts_init(&o);
+    o.title = ttl;
+    o.xlabel = "iteration";
+    o.ylabel = "objective L";
+    o.legend = 0;
+    gpdm_viz_series s = {.x = x, .y = f, .n = n, .color = 0, .points = n <= 60, .width = 2};
+    gpdm_viz_plot_draw(cv.cr, (gpdm_viz_rect){0, 0, W, P}, &o, &s, 1, NULL);
+    gpdm_viz_plot_opts_init(&o);
+    char t2[96];
+    snprintf(t2, sizeof t2, "L - min L (min L = %.6g)", fmin);
+    o.title = t2;
+    o.xlabel = "iteration";
+    o.ylabel = "L - min L";
+    o.logy = 1;
+    o.legend = 0;
+    s.y = df;
+    s.color = 1;
+    gpdm_viz_plot_draw(cv.cr, (gpdm_viz_rect){0, P, W, P}, &o, &s, 1, NULL);
+    if (have_rms) {
+        gpdm_viz_plot_opts_init(&o);
+        o.title = "reconstruction RMS of the training poses (angle columns)";
+        o.xlabel = "iteration";
+        o.ylabel = "RMS (degrees)";
+        o.legend = 0;
+        o.ymin = 0;
+        s.y = rms;
+        s.color = 2;
+        gpdm_viz_plot_draw(cv.cr, (gpdm_viz_rect){0, 2 * P, W, P}, &o, &s, 1, NULL);
+    }
+    free(buf);
+    return gpdm_viz_canvas_commit(&cv, err);
 }
 
 #define MAX_CHAIN_SERIES 64
