@@ -238,7 +238,7 @@ assert worst_fk < 1e-4, "glTF joints differ from the BVH's FK by %g m" % worst_f
 pv = os.path.join(d, "previews")
 want = ["latent_init_learned.png", "latent_init_learned.svg", "latent_samples.png",
         "latent_samples.svg", "motions.png", "crowd_top.png", "crowd_three_quarter.png",
-        "hmc_warmup.png", "sigma2.png"]
+        "hmc_warmup.png", "sigma2.png", "learning_curve.png", "learning_curve.svg"]
 if not quick: want += ["motions.mp4", "crowd_top.mp4", "crowd_three_quarter.mp4"]
 for f in want:
     p = os.path.join(pv, f)

@@ -25,6 +25,7 @@
 #include "model_io.h"
 #include "scene_gltf.h"
 #include "test_util.h"
+#include "viz.h"
 
 #ifndef M_PI
 #define M_PI 3.14159265358979323846
@@ -332,6 +333,33 @@ static void svg_check(const char *path)
     free(t);
 }
 
+/* progress recorder: the per-chain values each HMC report carries must average to the
+ * report's own means (at a mass-window end too, where the step-size search reuses the
+ * driver's acceptance buffer) */
+typedef struct chain_rec {
+    int reports, bad_mean, bad_eps, missing;
+} chain_rec;
+
+static int on_chain_progress(void *inst, const gpdm_sample_report *r)
+{
+    chain_rec *cr = inst;
+    if (!strcmp(r->stage, "optimise")) return 0;
+    cr->reports++;
+    if (r->chains < 1 || !r->chain_accept || !r->chain_eps) {
+        cr->missing++;
+        return 0;
+    }
+    double ma = 0, me = 0;
+    for (int c = 0; c < r->chains; c++) {
+        ma += r->chain_accept[c];
+        me += r->chain_eps[c];
+        if (!(r->chain_accept[c] >= 0 && r->chain_accept[c] <= 1)) cr->bad_mean++;
+    }
+    if (fabs(ma / r->chains - r->mean_accept) > 1e-12) cr->bad_mean++;
+    if (fabs(me / r->chains - r->eps) > 1e-12 * r->eps) cr->bad_eps++;
+    return 0;
+}
+
 static void test_pipeline(void)
 {
     gpdm_err err;
@@ -374,6 +402,9 @@ static void test_pipeline(void)
     s.sample.iters = quick ? 3 : 6;
     s.sample.leapfrog = 5;
     s.sample.opt_iters = 30;
+    chain_rec crec = {0};
+    s.sample.progress = on_chain_progress;
+    s.sample.progress_inst = &crec;
     gpdm_crowd cr;
     gpdm_crowd_init(&cr);
     t0 = now_s();
@@ -384,9 +415,24 @@ static void test_pipeline(void)
            cr.n, cr.T, cr.len, now_s() - t0, cr.closest, cr.place.replaced, cr.place.spacing);
     CHECK(cr.len == cr.T + 8 && cr.max_offset == 8, "sampled T + max offset frames (%d)", cr.len);
     CHECK_CLOSE(cr.unit_m, 0.0254 / 0.45, 1e-12, 0, "CMU unit in metres");
-    CHECK(cr.nwarm == s.sample.warmup && isfinite(cr.warm_accept[0]) &&
-              isfinite(cr.warm_eps[cr.nwarm - 1]),
-          "warm-up trace recorded");
+    CHECK(crec.reports == s.sample.warmup + s.sample.iters && !crec.missing && !crec.bad_mean &&
+              !crec.bad_eps,
+          "per-chain HMC values in every report (%d reports, %d missing, %d/%d off the means)",
+          crec.reports, crec.missing, crec.bad_mean, crec.bad_eps);
+    {
+        /* per-chain traces, every entry recorded; chains adapt their own step sizes */
+        int nan = 0;
+        double lo = INFINITY, hi = 0;
+        for (size_t k = 0; k < (size_t)cr.n * cr.nwarm; k++)
+            nan += !isfinite(cr.warm_accept[k]) || !isfinite(cr.warm_eps[k]);
+        for (int i = 0; i < cr.n; i++) {
+            double e = cr.warm_eps[(size_t)i * cr.nwarm + cr.nwarm - 1];
+            lo = fmin(lo, e);
+            hi = fmax(hi, e);
+        }
+        CHECK(cr.nwarm == s.sample.warmup && !nan && hi > lo,
+              "warm-up traces per chain (%d missing; last step sizes %g .. %g)", nan, lo, hi);
+    }
     char dir[4200];
     snprintf(dir, sizeof dir, "%s/crowd", tmp);
     rc = gpdm_crowd_write(dir, mpath, used, &m, &s, &cr, &err);
@@ -479,7 +525,8 @@ static void test_pipeline(void)
                 {"crowd_top.png", 1200, 800},
                 {"crowd_three_quarter.png", 1200, 800},
                 {"hmc_warmup.png", 700, 600},
-                {"sigma2.png", 400, 300}};
+                {"sigma2.png", 400, 300},
+                {"learning_curve.png", GPDM_VIZ_LEARNING_W, GPDM_VIZ_LEARNING_H}};
     for (size_t k = 0; k < sizeof pngs / sizeof pngs[0]; k++) {
         snprintf(path, sizeof path, "%s/previews/%s", dir, pngs[k].name);
         png_check(path, pngs[k].w, pngs[k].h);
@@ -487,6 +534,8 @@ static void test_pipeline(void)
     snprintf(path, sizeof path, "%s/previews/latent_init_learned.svg", dir);
     svg_check(path);
     snprintf(path, sizeof path, "%s/previews/latent_samples.svg", dir);
+    svg_check(path);
+    snprintf(path, sizeof path, "%s/previews/learning_curve.svg", dir);
     svg_check(path);
 
     /* bad settings */

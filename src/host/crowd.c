@@ -428,10 +428,13 @@ typedef struct prog_wrap {
 static int on_progress(void *inst, const gpdm_sample_report *r)
 {
     prog_wrap *w = inst;
-    if (!strcmp(r->stage, "warmup") && w->c->warm_accept && r->iteration >= 1 &&
-        r->iteration <= w->c->nwarm) {
-        w->c->warm_accept[r->iteration - 1] = r->mean_accept;
-        w->c->warm_eps[r->iteration - 1] = r->eps;
+    gpdm_crowd *c = w->c;
+    if (!strcmp(r->stage, "warmup") && c->warm_accept && r->iteration >= 1 &&
+        r->iteration <= c->nwarm && r->chains == c->n && r->chain_accept && r->chain_eps) {
+        for (int i = 0; i < c->n; i++) {
+            c->warm_accept[(size_t)i * c->nwarm + r->iteration - 1] = r->chain_accept[i];
+            c->warm_eps[(size_t)i * c->nwarm + r->iteration - 1] = r->chain_eps[i];
+        }
     }
     return w->user ? w->user(w->inst, r) : 0;
 }
@@ -487,13 +490,14 @@ int gpdm_crowd_build(const gpdm_model *m, const gpdm_skel *skel, const gpdm_crow
     double *W = NULL;
     if (ss.warmup > 0) {
         c->nwarm = ss.warmup;
-        c->warm_accept = malloc(sizeof(double) * (size_t)ss.warmup);
-        c->warm_eps = malloc(sizeof(double) * (size_t)ss.warmup);
+        const size_t nw = (size_t)ss.warmup * (size_t)n;
+        c->warm_accept = malloc(sizeof(double) * nw);
+        c->warm_eps = malloc(sizeof(double) * nw);
         if (!c->warm_accept || !c->warm_eps) {
             rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
             goto fail;
         }
-        for (int i = 0; i < ss.warmup; i++)
+        for (size_t i = 0; i < nw; i++)
             c->warm_accept[i] = c->warm_eps[i] = NAN;
     }
     rc = gpdm_sample_run(m, &ss, &c->res, err);

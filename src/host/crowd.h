@@ -159,7 +159,8 @@ typedef struct gpdm_crowd {
     gpdm_motion *motion; /* n placed motions on skel, T frames, metres (owned) */
     double closest;      /* re-measured on the final motions (FK roots) */
     int closest_a, closest_b, closest_frame;
-    /* warm-up trace of the HMC (mean over chains per warm-up iteration; NULL if none) */
+    /* warm-up traces of the HMC, per chain: agent i's acceptance statistic and step size at
+     * warm-up iteration k at [i * nwarm + k] (NULL when there was no warm-up) */
     int nwarm;
     double *warm_accept, *warm_eps;
     double t_sample, t_place, t_build; /* seconds */
@@ -190,10 +191,12 @@ void gpdm_crowd_agent_file(int i, char *buf, size_t n);
  * trajectories over the training one), motions.png (filmstrip: training clip and 3 sampled
  * motions, one row each), motions.mp4, crowd_top.png, crowd_three_quarter.png (the last
  * frame, with trails and ground grid), crowd_top.mp4, crowd_three_quarter.mp4,
- * hmc_warmup.png (acceptance and step size through warm-up), sigma2.png (sigma_Y^2 per
- * frame, 6 agents). videos = 0 skips the MP4s; without ffmpeg they are skipped with a note
- * in *skipped (may be NULL, set to the number skipped). The learning curve is not drawn:
- * the model file does not store it. */
+ * hmc_warmup.png (acceptance and step size through warm-up across the chains: median,
+ * 10-90 % band, three agents' own traces), sigma2.png (sigma_Y^2 per
+ * frame, 6 agents), learning_curve.{png,svg} (the model's learning curve: L, L - min L
+ * and the reconstruction RMS per iteration; only when the model file holds a curve, see
+ * gpdm_model.h). videos = 0 skips the MP4s; without ffmpeg they are skipped with a note
+ * in *skipped (may be NULL, set to the number skipped). */
 int gpdm_crowd_previews(const char *dir, const gpdm_model *m, const gpdm_skel *model_skel,
                         const gpdm_crowd *c, int videos, int *skipped /* OUT */, gpdm_err *err);
 

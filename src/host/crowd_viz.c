@@ -39,35 +39,106 @@ static void unplace(gpdm_viz_track *t, double heading)
     gpdm_viz_track_place(t, 0, dx, dz);
 }
 
-/* Acceptance (top) and step size (bottom, log) through warm-up: the sampler reports the
- * mean over all chains per iteration (per-chain traces are not exposed by sample.h). */
+static int cmp_dbl(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+/* Quantiles 10 %, 50 %, 90 % over the n agents of a chain-major trace (n x nw) at every
+ * iteration (linear interpolation between order statistics; non-finite values left out). */
+static void trace_quantiles(const double *v, int n, int nw, double *tmp, double *q10, double *q50,
+                            double *q90)
+{
+    for (int k = 0; k < nw; k++) {
+        int m = 0;
+        for (int i = 0; i < n; i++) {
+            double x = v[(size_t)i * nw + k];
+            if (isfinite(x)) tmp[m++] = x;
+        }
+        if (!m) {
+            q10[k] = q50[k] = q90[k] = NAN;
+            continue;
+        }
+        qsort(tmp, (size_t)m, sizeof *tmp, cmp_dbl);
+        double *out[3] = {q10 + k, q50 + k, q90 + k};
+        const double p[3] = {0.1, 0.5, 0.9};
+        for (int j = 0; j < 3; j++) {
+            double h = p[j] * (m - 1);
+            int lo = (int)floor(h);
+            int hi = lo + 1 < m ? lo + 1 : lo;
+            *out[j] = tmp[lo] + (h - lo) * (tmp[hi] - tmp[lo]);
+        }
+    }
+}
+
+#define WARMUP_AGENTS 3
+
+/* Acceptance statistic (top) and step size (bottom, log) through warm-up, across the agents'
+ * chains (each adapts its own step size): median, the 10-90 % band, and the first few
+ * agents' own traces as thin lines in their colours. */
 static int warmup_plot(const char *path, const gpdm_crowd *c, gpdm_err *err)
 {
-    const int W = 760, H = 640;
+    const int W = 760, H = 680, nw = c->nwarm, n = c->n;
+    double *buf = malloc(sizeof(double) * ((size_t)6 * nw + (size_t)n));
+    if (!buf) return gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
+    double *aq[3] = {buf, buf + nw, buf + 2 * (size_t)nw};
+    double *eq[3] = {buf + 3 * (size_t)nw, buf + 4 * (size_t)nw, buf + 5 * (size_t)nw};
+    double *tmp = buf + 6 * (size_t)nw;
+    trace_quantiles(c->warm_accept, n, nw, tmp, aq[0], aq[1], aq[2]);
+    trace_quantiles(c->warm_eps, n, nw, tmp, eq[0], eq[1], eq[2]);
     gpdm_viz_canvas cv;
     int rc = gpdm_viz_canvas_open(&cv, path, W, H, err);
-    if (rc) return rc;
-    char lab[64];
-    snprintf(lab, sizeof lab, "mean over %d agents", c->n);
-    gpdm_viz_series s = {NULL, c->warm_accept, c->nwarm, 1, 1, lab, 0, 0, 0, 0};
-    gpdm_viz_plot_opts o;
-    gpdm_viz_plot_opts_init(&o);
-    o.title = "HMC warm-up: acceptance statistic";
-    o.xlabel = "warm-up iteration";
-    o.ylabel = "acceptance";
-    o.ymin = 0;
-    o.ymax = 1;
-    o.hline = 0.8;
-    o.hline_label = "target 0.8";
-    gpdm_viz_plot_draw(cv.cr, (gpdm_viz_rect){0, 0, W, H / 2}, &o, &s, 1, NULL);
-    gpdm_viz_plot_opts_init(&o);
-    o.title = "HMC warm-up: leapfrog step size (adapted per chain)";
-    o.xlabel = "warm-up iteration";
-    o.ylabel = "step size";
-    o.logy = 1;
-    s.y = c->warm_eps;
-    s.color = 1;
-    gpdm_viz_plot_draw(cv.cr, (gpdm_viz_rect){0, H / 2, W, H / 2}, &o, &s, 1, NULL);
+    if (rc) {
+        free(buf);
+        return rc;
+    }
+    const int na = n < WARMUP_AGENTS ? n : WARMUP_AGENTS;
+    gpdm_viz_series s[1 + WARMUP_AGENTS];
+    char lab[1 + WARMUP_AGENTS][64];
+    for (int pass = 0; pass < 2; pass++) {
+        double **q = pass ? eq : aq;
+        const double *tr = pass ? c->warm_eps : c->warm_accept;
+        snprintf(lab[0], sizeof lab[0], "median and 10-90%% band of %d agents", n);
+        s[0] = (gpdm_viz_series){.y = q[1],
+                                 .n = nw,
+                                 .x0 = 1,
+                                 .dx = 1,
+                                 .label = lab[0],
+                                 .color = GPDM_VIZ_COLOR_TRAIN,
+                                 .width = 2.4,
+                                 .lo = q[0],
+                                 .hi = q[2]};
+        for (int i = 0; i < na; i++) {
+            snprintf(lab[1 + i], sizeof lab[1 + i], "agent %d", i);
+            s[1 + i] = (gpdm_viz_series){.y = tr + (size_t)i * nw,
+                                         .n = nw,
+                                         .x0 = 1,
+                                         .dx = 1,
+                                         .label = lab[1 + i],
+                                         .color = gpdm_crowd_color(i),
+                                         .width = 1};
+        }
+        gpdm_viz_plot_opts o;
+        gpdm_viz_plot_opts_init(&o);
+        o.xlabel = "warm-up iteration";
+        if (!pass) {
+            o.title = "HMC warm-up: acceptance statistic per chain";
+            o.ylabel = "acceptance";
+            o.ymin = 0;
+            o.ymax = 1.05;
+            o.hline = 0.8;
+            o.hline_label = "target 0.8";
+        } else {
+            o.title = "HMC warm-up: leapfrog step size (adapted per chain)";
+            o.ylabel = "step size";
+            o.logy = 1;
+            o.legend = 0;
+        }
+        gpdm_viz_plot_draw(cv.cr, (gpdm_viz_rect){0, pass * H / 2.0, W, H / 2.0}, &o, s, 1 + na,
+                           NULL);
+    }
+    free(buf);
     return gpdm_viz_canvas_commit(&cv, err);
 }
 
@@ -204,7 +275,22 @@ int gpdm_crowd_previews(const char *dir, const gpdm_model *m, const gpdm_skel *m
     rc = gpdm_viz_crowd_write(path, tr, n, &co, err);
     if (rc) goto done;
 
-    /* HMC warm-up (mean over chains) and sigma_Y^2 of a few agents */
+    /* the learning curve of the model, when its file has one (gpdm_model.h) */
+    if (m->curve_n > 0) {
+        gpdm_viz_learning lc = {m->curve, m->curve + 1, m->curve + 3, m->curve_n,
+                                GPDM_MODEL_CURVE_COLS};
+        snprintf(title, sizeof title, "Learning curve (%d iterations, %s)", m->iterations,
+                 m->settings.optimizer);
+        for (int e = 0; e < 2 && !rc; e++) {
+            char nm[64];
+            snprintf(nm, sizeof nm, "learning_curve.%s", ext[e]);
+            path_in(path, sizeof path, dir, nm);
+            rc = gpdm_viz_plot_learning(path, &lc, title, err);
+        }
+        if (rc) goto done;
+    }
+
+    /* HMC warm-up (across the chains) and sigma_Y^2 of a few agents */
     if (c->nwarm > 0 && c->warm_accept) {
         path_in(path, sizeof path, dir, "hmc_warmup.png");
         rc = warmup_plot(path, c, err);

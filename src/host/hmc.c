@@ -62,6 +62,7 @@ void gpdm_hmc_free(gpdm_hmc *h)
     FREE(h->epsc);
     FREE(h->H0);
     FREE(h->astat);
+    FREE(h->warm_astat);
     FREE(h->Lc);
     FREE(h->sdir);
     FREE(h->active);
@@ -303,6 +304,7 @@ int gpdm_hmc_init(gpdm_hmc *h, int C, int n, const gpdm_hmc_opts *opts, gpdm_hmc
     ALLOC(h->epsc, C);
     ALLOC(h->H0, C);
     ALLOC(h->astat, C);
+    ALLOC(h->warm_astat, C);
     ALLOC(h->Lc, C);
     ALLOC(h->sdir, C);
     ALLOC(h->active, C);

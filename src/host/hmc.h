@@ -138,6 +138,9 @@ typedef struct gpdm_hmc {
     double *eps;                       /* C: current base step size */
     double *epsc;                      /* C: this transition's (jittered) step */
     double *H0, *astat;                /* C */
+    double *warm_astat;                /* C: acceptance statistics of the last warm-up
+                                          iteration, saved before the step-size search can
+                                          reuse astat (gpdm_hmc_iter_accept) */
     int *Lc;                           /* C */
     int *sdir;                         /* C: step-size search direction */
     unsigned char *active;             /* C */

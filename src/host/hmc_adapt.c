@@ -225,6 +225,7 @@ int gpdm_hmc_adapt_warmup(gpdm_hmc *h, int it, double mean_a, const gpdm_hmc_hoo
     const gpdm_hmc_opts *o = &h->opts;
     const int C = h->C, nw = o->n_warmup;
     int st;
+    if (h->warm_astat) memcpy(h->warm_astat, h->astat, sizeof(double) * (size_t)C);
     if (o->adapt_eps) {
         if (o->per_chain) {
             for (int c = 0; c < C; c++)
@@ -263,6 +264,12 @@ int gpdm_hmc_adapt_warmup(gpdm_hmc *h, int it, double mean_a, const gpdm_hmc_hoo
 }
 
 /* ---- results ----------------------------------------------------------------------------- */
+
+const double *gpdm_hmc_iter_accept(const gpdm_hmc *h)
+{
+    if (!h || h->iter < 1) return NULL;
+    return h->iter - 1 < h->opts.n_warmup ? h->warm_astat : h->astat;
+}
 
 void gpdm_hmc_finish_results(gpdm_hmc *h)
 {

@@ -77,10 +77,16 @@ typedef struct gpdm_hmc_hooks {
 int gpdm_hmc_adapt_start(gpdm_hmc *h, const gpdm_hmc_hooks *k, gpdm_err *err);
 
 /* After warm-up iteration it (< n_warmup), whose acceptance statistics are in h->astat and
- * their mean over chains is mean_a: dual averaging, the mass window (Welford, update,
- * new search, restart), and at the last warm-up iteration eps = exp(log_eps_bar). */
+ * their mean over chains is mean_a: first a copy of h->astat into h->warm_astat, then dual
+ * averaging, the mass window (Welford, update, new search, restart), and at the last warm-up
+ * iteration eps = exp(log_eps_bar). */
 int gpdm_hmc_adapt_warmup(gpdm_hmc *h, int it, double mean_a, const gpdm_hmc_hooks *k,
                           gpdm_err *err);
+
+/* Acceptance statistics (C values) of the iteration just done (h->iter - 1), for progress
+ * callbacks: during warm-up the copy gpdm_hmc_adapt_warmup saved before adaptation (its
+ * step-size search reuses h->astat), after it h->astat itself. NULL before iteration 0. */
+const double *gpdm_hmc_iter_accept(const gpdm_hmc *h);
 
 /* ---- results --------------------------------------------------------------------------------
  * h->res from h->accepted, h->astat_sum, h->res.divergences, h->eps, h->minv and h->iter

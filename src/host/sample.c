@@ -15,6 +15,7 @@
 #include "gpdm_io.h"
 #include "gpdm_json.h"
 #include "gpdm_rng.h"
+#include "hmc_adapt.h"
 #include "mcmc_diag.h"
 #include "mocap.h"
 #include "mocap_amc.h"
@@ -461,6 +462,7 @@ static int cl_energy_fn(void *inst, int C, const double *x, double *E, double *g
 
 typedef struct hmc_prog {
     const gpdm_sample_settings *s;
+    const gpdm_hmc *h; /* the driver's adaptation state (ref: the driver, cl: its host copy) */
 } hmc_prog;
 
 static int hmc_progress(void *inst, const gpdm_hmc_report *r)
@@ -475,6 +477,11 @@ static int hmc_progress(void *inst, const gpdm_hmc_report *r)
     o.eps = r->eps;
     o.divergences = r->divergences;
     o.total_divergences = r->total_divergences;
+    if (hp->h) {
+        o.chains = hp->h->C;
+        o.chain_accept = gpdm_hmc_iter_accept(hp->h);
+        o.chain_eps = hp->h->epsc;
+    }
     return hp->s->progress(hp->s->progress_inst, &o);
 }
 
@@ -775,7 +782,7 @@ int gpdm_sample_run(const gpdm_model *m, const gpdm_sample_settings *s, gpdm_sam
         ho.adapt_mass = s->adapt_mass && s->warmup >= 20;
         ho.per_chain = s->per_chain;
         ho.keep_draws = s->keep_draws;
-        hmc_prog hp = {s};
+        hmc_prog hp = {s, NULL};
         if (s->progress) {
             ho.progress = hmc_progress;
             ho.progress_inst = &hp;
@@ -811,6 +818,7 @@ int gpdm_sample_run(const gpdm_model *m, const gpdm_sample_settings *s, gpdm_sam
         if (s->backend == GPDM_SAMPLE_CL) {
             /* the whole trajectory on the device (hmc_cl.h) */
             rc = gpdm_hmc_cl_init(&hcl, &cle, &ho, x0, err);
+            hp.h = &hcl.host;
             if (!rc) rc = gpdm_hmc_cl_run(&hcl, err);
             if (rc) goto fail;
             res->hmc = hcl.host.res;
@@ -821,6 +829,7 @@ int gpdm_sample_run(const gpdm_model *m, const gpdm_sample_settings *s, gpdm_sam
 #endif
         {
             rc = gpdm_hmc_init(&h, C, n, &ho, efn, einst, x0, err);
+            hp.h = &h;
             if (!rc) rc = gpdm_hmc_run(&h, err);
             if (rc && re.err.code && err && strstr(err->msg, "energy callback failed"))
                 gpdm_err_reset(err, rc, "%s", re.err.msg);

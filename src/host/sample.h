@@ -112,6 +112,10 @@ typedef struct gpdm_sample_report {
     double eps;             /* HMC: mean step size used */
     long divergences;       /* HMC: this iteration, all chains */
     long total_divergences; /* HMC: since the start */
+    /* HMC: per-chain values of this iteration (chains values each, borrowed for the call;
+     * NULL in the "optimise" stage): acceptance statistic and the step size used */
+    int chains;
+    const double *chain_accept, *chain_eps;
 } gpdm_sample_report;
 typedef int (*gpdm_sample_progress)(void *inst, const gpdm_sample_report *r);
 
