@@ -222,11 +222,15 @@ __kernel void gpdm_gemm_v8(const int M, const int N, const int K, const REAL alp
  *
  *   A_b(i, k) = Ap[b * sa + (i / 8 * K + k) * 8 + i % 8]      (rows M .. 8 ceil(M/8) - 1 zero)
  *
- *   C_b = alpha * A_b * B_b        B_b K x N column-major (ldb, batch stride sb)
+ *   C_b = alpha * A_b * B_b + beta * C_b        B_b K x N column-major (ldb, batch stride sb)
  *
- * C_b is column-major (ldc, sc) when pn == 0; when pn > 0 it is written packed like A, with
- * the N columns taken as consecutive batches of pn columns (column j: batch j / pn, panel
- * column j % pn, batch stride 8 ceil(M/8) pn): the next product can then read it as its A.
+ * C_b is column-major (ldc, sc) when pn == 0 (lower != 0: only elements with row >= column
+ * are computed and stored); when pn > 0 it is written packed like A (beta and lower unused),
+ * with the N columns taken as consecutive batches of pn columns (column j: batch j / pn,
+ * panel column j % pn, batch stride 8 ceil(M/8) pn): the next product can read it as its A.
+ * tpn > 0 also writes C^T packed like A into Ct, the N columns as batches of tpn (column j =
+ * row j % tpn of batch j / tpn's C^T, a tpn x M matrix; batch stride 8 ceil(tpn/8) M; the
+ * lanes past tpn are never written, the caller zeroes them once).
  * Work-item (p, jb, b) computes rows 8p .. 8p + 7 and columns GEMM_P8_NB jb .. + NB - 1 into
  * NB double8 accumulators; the unrolled loops keep them in registers (without the unroll
  * LLVM keeps the array in memory and the kernel runs at a third of the rate). tri: 0 dense;
@@ -238,12 +242,13 @@ __kernel void gpdm_gemm_v8(const int M, const int N, const int K, const REAL alp
 __kernel void gpdm_gemm_p8(const int M, const int N, const int K, const REAL alpha,
                            __global const REAL *Ap, const long sa, const int tri,
                            __global const REAL *B, const int ldb, const long sb,
-                           __global REAL *C, const int ldc, const long sc, const int pn)
+                           const REAL beta, __global REAL *C, const int ldc, const long sc,
+                           const int pn, const int lower, __global REAL *Ct, const int tpn)
 {
     const int p = (int)get_global_id(0), j0 = (int)get_global_id(1) * GEMM_P8_NB;
     const int i0 = p * 8;
     const size_t b = get_global_id(2);
-    if (i0 >= M || j0 >= N) return;
+    if (i0 >= M || j0 >= N || (lower && j0 > i0 + 7)) return;
     __global const REAL *ap = Ap + b * (size_t)sa + (size_t)p * (size_t)K * 8;
     __global const REAL *Bb = B + b * (size_t)sb;
     const int kbeg = tri == 2 ? i0 : 0;
@@ -272,15 +277,29 @@ __kernel void gpdm_gemm_p8(const int M, const int N, const int K, const REAL alp
         return;
     }
     const int ni = min(8, M - i0);
+    if (tpn > 0) {
+        const size_t tstride = (size_t)((tpn + 7) / 8) * (size_t)M * 8;
+        for (int j = 0; j < nj; j++) {
+            const int jj = j0 + j, kk = jj % tpn;
+            __global REAL *ct = Ct + (size_t)(jj / tpn) * tstride +
+                                ((size_t)(kk / 8) * (size_t)M + (size_t)i0) * 8 + kk % 8;
+            REAL t[8];
+            vstore8(alpha * acc[j], 0, t);
+            for (int r = 0; r < ni; r++) ct[8 * r] = t[r];
+        }
+    }
     __global REAL *Cb = C + b * (size_t)sc;
     for (int j = 0; j < nj; j++) {
         __global REAL *cc = Cb + GPDM_CM(i0, j0 + j, ldc);
-        if (ni == 8) {
-            vstore8(alpha * acc[j], 0, cc);
+        GEMM_REAL8 v = alpha * acc[j];
+        if (ni == 8 && !lower) {
+            if (beta != (REAL)0) v += beta * vload8(0, cc);
+            vstore8(v, 0, cc);
         } else {
             REAL t[8];
-            vstore8(alpha * acc[j], 0, t);
-            for (int r = 0; r < ni; r++) cc[r] = t[r];
+            vstore8(v, 0, t);
+            for (int r = 0; r < ni; r++)
+                if (!lower || i0 + r >= j0 + j) cc[r] = beta != (REAL)0 ? t[r] + beta * cc[r] : t[r];
         }
     }
 }

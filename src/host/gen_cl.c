@@ -36,7 +36,7 @@ typedef struct gcl {
     char defines[160], gdefines[160];
     cl_kernel k_gather, k_rows, k_kss, k_bgemm, k_v8, k_p8, k_v8tn, k_chol, k_trinv, k_ginv, k_markov,
         k_contract, k_assemble, k_rows8, k_contract8, k_chol8;
-    cl_mem dU, dA, dUp, dAp, dLinv, dLinvT, dLinvP, dLinvTP, dstarts, dUh, dfail, dB1, dKr, dB2, dR, dBt, dS, dW, dEp, dgd, ddU;
+    cl_mem dU, dA, dUp, dAp, dVt, dLinv, dLinvT, dLinvP, dLinvTP, dstarts, dUh, dfail, dB1, dKr, dB2, dR, dBt, dS, dW, dEp, dgd, ddU;
     cl_mem dx, dE, dgrad; /* for gpdm_gen_cl_energy_eval */
     /* profiling */
     int prof;
@@ -153,17 +153,20 @@ fail:
     return status;
 }
 
-/* C_b = alpha A_b B_b for b < nb with A_b packed in 8-row panels (gpdm_gemm_p8; sa its batch
- * stride): C column-major (ldc, sc), or packed in batches of pn columns when pn > 0. */
+/* C_b = alpha A_b B_b + beta C_b for b < nb with A_b packed in 8-row panels (gpdm_gemm_p8; sa
+ * its batch stride): C column-major (ldc, sc; lower: the lower triangle only), or packed in
+ * batches of pn columns when pn > 0; Ct (tpn > 0): C^T packed too, in batches of tpn. */
 static int p8_gemm(gcl *s, int stage, int M, int N, int K, double alpha, cl_mem Ap, long sa,
-                   int tri, cl_mem B, int ldb, long sb, cl_mem C, int ldc, long sc, int pn, int nb,
-                   gpdm_err *err)
+                   int tri, cl_mem B, int ldb, long sb, double beta, cl_mem C, int ldc, long sc,
+                   int pn, int lower, cl_mem Ct, int tpn, int nb, gpdm_err *err)
 {
     int status = GPDM_OK;
     cl_kernel k = s->k_p8;
-    const cl_int cM = M, cN = N, cK = K, ctri = tri, cldb = ldb, cldc = ldc, cpn = pn;
+    const cl_int cM = M, cN = N, cK = K, ctri = tri, cldb = ldb, cldc = ldc, cpn = pn,
+                 clo = lower, ctpn = tpn;
     const cl_long csa = sa, csb = sb, csc = sc;
-    const cl_double ca = alpha;
+    const cl_double ca = alpha, cb = beta;
+    if (!Ct) Ct = C; /* not written when tpn == 0 */
     ARG(k, 0, cM);
     ARG(k, 1, cN);
     ARG(k, 2, cK);
@@ -174,10 +177,14 @@ static int p8_gemm(gcl *s, int stage, int M, int N, int K, double alpha, cl_mem 
     ARG(k, 7, B);
     ARG(k, 8, cldb);
     ARG(k, 9, csb);
-    ARG(k, 10, C);
-    ARG(k, 11, cldc);
-    ARG(k, 12, csc);
-    ARG(k, 13, cpn);
+    ARG(k, 10, cb);
+    ARG(k, 11, C);
+    ARG(k, 12, cldc);
+    ARG(k, 13, csc);
+    ARG(k, 14, cpn);
+    ARG(k, 15, clo);
+    ARG(k, 16, Ct);
+    ARG(k, 17, ctpn);
     {
         const size_t nbv = (size_t)s->p8nb;
         const size_t global[3] = {((size_t)M + 7) / 8, ((size_t)N + nbv - 1) / nbv, (size_t)nb};
@@ -253,8 +260,9 @@ static int gcl_enqueue(gpdm_cl_energy *self, cl_mem x, cl_mem E, cl_mem grad, gp
         if ((status = launch(s, k, 1, &g, &wg, GS_ROWS, err))) goto fail;
     }
     /* V = L^-1 K_* for every chain at once (L^-1 lower: half the k-tiles) into B2 */
-    if (s->p8) status = p8_gemm(s, GS_GEMM, s->Nd, s->CM, s->Nd, 1.0, s->dLinvP, 0, 1, s->dB1,
-                                s->Nd, 0, s->dB2, s->Nd, 0, 0, 1, err);
+    if (s->p8) /* joint: V^T packed per chain too, the A of S = K_** - V^T V */
+        status = p8_gemm(s, GS_GEMM, s->Nd, s->CM, s->Nd, 1.0, s->dLinvP, 0, 1, s->dB1, s->Nd, 0,
+                         0.0, s->dB2, s->Nd, 0, 0, 0, s->dVt, joint ? s->np : 0, 1, err);
     else
         status = nn_gemm(s, GS_GEMM, s->Nd, s->CM, s->Nd, 1.0, s->dLinv, NULL, s->Nd, 0, 1,
                          s->dB1, s->Nd, 0, 0.0, s->dB2, s->Nd, 0, 1, err);
@@ -274,7 +282,13 @@ static int gcl_enqueue(gpdm_cl_energy *self, cl_mem x, cl_mem E, cl_mem grad, gp
             if ((status = launch(s, k, 2, global, local, GS_KSS, err))) goto fail;
         }
         /* S = K_** - V^T V per chain, lower triangle */
-        if (s->v8) {
+        if (s->p8) {
+            const size_t Pc = (np + 7) / 8;
+            if ((status = p8_gemm(s, GS_SPROD, s->np, s->np, s->Nd, -1.0, s->dVt,
+                                  (long)(Pc * 8 * Nd), 0, s->dB2, s->Nd, (long)(Nd * np), 1.0,
+                                  s->dS, s->np, (long)(np * np), 0, 1, NULL, 0, s->C, err)))
+                goto fail;
+        } else if (s->v8) {
             k = s->k_v8tn;
             const cl_int cldv = s->Nd, cc1 = 1;
             const cl_long sv = (cl_long)(Nd * np), ss = (cl_long)(np * np);
@@ -321,8 +335,9 @@ static int gcl_enqueue(gpdm_cl_energy *self, cl_mem x, cl_mem E, cl_mem grad, gp
     }
     /* P = L^-T V = K_X^-1 K_* (op(A) = (L^-1)^T upper) into B1; on the packed path P is
      * written packed per chain in the joint form, as the A of H = -2 P G below */
-    if (s->p8) status = p8_gemm(s, GS_GEMM, s->Nd, s->CM, s->Nd, 1.0, s->dLinvTP, 0, 2, s->dB2,
-                                s->Nd, 0, s->dB1, s->Nd, 0, joint ? s->np : 0, 1, err);
+    if (s->p8)
+        status = p8_gemm(s, GS_GEMM, s->Nd, s->CM, s->Nd, 1.0, s->dLinvTP, 0, 2, s->dB2, s->Nd, 0,
+                         0.0, s->dB1, s->Nd, 0, joint ? s->np : 0, 0, NULL, 0, 1, err);
     else
         status = nn_gemm(s, GS_GEMM, s->Nd, s->CM, s->Nd, 1.0, s->dLinvT, s->dLinv, s->Nd, 0, 2,
                          s->dB2, s->Nd, 0, 0.0, s->dB1, s->Nd, 0, 1, err);
@@ -375,7 +390,7 @@ static int gcl_enqueue(gpdm_cl_energy *self, cl_mem x, cl_mem E, cl_mem grad, gp
         if (s->p8)
             status = p8_gemm(s, GS_HPROD, s->Nd, s->np, s->np, -2.0, s->dB1,
                              (long)((size_t)s->Pn * 8 * np), 0, s->dS, s->np, (long)(np * np),
-                             s->dB2, s->Nd, (long)(Nd * np), 0, s->C, err);
+                             0.0, s->dB2, s->Nd, (long)(Nd * np), 0, 0, NULL, 0, s->C, err);
         else
             status = nn_gemm(s, GS_HPROD, s->Nd, s->np, s->np, -2.0, s->dB1, NULL, s->Nd,
                              (long)(Nd * np), 0, s->dS, s->np, (long)(np * np), 0.0, s->dB2,
@@ -536,7 +551,7 @@ static void gcl_free_state(gpdm_cl_energy *self)
     if (!self || !self->state) return;
     gcl *s = self->state;
     release_events(s);
-    cl_mem *bufs[] = {&s->dU,  &s->dA, &s->dUp, &s->dAp, &s->dLinv, &s->dLinvT, &s->dLinvP, &s->dLinvTP, &s->dstarts, &s->dUh, &s->dfail, &s->dB1,
+    cl_mem *bufs[] = {&s->dU,  &s->dA, &s->dUp, &s->dAp, &s->dVt, &s->dLinv, &s->dLinvT, &s->dLinvP, &s->dLinvTP, &s->dstarts, &s->dUh, &s->dfail, &s->dB1,
                       &s->dKr, &s->dB2, &s->dR,    &s->dBt,     &s->dS,  &s->dW,    &s->dEp,
                       &s->dgd, &s->ddU, &s->dx,   &s->dE,      &s->dgrad};
     for (size_t i = 0; i < sizeof bufs / sizeof bufs[0]; i++)
@@ -792,6 +807,8 @@ int gpdm_gen_cl_energy_create(struct gpdm_cl_ctx *ctx, const gpdm_dyn *dyn, int 
         (status = mkbuf(s, &s->dB1, (s->p8 ? Np : Nd) * CM * dsz, NULL, err)) ||
         (status = mkbuf(s, &s->dKr, Nd * CM * dsz, NULL, err)) ||
         (status = mkbuf(s, &s->dB2, Nd * CM * dsz, NULL, err)) ||
+        (status = mkbuf(s, &s->dVt, s->p8 && joint ? (size_t)C * ((np + 7) / 8) * 8 * Nd * dsz : 0,
+                        NULL, err)) ||
         (status = mkbuf(s, &s->dR, CM * qq * dsz, NULL, err)) ||
         (status = mkbuf(s, &s->dBt, CM * qq * dsz, NULL, err)) ||
         (status = mkbuf(s, &s->dS, joint ? (size_t)C * np * np * dsz : 0, NULL, err)) ||
@@ -803,6 +820,12 @@ int gpdm_gen_cl_energy_create(struct gpdm_cl_ctx *ctx, const gpdm_dyn *dyn, int 
         (status = mkbuf(s, &s->dE, (size_t)C * dsz, NULL, err)) ||
         (status = mkbuf(s, &s->dgrad, (size_t)C * (size_t)s->n * dsz, NULL, err)))
         goto fail;
+    if (s->p8 && joint) { /* the lanes of V^T's last panels past np are read, never written */
+        const cl_double zero = 0.0;
+        GPDM_CL_TRY(clEnqueueFillBuffer(ctx->queue, s->dVt, &zero, sizeof zero, 0,
+                                        (size_t)C * ((np + 7) / 8) * 8 * Nd * dsz, 0, NULL, NULL));
+        GPDM_CL_TRY(clFinish(ctx->queue));
+    }
     free(linv);
     return GPDM_OK;
 fail:
