@@ -3,7 +3,7 @@
  * host) vs OpenCL provider (gen_cl.h), side by side in one run.
  *
  *   bench_energy [--C 64,256,1024] [--T 120] [--N 316] [--q 3] [--mode joint|markov]
- *                [--reps 5] [--warmup 1] [--gemm v8,v8x16,tiled] [--tiles 16:4,32:8]
+ *                [--reps 5] [--warmup 1] [--gemm p8,v8x16,tiled] [--tiles 16:4,32:8]
  *                [--wg 64] [--no-ref]
  *                [--device SPEC] [--seed 1]
  *
@@ -17,10 +17,13 @@
  * evaluation (E and gradient of all C chains). The reference gets fewer repeats at large C
  * (max(1, reps * 64 / C)) because it takes seconds there. Then one more profiled set of
  * evaluations of the OpenCL provider gives per-stage device times (CL profiling events,
- * mean per evaluation). Variants of the dense products, measured in the same run: --gemm
- * names the kernel (GPDM_GEN_GEMM: v8 = gpdm_gemm_v8, double8 register blocks of 8 rows x
- * 8 columns per work-item; v8x16 = 8 x 16; tiled = gpdm_gemm_batched, local-memory tiles
- * with one work-item per (row, 4 columns) of a tile), --tiles the tiled kernel's TS:WPT.
+ * mean per evaluation). Variants, measured in the same run: --gemm names the product kernel
+ * (GPDM_GEN_GEMM, gen_cl.h: p8 = gpdm_gemm_p8, A packed in 8-row panels, 8 x 6 double8
+ * blocks, the CPU default; p8xNB = 8 x NB; v8 = gpdm_gemm_v8, A as stored, 8 x 8 blocks;
+ * v8x16 = 8 x 16 - these four with the one-work-item-per-column CPU forms of the other
+ * steps -; tiled = gpdm_gemm_batched, local-memory tiles with one work-item per (row, 4
+ * columns) of a tile, with the work-group forms of the other steps, as on a GPU), --tiles
+ * the tiled kernel's TS:WPT.
  *
  * FLOP count: gpdm_gen_cl_flops (gen_cl.h documents the formula); the same nominal count
  * is used for both sides. The dominant product is the two triangular products with L^-1
@@ -69,7 +72,7 @@ int main(int argc, char **argv)
 {
     int Cs[8] = {64, 256, 1024}, nC = 3, T = 120, N = 316, q = 3, reps = 5, warm = 1, ref = 1;
     unsigned long long seed = 1;
-    const char *device = NULL, *tiles = "16:4", *wg = NULL, *kerns = "v8,tiled";
+    const char *device = NULL, *tiles = "16:4", *wg = NULL, *kerns = "p8,v8x16,tiled";
     gpdm_dyn_mode mode = GPDM_DYN_JOINT;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
@@ -261,7 +264,7 @@ int main(int argc, char **argv)
     return 0;
 usage:
     fprintf(stderr, "usage: bench_energy [--C 64,256,1024] [--T 120] [--N 316] [--q 3] [--mode "
-                    "joint|markov] [--reps 5] [--warmup 1] [--gemm v8,v8x16,tiled] [--tiles 16:4,32:8] [--wg 64] "
+                    "joint|markov] [--reps 5] [--warmup 1] [--gemm p8,v8x16,tiled] [--tiles 16:4,32:8] [--wg 64] "
                     "[--no-ref] [--device SPEC] [--seed 1]\n");
     return 2;
 }
