@@ -15,7 +15,9 @@
  * FLOPs: energy calls x gpdm_gen_cl_flops (one evaluation of E and its gradient for all C
  * chains; gen_cl.h has the formula) - the HMC part only, which dominates; the same nominal
  * count for both backends. GFLOP/s = that count / the HMC stage time. Ceiling: cblas_dgemm
- * 1024^3 at OpenBLAS's default threads, measured in the same run.
+ * 1024^3 at OpenBLAS's default threads, measured in the same run. ESS/s: the bulk effective
+ * sample size of the log density over all chains' kept sampling draws (mcmc_diag.h,
+ * rank-normalised split) per second of the whole run; R^ lp its split R-hat.
  * With --csv, stdout carries CSV only (the table goes to stderr). */
 #include <math.h>
 #include <stdio.h>
@@ -128,12 +130,13 @@ int main(int argc, char **argv)
             "backend", "C", "T", "warmup", "iters", "leapfrog", "reps", "min_s", "median_s",
             "q1_s", "q3_s", "iqr_s", "t_opt_s", "t_hmc_s", "t_diag_s", "t_recon_s", "t_write_s",
             "energy_calls", "ms_per_energy_call", "gflop_hmc", "gflops_hmc", "dgemm_gflops",
-            "frac_peak", "mean_accept", "divergences", "frames_per_s", "desc"};
+            "frac_peak", "mean_accept", "divergences", "frames_per_s", "ess_bulk_logp",
+            "ess_tail_logp", "rhat_logp", "ess_bulk_logp_per_s", "rhat_worst", "desc"};
         gpdm_bench_csv_header(stdout, cols, (int)(sizeof cols / sizeof cols[0]));
     }
-    fprintf(out, "\n%-4s %10s %9s %8s %8s %8s %8s %8s %10s %8s %8s %s\n", "be", "median s",
-            "IQR s", "opt s", "HMC s", "recon s", "write s", "E calls", "ms/E call", "GFLOP/s",
-            "of peak", "accept");
+    fprintf(out, "\n%-4s %10s %9s %8s %8s %8s %8s %8s %10s %8s %8s %6s %8s %6s %8s\n", "be",
+            "median s", "IQR s", "opt s", "HMC s", "recon s", "write s", "E calls", "ms/E call",
+            "GFLOP/s", "of peak", "accept", "ESS lp", "R^ lp", "ESS/s");
     int status = 0, Nd = m.N - 2 * m.S;
     double *samples = calloc((size_t)reps, sizeof *samples);
     double ref_med = NAN;
@@ -175,11 +178,16 @@ int main(int argc, char **argv)
         const double fl = (double)calls * gpdm_gen_cl_flops(Nd, m.q, T, C, s.mode);
         const double g = res.t_hmc > 0 ? fl / res.t_hmc * 1e-9 : NAN;
         const double mspc = calls > 0 ? 1e3 * res.t_hmc / calls : NAN;
+        /* ESS of the log density (bulk, over all chains' kept draws) per second of the whole
+         * run: the sampler's useful output rate (NaN without >= 2 chains and draws) */
+        const double essps = res.ess_bulk_logp / st.median;
         if (!be) ref_med = st.median;
-        fprintf(out, "%-4s %10.3f %9.3f %8.3f %8.3f %8.3f %8.3f %8ld %10.2f %8.2f %7.1f%% %.3f%s",
+        fprintf(out,
+                "%-4s %10.3f %9.3f %8.3f %8.3f %8.3f %8.3f %8ld %10.2f %8.2f %7.1f%% %6.3f %8.1f "
+                "%6.3f %8.2f%s",
                 be ? "cl" : "ref", st.median, st.iqr, res.t_opt, res.t_hmc, res.t_recon,
                 res.t_write, calls, mspc, g, 100 * g / peak, res.hmc.mean_accept,
-                be && isfinite(ref_med) ? "" : "\n");
+                res.ess_bulk_logp, res.rhat_logp, essps, be && isfinite(ref_med) ? "" : "\n");
         if (be && isfinite(ref_med)) fprintf(out, "  ref/cl %.2fx\n", ref_med / st.median);
         fprintf(out, "#   %s: %s\n", be ? "cl" : "ref", res.backend_desc);
         if (csv) {
@@ -189,12 +197,14 @@ int main(int argc, char **argv)
                 if (*p == ',' || *p == '"') *p = ';';
             gpdm_bench_csv_row(stdout,
                                "%s,%d,%d,%d,%d,%d,%d,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,"
-                               "%.5f,%ld,%.4f,%.4f,%.4f,%.3f,%.5f,%.4f,%ld,%.1f,%s",
+                               "%.5f,%ld,%.4f,%.4f,%.4f,%.3f,%.5f,%.4f,%ld,%.1f,%.2f,%.2f,%.4f,"
+                               "%.4f,%.4f,%s",
                                be ? "cl" : "ref", C, T, warmup, iters, L, reps, st.min, st.median,
                                st.q1, st.q3, st.iqr, res.t_opt, res.t_hmc, res.t_diag,
                                res.t_recon, res.t_write, calls, mspc, fl * 1e-9, g, peak,
                                g / peak, res.hmc.mean_accept, res.hmc.total_divergences,
-                               (double)C * T / st.median, desc);
+                               (double)C * T / st.median, res.ess_bulk_logp, res.ess_tail_logp,
+                               res.rhat_logp, essps, res.rhat_worst, desc);
         }
         fflush(stdout);
         gpdm_sample_result_free(&res);

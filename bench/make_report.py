@@ -529,20 +529,24 @@ def main():
             "steps, the other settings `gpdm sample`'s defaults; the whole `gpdm_sample_run` "
             "plus writing the BVH files, median of %s timed runs after a short warm-up run. "
             "Stage times from the driver (last run). GFLOP/s = the energy calls' analytic "
-            "count over the HMC stage time." % (r0["C"], r0["T"], r0["warmup"], r0["iters"],
+            "count over the HMC stage time. ESS lp = bulk effective sample size of the log "
+            "density over all chains' kept draws (rank-normalised split), ESS/s = that over "
+            "the median run time, R^ lp its split R-hat." % (r0["C"], r0["T"], r0["warmup"], r0["iters"],
                                               r0["leapfrog"], r0["reps"]))
         R.w()
         R.w("| backend | median s | IQR s | optimise s | HMC s | recon s | write s | E calls | "
-            "ms/E call | GFLOP/s | of peak | accept | frames/s |")
-        R.w("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+            "ms/E call | GFLOP/s | of peak | accept | frames/s | ESS lp | R^ lp | ESS/s |")
+        R.w("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
         for r in sm:
-            R.w("| %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s%% | %s | %s |" % (
+            R.w("| %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s%% | %s | %s | %s | %s | %s |" % (
                 r["_key"], fmt(fnum(r["median_s"]), 2), fmt(fnum(r["iqr_s"]), 2),
                 fmt(fnum(r["t_opt_s"]), 2), fmt(fnum(r["t_hmc_s"]), 2),
                 fmt(fnum(r["t_recon_s"]), 3), fmt(fnum(r["t_write_s"]), 3), r["energy_calls"],
                 fmt(fnum(r["ms_per_energy_call"]), 1), fmt(fnum(r["gflops_hmc"]), 2),
                 fmt(100 * fnum(r["frac_peak"]), 1), fmt(fnum(r["mean_accept"]), 2),
-                fmt(fnum(r["frames_per_s"]), 0)))
+                fmt(fnum(r["frames_per_s"]), 0), fmt(fnum(r.get("ess_bulk_logp", "")), 1),
+                fmt(fnum(r.get("rhat_logp", "")), 3),
+                fmt(fnum(r.get("ess_bulk_logp_per_s", "")), 2)))
         R.w()
         heads.append("Sampling run (C %s x T %s, %s+%s HMC iterations): " % (
             r0["C"], r0["T"], r0["warmup"], r0["iters"]) +
