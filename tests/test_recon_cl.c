@@ -165,12 +165,31 @@ int main(void)
         {1, 1, 1, 1},     {7, 2, 5, 7},     {93, 3, 46, 93},  {79, 3, 46, 7 * 120},
         {79, 3, 46, 13 * 118 + 1}, {50, 2, 17, 65}, {33, 3, 1, 1000}, {93, 1, 46, 63},
     };
-    double wy = 0, ws = 0;
-    for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++)
-        run_case(&ctx, cases[i].N, cases[i].q, cases[i].D, cases[i].P, 42 + i, &wy, &ws);
-    printf("reconstruction cl vs ref: worst rel Y %.3g, sigma2 %.3g over %zu cases\n", wy, ws,
-           sizeof cases / sizeof cases[0]);
-    test_errors(&ctx);
+    /* both forms on whatever device this is: v8 (the CPU form: packed operands, p8 products)
+     * and tiled (the GPU form) */
+    static const char *const forms[] = {"v8", "tiled"};
+    for (int f = 0; f < 2; f++) {
+        setenv("GPDM_RECON_CL", forms[f], 1);
+        double wy = 0, ws = 0;
+        for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++)
+            run_case(&ctx, cases[i].N, cases[i].q, cases[i].D, cases[i].P, 42 + i, &wy, &ws);
+        printf("reconstruction cl (%s form) vs ref: worst rel Y %.3g, sigma2 %.3g over %zu "
+               "cases\n",
+               forms[f], wy, ws, sizeof cases / sizeof cases[0]);
+        test_errors(&ctx);
+    }
+    setenv("GPDM_RECON_CL", "wide", 1);
+    {
+        gpdm_recon r;
+        double X[4] = {0, 1, 2, 3}, Y[4] = {0, 1, -1, 0}, b[3] = {1, 1, 100};
+        gpdm_recon_cl *rc = NULL;
+        CHECK(gpdm_recon_init_data(&r, X, 4, 1, Y, 1, b, NULL, NULL, &err) == GPDM_OK, "init");
+        CHECK(gpdm_recon_cl_create(&ctx, &r, 4, &rc, &err) == GPDM_ERR_INVALID && !rc &&
+                  strstr(err.msg, "GPDM_RECON_CL"),
+              "GPDM_RECON_CL=wide refused: %s", err.msg);
+        gpdm_recon_free(&r);
+    }
+    unsetenv("GPDM_RECON_CL");
     gpdm_cl_ctx_free(&ctx);
     return test_summary();
 }

@@ -1,11 +1,20 @@
 /* recon_cl: reconstruction on an OpenCL device (recon.h "OpenCL"; kernels kern_rbf.cl,
  * gemm.cl, recon.cl). Per call: upload the points (transposed to P x q column-major on the
- * host, into a staging buffer made at create), the P x N cross-kernel block, one GEMM
- * Kt (P x N) * B (N x D) for all points, the mean added, sigma^2 by forward substitution,
- * one read of Y (rectangular, into the caller's ld) and of sigma2. */
+ * host, into a staging buffer made at create), then one of two forms:
+ *   GPU form (work-items over points, coalesced): the P x N cross-kernel block, one GEMM
+ *   Kt (P x N) * B (N x D) for all points, the mean added, sigma^2 by forward substitution,
+ *   one read of Y (rectangular, into the caller's ld) and of sigma2;
+ *   CPU form (a CPU device; PoCL vectorises explicit vector types, not those loops): the
+ *   transposed block KtT (N x P, a column per point, double8 over training points), Y^T =
+ *   B^T KtT and V = L^-1 KtT through gpdm_gemm_p8 (B^T and L^-1 packed at create),
+ *   sigma^2 = kxx - |V[:, p]|^2, Y^T read back and transposed, with the mean, on the host.
+ * Env GPDM_RECON_CL=v8 | tiled overrides the choice (tests run both on PoCL). */
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+
+#include <lapacke.h>
 
 #include "cl_program.h"
 #include "cl_util.h"
@@ -13,17 +22,22 @@
 
 #define RC_GEMM_TS  16
 #define RC_GEMM_WPT 4
-#define RC_DEFINES  "GEMM_TS=16 GEMM_WPT=4"
+#define RC_P8_NB    6
+#define RC_DEFINES  "GEMM_TS=16 GEMM_WPT=4 GEMM_P8_NB=6"
 #define RC_WG       64
 
 struct gpdm_recon_cl {
     gpdm_cl_ctx *ctx;
     const gpdm_recon *r;
     int Pmax;
-    cl_kernel k_rbf, k_gemm, k_mean, k_s2; /* owned by the ctx's cache */
+    int v8; /* the CPU form */
+    cl_kernel k_rbf, k_gemm, k_mean, k_s2;  /* owned by the ctx's cache */
+    cl_kernel k_rows8, k_p8, k_s28;         /* CPU form */
     cl_mem dX, dL, dB, dmean, dZ, dKt, dY, ds2;
+    cl_mem dXp, dBtp, dLinvp, dV;           /* CPU form: packed X, B^T, L^-1; V = L^-1 KtT */
     size_t l_rbf[2], l_1d;
     double *Zh; /* Pmax x q host staging */
+    double *Yt; /* CPU form: D x Pmax host staging */
 };
 
 static size_t round_up(size_t v, size_t m) { return (v + m - 1) / m * m; }
@@ -44,15 +58,174 @@ void gpdm_recon_cl_free(gpdm_recon_cl **rcp)
 {
     if (!rcp || !*rcp) return;
     gpdm_recon_cl *rc = *rcp;
-    cl_mem *bufs[] = {&rc->dX, &rc->dL, &rc->dB, &rc->dmean, &rc->dZ, &rc->dKt, &rc->dY, &rc->ds2};
+    cl_mem *bufs[] = {&rc->dX,  &rc->dL,   &rc->dB,    &rc->dmean, &rc->dZ, &rc->dKt,
+                      &rc->dY,  &rc->ds2,  &rc->dXp,   &rc->dBtp,  &rc->dLinvp, &rc->dV};
     for (size_t i = 0; i < sizeof bufs / sizeof bufs[0]; i++)
         if (*bufs[i]) {
             clReleaseMemObject(*bufs[i]);
             *bufs[i] = NULL;
         }
     free(rc->Zh);
+    free(rc->Yt);
     free(rc);
     *rcp = NULL;
+}
+
+/* The M x K column-major A (ld lda) packed as gpdm_gemm_p8 reads it: panels of 8 rows, each
+ * k-major, rows past M zero (8 ceil(M/8) K values). trans: A^T instead (A is K x M). */
+static void pack8(const double *A, int M, int K, int lda, int trans, double *out)
+{
+    const size_t P = ((size_t)M + 7) / 8;
+    for (size_t p = 0; p < P; p++)
+        for (size_t k = 0; k < (size_t)K; k++)
+            for (size_t r = 0; r < 8; r++) {
+                const size_t i = 8 * p + r;
+                double v = 0.0;
+                if (i < (size_t)M) v = trans ? A[k + i * (size_t)lda] : A[i + k * (size_t)lda];
+                out[(p * (size_t)K + k) * 8 + r] = v;
+            }
+}
+
+static int mkbuf(gpdm_cl_ctx *ctx, cl_mem *m, size_t bytes, const double *host, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    cl_int clrc;
+    const cl_mem_flags fl = host ? CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR : CL_MEM_READ_WRITE;
+    GPDM_CL_TRY_PAR(*m = clCreateBuffer(ctx->context, fl, bytes, (void *)host, &clrc), clrc);
+fail:
+    return status;
+}
+
+/* The CPU form's kernels, packed operands (L^-1 by dtrtri: V = L^-1 KtT is then one product,
+ * as gen_cl does for the dynamics), V and the host staging of Y^T. */
+static int create_v8(gpdm_recon_cl *rc, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    gpdm_cl_ctx *ctx = rc->ctx;
+    const gpdm_recon *r = rc->r;
+    const size_t N = (size_t)r->N, D = (size_t)r->D, q = (size_t)r->q, P = (size_t)rc->Pmax;
+    const size_t N8 = (N + 7) / 8 * 8, D8 = (D + 7) / 8 * 8, ds = sizeof(double);
+    double *tmp = NULL;
+    if ((status = gpdm_cl_kernel_get(ctx, "recon.cl", NULL, "gpdm_recon_rows_v8", &rc->k_rows8,
+                                     err)) ||
+        (status = gpdm_cl_kernel_get(ctx, "recon.cl", NULL, "gpdm_recon_sigma2_v8", &rc->k_s28,
+                                     err)) ||
+        (status = gpdm_cl_kernel_get(ctx, "gemm.cl", RC_DEFINES, "gpdm_gemm_p8", &rc->k_p8, err)))
+        return status;
+    rc->Yt = malloc(D * P * ds);
+    tmp = malloc((N * N + N8 * N + D8 * N + N8 * q) * ds);
+    if (!rc->Yt || !tmp) {
+        status = gpdm_err_set(err, GPDM_ERR_NOMEM, "recon (cl): out of memory (%d points)",
+                              rc->Pmax);
+        goto fail;
+    }
+    double *linv = tmp, *lp = linv + N * N, *bp = lp + N8 * N, *xp = bp + D8 * N;
+    memset(linv, 0, N * N * ds);
+    for (size_t j = 0; j < N; j++) memcpy(linv + j * N + j, r->L + j * N + j, (N - j) * ds);
+    const lapack_int info = LAPACKE_dtrtri(LAPACK_COL_MAJOR, 'L', 'N', r->N, linv, r->N);
+    if (info != 0) {
+        status = gpdm_err_set(err, GPDM_ERR_NUMERIC,
+                              "recon (cl): the K_Y factor cannot be inverted (dtrtri info %d)",
+                              (int)info);
+        goto fail;
+    }
+    pack8(linv, r->N, r->N, r->N, 0, lp);
+    pack8(r->B, r->D, r->N, r->N, 1, bp);
+    pack8(r->X, r->N, r->q, r->N, 0, xp);
+    if ((status = mkbuf(ctx, &rc->dLinvp, N8 * N * ds, lp, err)) ||
+        (status = mkbuf(ctx, &rc->dBtp, D8 * N * ds, bp, err)) ||
+        (status = mkbuf(ctx, &rc->dXp, N8 * q * ds, xp, err)) ||
+        (status = mkbuf(ctx, &rc->dV, N * P * ds, NULL, err)))
+        goto fail;
+fail:
+    free(tmp);
+    return status;
+}
+
+#define ARG(k, i, v) GPDM_CL_TRY(clSetKernelArg((k), (i), sizeof(v), &(v)))
+
+/* C = A B with A packed (gpdm_gemm_p8, dense, one batch): M x N, K inner; C ld M. */
+static int p8(gpdm_recon_cl *rc, int M, int N, int K, cl_mem A, int tri, cl_mem B, cl_mem C,
+              gpdm_err *err)
+{
+    int status = GPDM_OK;
+    cl_kernel k = rc->k_p8;
+    const cl_int cM = M, cN = N, cK = K, ctri = tri, cldb = K, cldc = M, zero = 0;
+    const cl_long z = 0;
+    const cl_double one = 1.0, beta = 0.0;
+    ARG(k, 0, cM);
+    ARG(k, 1, cN);
+    ARG(k, 2, cK);
+    ARG(k, 3, one);
+    ARG(k, 4, A);
+    ARG(k, 5, z);
+    ARG(k, 6, ctri);
+    ARG(k, 7, B);
+    ARG(k, 8, cldb);
+    ARG(k, 9, z);
+    ARG(k, 10, beta);
+    ARG(k, 11, C);
+    ARG(k, 12, cldc);
+    ARG(k, 13, z);
+    ARG(k, 14, zero);
+    ARG(k, 15, zero);
+    ARG(k, 16, C); /* Ct: not written (tpn 0) */
+    ARG(k, 17, zero);
+    {
+        const size_t global[3] = {((size_t)M + 7) / 8, ((size_t)N + RC_P8_NB - 1) / RC_P8_NB, 1};
+        GPDM_CL_TRY(clEnqueueNDRangeKernel(rc->ctx->queue, k, 3, NULL, global, NULL, 0, NULL,
+                                           NULL));
+    }
+fail:
+    return status;
+}
+
+/* The CPU form of one call (see the top): Y (ld ldy, mean added) and sigma2 (may be NULL). */
+static int eval_v8(gpdm_recon_cl *rc, int P, double *Y, int ldy, double *sigma2, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    const gpdm_recon *r = rc->r;
+    const int N = r->N, D = r->D, q = r->q;
+    cl_command_queue qu = rc->ctx->queue;
+    {
+        cl_kernel k = rc->k_rows8;
+        const cl_int cP = P, cN = N, cq = q;
+        const cl_double b1 = r->b[0], b2 = r->b[1];
+        ARG(k, 0, cP);
+        ARG(k, 1, cN);
+        ARG(k, 2, cq);
+        ARG(k, 3, rc->dZ);
+        ARG(k, 4, rc->dXp);
+        ARG(k, 5, b1);
+        ARG(k, 6, b2);
+        ARG(k, 7, rc->dKt);
+        const size_t global = (size_t)P;
+        GPDM_CL_TRY(clEnqueueNDRangeKernel(qu, k, 1, NULL, &global, NULL, 0, NULL, NULL));
+    }
+    if ((status = p8(rc, D, P, N, rc->dBtp, 0, rc->dKt, rc->dY, err))) goto fail;
+    if (sigma2) {
+        if ((status = p8(rc, N, P, N, rc->dLinvp, 1, rc->dKt, rc->dV, err))) goto fail;
+        cl_kernel k = rc->k_s28;
+        const cl_int cP = P, cN = N;
+        const cl_double kxx = r->kxx, fl = 1.0 / r->b[2];
+        ARG(k, 0, cP);
+        ARG(k, 1, cN);
+        ARG(k, 2, rc->dV);
+        ARG(k, 3, kxx);
+        ARG(k, 4, fl);
+        ARG(k, 5, rc->ds2);
+        const size_t global = (size_t)P;
+        GPDM_CL_TRY(clEnqueueNDRangeKernel(qu, k, 1, NULL, &global, NULL, 0, NULL, NULL));
+        GPDM_CL_TRY(clEnqueueReadBuffer(qu, rc->ds2, CL_FALSE, 0, (size_t)P * sizeof(double),
+                                        sigma2, 0, NULL, NULL));
+    }
+    GPDM_CL_TRY(clEnqueueReadBuffer(qu, rc->dY, CL_TRUE, 0, (size_t)D * P * sizeof(double), rc->Yt,
+                                    0, NULL, NULL));
+    for (int j = 0; j < D; j++)
+        for (int p = 0; p < P; p++)
+            Y[p + (size_t)j * ldy] = rc->Yt[j + (size_t)p * D] + r->mean[j];
+fail:
+    return status;
 }
 
 int gpdm_recon_cl_create(gpdm_cl_ctx *ctx, const gpdm_recon *r, int Pmax, gpdm_recon_cl **out,
@@ -75,6 +248,21 @@ int gpdm_recon_cl_create(gpdm_cl_ctx *ctx, const gpdm_recon *r, int Pmax, gpdm_r
     if (!rc->Zh) {
         status = gpdm_err_set(err, GPDM_ERR_NOMEM, "recon (cl): out of memory (%d points)", Pmax);
         goto fail;
+    }
+    rc->v8 = (ctx->info.type & CL_DEVICE_TYPE_CPU) != 0;
+    {
+        const char *v = getenv("GPDM_RECON_CL");
+        if (v && *v) {
+            if (!strcmp(v, "v8")) {
+                rc->v8 = 1;
+            } else if (!strcmp(v, "tiled")) {
+                rc->v8 = 0;
+            } else {
+                status = gpdm_err_set(err, GPDM_ERR_INVALID, "GPDM_RECON_CL='%s': want v8 or tiled",
+                                      v);
+                goto fail;
+            }
+        }
     }
     if ((status = gpdm_cl_kernel_get(ctx, "kern_rbf.cl", NULL, "gpdm_kern_rbf", &rc->k_rbf, err)) ||
         (status = gpdm_cl_kernel_get(ctx, "gemm.cl", RC_DEFINES, "gpdm_gemm", &rc->k_gemm, err)) ||
@@ -125,14 +313,13 @@ int gpdm_recon_cl_create(gpdm_cl_ctx *ctx, const gpdm_recon *r, int Pmax, gpdm_r
                     clrc);
     GPDM_CL_TRY_PAR(rc->ds2 = clCreateBuffer(ctx->context, CL_MEM_WRITE_ONLY, P * ds, NULL, &clrc),
                     clrc);
+    if (rc->v8 && (status = create_v8(rc, err))) goto fail;
     *out = rc;
     return GPDM_OK;
 fail:
     gpdm_recon_cl_free(&rc);
     return status;
 }
-
-#define ARG(k, i, v) GPDM_CL_TRY(clSetKernelArg((k), (i), sizeof(v), &(v)))
 
 int gpdm_recon_cl_eval(gpdm_recon_cl *rc, const double *Xp, int P, double *Y, int ldy,
                        double *sigma2, gpdm_err *err)
@@ -156,6 +343,11 @@ int gpdm_recon_cl_eval(gpdm_recon_cl *rc, const double *Xp, int P, double *Y, in
     cl_command_queue qu = ctx->queue;
     GPDM_CL_TRY(clEnqueueWriteBuffer(qu, rc->dZ, CL_FALSE, 0, (size_t)P * q * ds, rc->Zh, 0, NULL,
                                      NULL));
+    if (rc->v8) {
+        if ((status = eval_v8(rc, P, Y, ldy, sigma2, err))) goto fail;
+        GPDM_CL_TRY(clFinish(qu));
+        goto check;
+    }
     {
         /* Kt (P x N) = k_Y(points, training): kern_rbf with X = points, Z = training */
         cl_kernel k = rc->k_rbf;
@@ -240,6 +432,7 @@ int gpdm_recon_cl_eval(gpdm_recon_cl *rc, const double *Xp, int P, double *Y, in
         GPDM_CL_TRY(clEnqueueReadBuffer(qu, rc->ds2, CL_FALSE, 0, (size_t)P * ds, sigma2, 0, NULL,
                                         NULL));
     GPDM_CL_TRY(clFinish(qu));
+check:
     for (int j = 0; j < D; j++)
         for (int p = 0; p < P; p++)
             if (!isfinite(Y[p + (size_t)j * ldy]))
