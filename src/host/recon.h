@@ -85,7 +85,9 @@ int gpdm_recon_eval(const gpdm_recon *r, const double *Xp, int P, double *Y /* O
  * upload of the P points, the P x N cross-kernel block (kern_rbf.cl), ONE GEMM of it with B
  * over all P points (gemm.cl, tiled, exact for P, N, D not multiples of the tile), the mean
  * added, and sigma^2 by a forward substitution with L per point (recon.cl), then one read of
- * Y and sigma2. Sizes: P <= Pmax given at create. */
+ * Y and sigma2 (the GPU form). On a CPU device the CPU form instead (recon_cl.c's header:
+ * the transposed block, packed products, sigma^2 through L^-1; GPDM_RECON_CL=v8|tiled picks
+ * one). Sizes: P <= Pmax given at create. */
 typedef struct gpdm_cl_ctx gpdm_cl_ctx; /* cl_util.h */
 typedef struct gpdm_recon_cl gpdm_recon_cl;
 
