@@ -157,6 +157,38 @@ __kernel void gen_kss(const int C, const int np, __global const REAL *Uh, const 
         a1 * exp(-(REAL)0.5 * a2 * r2) + a3 * dot + (i == j ? noise : (REAL)0);
 }
 
+/* gen_kss for a CPU device: work-item (j, c) fills column j of chain c's lower triangle,
+ * rows i >= j, 8 rows at a time (exp on REAL8). */
+__kernel void gen_kss_v8(const int C, const int np, __global const REAL *Uh, const REAL a1,
+                         const REAL a2, const REAL a3, const REAL noise, __global REAL *S)
+{
+    const int j = (int)get_global_id(0), c = (int)get_global_id(1);
+    if (j >= np || c >= C) return;
+    __global const REAL *uc = Uh + (size_t)c * np * GEN_Q2;
+    __global REAL *sc = S + (size_t)c * np * np + (size_t)j * np;
+    REAL uj[GEN_Q2];
+    _Pragma("unroll") for (int d = 0; d < GEN_Q2; d++) uj[d] = uc[(size_t)j * GEN_Q2 + d];
+    for (int i0 = j; i0 < np; i0 += 8) {
+        const int n = min(8, np - i0);
+        REAL ud[GEN_Q2][8];
+        for (int r = 0; r < 8; r++)
+            for (int d = 0; d < GEN_Q2; d++)
+                ud[d][r] = r < n ? uc[(size_t)(i0 + r) * GEN_Q2 + d] : uj[d];
+        GEN_REAL8 r2 = (GEN_REAL8)((REAL)0), dot = (GEN_REAL8)((REAL)0);
+        _Pragma("unroll") for (int d = 0; d < GEN_Q2; d++)
+        {
+            const GEN_REAL8 ui = vload8(0, ud[d]), df = ui - uj[d];
+            r2 += df * df;
+            dot += ui * uj[d];
+        }
+        GEN_REAL8 v = a1 * exp((REAL)-0.5 * a2 * r2) + a3 * dot;
+        if (i0 == j) v.s0 += noise;
+        REAL t[8];
+        vstore8(v, 0, t);
+        for (int r = 0; r < n; r++) sc[i0 + r] = t[r];
+    }
+}
+
 /* Joint form, one work-group per chain: Cholesky of S (lower, in place, no jitter; a
  * non-positive or non-finite pivot fails the chain), Beta = S^-1 R (work-items k < q each
  * solve one column), E = q/2 ln|S| + 1/2 sum R .* Beta into Ep[c np] (zeros at the other

@@ -35,7 +35,7 @@ typedef struct gcl {
     int wg, gts, gwpt, v8, v8nb, p8, p8nb, Pn, tnr, tnc, tnw; /* Pn: 8-row panels of N_d */
     char defines[160], gdefines[160];
     cl_kernel k_gather, k_rows, k_kss, k_bgemm, k_v8, k_p8, k_v8tn, k_chol, k_trinv, k_ginv, k_markov,
-        k_contract, k_assemble, k_rows8, k_contract8, k_chol8;
+        k_contract, k_assemble, k_rows8, k_contract8, k_chol8, k_kss8;
     cl_mem dU, dA, dUp, dAp, dVt, dLinv, dLinvT, dLinvP, dLinvTP, dstarts, dUh, dfail, dB1, dKr, dB2, dR, dBt, dS, dW, dEp, dgd, ddU;
     cl_mem dx, dE, dgrad; /* for gpdm_gen_cl_energy_eval */
     /* profiling */
@@ -268,7 +268,7 @@ static int gcl_enqueue(gpdm_cl_energy *self, cl_mem x, cl_mem E, cl_mem grad, gp
                          s->dB1, s->Nd, 0, 0.0, s->dB2, s->Nd, 0, 1, err);
     if (status) goto fail;
     if (joint) {
-        k = s->k_kss;
+        k = s->v8 ? s->k_kss8 : s->k_kss;
         ARG(k, 0, cC);
         ARG(k, 1, cnp);
         ARG(k, 2, s->dUh);
@@ -278,8 +278,13 @@ static int gcl_enqueue(gpdm_cl_energy *self, cl_mem x, cl_mem E, cl_mem grad, gp
         ARG(k, 6, noise);
         ARG(k, 7, s->dS);
         {
-            const size_t local[2] = {64, 1}, global[2] = {round_up(np * np, 64), C};
-            if ((status = launch(s, k, 2, global, local, GS_KSS, err))) goto fail;
+            if (s->v8) {
+                const size_t global[2] = {np, C};
+                if ((status = launch(s, k, 2, global, NULL, GS_KSS, err))) goto fail;
+            } else {
+                const size_t local[2] = {64, 1}, global[2] = {round_up(np * np, 64), C};
+                if ((status = launch(s, k, 2, global, local, GS_KSS, err))) goto fail;
+            }
         }
         /* S = K_** - V^T V per chain, lower triangle */
         if (s->p8) {
@@ -742,7 +747,7 @@ int gpdm_gen_cl_energy_create(struct gpdm_cl_ctx *ctx, const gpdm_dyn *dyn, int 
                   {"gen_ginv", &s->k_ginv},     {"gen_markov", &s->k_markov},
                   {"gen_contract", &s->k_contract}, {"gen_assemble", &s->k_assemble},
                   {"gen_rows_v8", &s->k_rows8},     {"gen_contract_v8", &s->k_contract8},
-                  {"gen_chol_v8", &s->k_chol8}};
+                  {"gen_chol_v8", &s->k_chol8},     {"gen_kss_v8", &s->k_kss8}};
         for (size_t i = 0; i < sizeof ks / sizeof ks[0]; i++)
             if ((status = gpdm_cl_kernel_get(ctx, "gen_energy.cl", s->defines, ks[i].name,
                                              ks[i].k, err)))
