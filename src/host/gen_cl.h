@@ -54,7 +54,8 @@
  * host-side eval); enqueue creates nothing (no buffer, program, kernel or event unless
  * profiling is on), sets arguments and enqueues without blocking. Device memory is about
  * 3 N_d C(T-2) doubles (K_* / P, V / H, the RBF part), plus 2 C (T-2)^2 in joint form and
- * 2 N_d^2 (L^-1 and its transpose).
+ * 2 N_d^2 (L^-1 and its transpose); the CPU forms add V^T packed (joint, about N_d C(T-2))
+ * and the packed copies of L^-1, L^-T, U and A (about 2 N_d^2).
  *
  * Ownership: the provider keeps copies of what it needs from dyn and starts (neither is
  * borrowed); the ctx is borrowed and must outlive the provider. Free with
