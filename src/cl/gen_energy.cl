@@ -189,6 +189,24 @@ __kernel void gen_kss_v8(const int C, const int np, __global const REAL *Uh, con
     }
 }
 
+/* Column k of Beta = S^-1 R for one chain from S's Cholesky factor L (lower, in Sc): b = r,
+ * L y = b (column form), L^T b = y (dot form). Rc, Bc: np x q row-major. */
+static void gen_chol_solve(const int np, __global const REAL *Sc, __global const REAL *Rc,
+                           __global REAL *Bc, const int k)
+{
+    for (int i = 0; i < np; i++) Bc[i * GEN_Q + k] = Rc[i * GEN_Q + k];
+    for (int j = 0; j < np; j++) { /* L y = r, column form */
+        const REAL y = Bc[j * GEN_Q + k] / Sc[GPDM_CM(j, j, np)];
+        Bc[j * GEN_Q + k] = y;
+        for (int i = j + 1; i < np; i++) Bc[i * GEN_Q + k] -= Sc[GPDM_CM(i, j, np)] * y;
+    }
+    for (int j = np - 1; j >= 0; j--) { /* L^T b = y, dot form */
+        REAL s = Bc[j * GEN_Q + k];
+        for (int i = j + 1; i < np; i++) s -= Sc[GPDM_CM(i, j, np)] * Bc[i * GEN_Q + k];
+        Bc[j * GEN_Q + k] = s / Sc[GPDM_CM(j, j, np)];
+    }
+}
+
 /* Joint form, one work-group per chain: Cholesky of S (lower, in place, no jitter; a
  * non-positive or non-finite pivot fails the chain), Beta = S^-1 R (work-items k < q each
  * solve one column), E = q/2 ln|S| + 1/2 sum R .* Beta into Ep[c np] (zeros at the other
@@ -238,19 +256,7 @@ void gen_chol(const int np, __global REAL *S, __global const REAL *R, __global i
     }
     __global REAL *Bc = Bt + (size_t)c * np * GEN_Q;
     __global const REAL *Rc = R + (size_t)c * np * GEN_Q;
-    for (int k = lid; k < GEN_Q; k += GEN_WG) {
-        for (int i = 0; i < np; i++) Bc[i * GEN_Q + k] = Rc[i * GEN_Q + k];
-        for (int j = 0; j < np; j++) { /* L y = r, column form */
-            const REAL y = Bc[j * GEN_Q + k] / Sc[GPDM_CM(j, j, np)];
-            Bc[j * GEN_Q + k] = y;
-            for (int i = j + 1; i < np; i++) Bc[i * GEN_Q + k] -= Sc[GPDM_CM(i, j, np)] * y;
-        }
-        for (int j = np - 1; j >= 0; j--) { /* L^T b = y, dot form */
-            REAL s = Bc[j * GEN_Q + k];
-            for (int i = j + 1; i < np; i++) s -= Sc[GPDM_CM(i, j, np)] * Bc[i * GEN_Q + k];
-            Bc[j * GEN_Q + k] = s / Sc[GPDM_CM(j, j, np)];
-        }
-    }
+    for (int k = lid; k < GEN_Q; k += GEN_WG) gen_chol_solve(np, Sc, Rc, Bc, k);
     barrier(CLK_GLOBAL_MEM_FENCE);
     REAL tr = (REAL)0;
     for (int i = lid; i < np * GEN_Q; i += GEN_WG) tr += Rc[i] * Bc[i];
@@ -296,19 +302,7 @@ __kernel void gen_chol_v8(const int np, const int C, __global REAL *S, __global 
     __global REAL *Bc = Bt + (size_t)c * np * GEN_Q;
     __global const REAL *Rc = R + (size_t)c * np * GEN_Q;
     REAL tr = (REAL)0;
-    for (int k = 0; k < GEN_Q; k++) {
-        for (int i = 0; i < np; i++) Bc[i * GEN_Q + k] = Rc[i * GEN_Q + k];
-        for (int j = 0; j < np; j++) { /* L y = r, column form */
-            const REAL y = Bc[j * GEN_Q + k] / Sc[GPDM_CM(j, j, np)];
-            Bc[j * GEN_Q + k] = y;
-            for (int i = j + 1; i < np; i++) Bc[i * GEN_Q + k] -= Sc[GPDM_CM(i, j, np)] * y;
-        }
-        for (int j = np - 1; j >= 0; j--) { /* L^T b = y, dot form */
-            REAL s = Bc[j * GEN_Q + k];
-            for (int i = j + 1; i < np; i++) s -= Sc[GPDM_CM(i, j, np)] * Bc[i * GEN_Q + k];
-            Bc[j * GEN_Q + k] = s / Sc[GPDM_CM(j, j, np)];
-        }
-    }
+    for (int k = 0; k < GEN_Q; k++) gen_chol_solve(np, Sc, Rc, Bc, k);
     for (int i = 0; i < np * GEN_Q; i++) tr += Rc[i] * Bc[i];
     const REAL e = (REAL)0.5 * GEN_Q * ((REAL)2 * ldet) + (REAL)0.5 * tr;
     Ec[0] = isfinite(e) ? e : INFINITY;
@@ -477,12 +471,12 @@ static void gen_store8(const GEN_REAL8 v, __global REAL *p, const int n)
     for (int r = 0; r < n; r++) p[r] = t[r];
 }
 
-/* gen_rows for one column cm = get_global_id(0) < CM. */
-__kernel void gen_rows_v8(const int nd, const int np, const int CM, __global const REAL *Up,
+/* gen_rows for one column cm = get_global_id(0) < CM (gen_rows' arguments, then CM). */
+__kernel void gen_rows_v8(const int nd, const int np, __global const REAL *Up,
                           __global const REAL *Ap, __global const REAL *Uh,
                           __global const REAL *x, __global const int *fail, const REAL a1,
                           const REAL ha2, const REAL a3, __global REAL *Ks, __global REAL *Kr,
-                          __global REAL *R)
+                          __global REAL *R, const int CM)
 {
     const int cm = (int)get_global_id(0);
     if (cm >= CM) return;
@@ -515,13 +509,14 @@ __kernel void gen_rows_v8(const int nd, const int np, const int CM, __global con
     }
 }
 
-/* gen_contract for one column cm = get_global_id(0) < CM. */
-__kernel void gen_contract_v8(const int nd, const int np, const int CM, const int joint,
+/* gen_contract for one column cm = get_global_id(0) < CM (gen_contract's arguments, then
+ * CM). */
+__kernel void gen_contract_v8(const int nd, const int np, const int joint,
                               __global const REAL *Up, __global const REAL *Ap,
                               __global const REAL *Kr, __global const REAL *HP,
                               __global const REAL *Bt, __global const REAL *G,
                               __global const REAL *Uh, __global const int *fail, const REAL a1,
-                              const REAL a2, const REAL a3, __global REAL *dU)
+                              const REAL a2, const REAL a3, __global REAL *dU, const int CM)
 {
     const int cm = (int)get_global_id(0);
     if (cm >= CM) return;

@@ -203,7 +203,7 @@ static int gcl_enqueue(gpdm_cl_energy *self, cl_mem x, cl_mem E, cl_mem grad, gp
     if (!x || !E || !grad)
         return gpdm_err_set(err, GPDM_ERR_INVALID, "gen_cl: NULL device buffer");
     const int joint = s->mode == GPDM_DYN_JOINT;
-    const cl_int cC = s->C, cnp = s->np, cnd = s->Nd, cjoint = joint;
+    const cl_int cC = s->C, cnp = s->np, cnd = s->Nd, cjoint = joint, cCM = s->CM;
     const cl_double a1 = s->a[0], a2 = s->a[1], a3 = s->a[2], noise = 1.0 / s->a[3],
                     ha2 = 0.5 * s->a[1];
     const size_t wg = (size_t)s->wg, CM = (size_t)s->CM, C = (size_t)s->C,
@@ -222,40 +222,27 @@ static int gcl_enqueue(gpdm_cl_energy *self, cl_mem x, cl_mem E, cl_mem grad, gp
         const size_t l = 64, g = round_up(C, l);
         if ((status = launch(s, k, 1, &g, &l, GS_GATHER, err))) goto fail;
     }
-    /* K_*, K_rbf, R: one work-group per column, or on a CPU one work-item per column */
+    /* K_*, K_rbf, R: one work-group per column, or on a CPU one work-item per column (over
+     * the packed training data) */
+    const cl_mem dUx = s->v8 ? s->dUp : s->dU, dAx = s->v8 ? s->dAp : s->dA;
+    k = s->v8 ? s->k_rows8 : s->k_rows;
+    ARG(k, 0, cnd);
+    ARG(k, 1, cnp);
+    ARG(k, 2, dUx);
+    ARG(k, 3, dAx);
+    ARG(k, 4, s->dUh);
+    ARG(k, 5, x);
+    ARG(k, 6, s->dfail);
+    ARG(k, 7, a1);
+    ARG(k, 8, ha2);
+    ARG(k, 9, a3);
+    ARG(k, 10, s->dB1);
+    ARG(k, 11, s->dKr);
+    ARG(k, 12, s->dR);
     if (s->v8) {
-        const cl_int cCM = s->CM;
-        k = s->k_rows8;
-        ARG(k, 0, cnd);
-        ARG(k, 1, cnp);
-        ARG(k, 2, cCM);
-        ARG(k, 3, s->dUp);
-        ARG(k, 4, s->dAp);
-        ARG(k, 5, s->dUh);
-        ARG(k, 6, x);
-        ARG(k, 7, s->dfail);
-        ARG(k, 8, a1);
-        ARG(k, 9, ha2);
-        ARG(k, 10, a3);
-        ARG(k, 11, s->dB1);
-        ARG(k, 12, s->dKr);
-        ARG(k, 13, s->dR);
+        ARG(k, 13, cCM);
         if ((status = launch(s, k, 1, &CM, NULL, GS_ROWS, err))) goto fail;
     } else {
-        k = s->k_rows;
-        ARG(k, 0, cnd);
-        ARG(k, 1, cnp);
-        ARG(k, 2, s->dU);
-        ARG(k, 3, s->dA);
-        ARG(k, 4, s->dUh);
-        ARG(k, 5, x);
-        ARG(k, 6, s->dfail);
-        ARG(k, 7, a1);
-        ARG(k, 8, ha2);
-        ARG(k, 9, a3);
-        ARG(k, 10, s->dB1);
-        ARG(k, 11, s->dKr);
-        ARG(k, 12, s->dR);
         const size_t g = CM * wg;
         if ((status = launch(s, k, 1, &g, &wg, GS_ROWS, err))) goto fail;
     }
@@ -403,43 +390,26 @@ static int gcl_enqueue(gpdm_cl_energy *self, cl_mem x, cl_mem E, cl_mem grad, gp
         if (status) goto fail;
     }
     cl_mem hp = joint ? s->dB2 : s->dB1, gg = joint ? s->dS : s->dgd;
+    k = s->v8 ? s->k_contract8 : s->k_contract;
+    ARG(k, 0, cnd);
+    ARG(k, 1, cnp);
+    ARG(k, 2, cjoint);
+    ARG(k, 3, dUx);
+    ARG(k, 4, dAx);
+    ARG(k, 5, s->dKr);
+    ARG(k, 6, hp);
+    ARG(k, 7, s->dBt);
+    ARG(k, 8, gg);
+    ARG(k, 9, s->dUh);
+    ARG(k, 10, s->dfail);
+    ARG(k, 11, a1);
+    ARG(k, 12, a2);
+    ARG(k, 13, a3);
+    ARG(k, 14, s->ddU);
     if (s->v8) {
-        const cl_int cCM = s->CM;
-        k = s->k_contract8;
-        ARG(k, 0, cnd);
-        ARG(k, 1, cnp);
-        ARG(k, 2, cCM);
-        ARG(k, 3, cjoint);
-        ARG(k, 4, s->dUp);
-        ARG(k, 5, s->dAp);
-        ARG(k, 6, s->dKr);
-        ARG(k, 7, hp);
-        ARG(k, 8, s->dBt);
-        ARG(k, 9, gg);
-        ARG(k, 10, s->dUh);
-        ARG(k, 11, s->dfail);
-        ARG(k, 12, a1);
-        ARG(k, 13, a2);
-        ARG(k, 14, a3);
-        ARG(k, 15, s->ddU);
+        ARG(k, 15, cCM);
         if ((status = launch(s, k, 1, &CM, NULL, GS_CONTRACT, err))) goto fail;
     } else {
-        k = s->k_contract;
-        ARG(k, 0, cnd);
-        ARG(k, 1, cnp);
-        ARG(k, 2, cjoint);
-        ARG(k, 3, s->dU);
-        ARG(k, 4, s->dA);
-        ARG(k, 5, s->dKr);
-        ARG(k, 6, hp);
-        ARG(k, 7, s->dBt);
-        ARG(k, 8, gg);
-        ARG(k, 9, s->dUh);
-        ARG(k, 10, s->dfail);
-        ARG(k, 11, a1);
-        ARG(k, 12, a2);
-        ARG(k, 13, a3);
-        ARG(k, 14, s->ddU);
         const size_t g = CM * wg;
         if ((status = launch(s, k, 1, &g, &wg, GS_CONTRACT, err))) goto fail;
     }
