@@ -347,6 +347,27 @@ __kernel void gen_ginv(const int C, const int np, __global const REAL *W,
     Sc[GPDM_CM(j, i, np)] = v;
 }
 
+/* gen_ginv for a CPU device: work-item (j, c) fills column j (rows i >= j, and the mirror
+ * row) of chain c's G; the same dots as gen_ginv, fewer work-items. */
+__kernel void gen_ginv_v8(const int C, const int np, __global const REAL *W,
+                          __global const REAL *Bt, __global const int *fail, __global REAL *S)
+{
+    const int j = (int)get_global_id(0), c = (int)get_global_id(1);
+    if (j >= np || c >= C || fail[c]) return;
+    __global const REAL *Wc = W + (size_t)c * np * np;
+    __global const REAL *bj = Bt + ((size_t)c * np + j) * GEN_Q;
+    __global REAL *Sc = S + (size_t)c * np * np;
+    for (int i = j; i < np; i++) {
+        const REAL g = gen_dot(np - i, Wc + GPDM_CM(i, i, np), Wc + GPDM_CM(i, j, np));
+        __global const REAL *bi = Bt + ((size_t)c * np + i) * GEN_Q;
+        REAL bb = (REAL)0;
+        for (int l = 0; l < GEN_Q; l++) bb += bi[l] * bj[l];
+        const REAL v = (REAL)0.5 * GEN_Q * g - (REAL)0.5 * bb;
+        Sc[GPDM_CM(i, j, np)] = v;
+        Sc[GPDM_CM(j, i, np)] = v;
+    }
+}
+
 /* Markov form, one work-group per column cm: S_mm = k(u, u) - |V[:, cm]|^2 (reduced), the pair's
  * energy term into Ep[cm] (+INF if S_mm is not > 0), Beta = R / S_mm, gd = diag(G). */
 __kernel __attribute__((reqd_work_group_size(GEN_WG, 1, 1)))

@@ -35,7 +35,7 @@ typedef struct gcl {
     int wg, gts, gwpt, v8, v8nb, p8, p8nb, Pn, tnr, tnc, tnw; /* Pn: 8-row panels of N_d */
     char defines[160], gdefines[160];
     cl_kernel k_gather, k_rows, k_kss, k_bgemm, k_v8, k_p8, k_v8tn, k_chol, k_trinv, k_ginv, k_markov,
-        k_contract, k_assemble, k_rows8, k_contract8, k_chol8, k_kss8;
+        k_contract, k_assemble, k_rows8, k_contract8, k_chol8, k_kss8, k_ginv8;
     cl_mem dU, dA, dUp, dAp, dVt, dLinv, dLinvT, dLinvP, dLinvTP, dstarts, dUh, dfail, dB1, dKr, dB2, dR, dBt, dS, dW, dEp, dgd, ddU;
     cl_mem dx, dE, dgrad; /* for gpdm_gen_cl_energy_eval */
     /* profiling */
@@ -367,14 +367,17 @@ static int gcl_enqueue(gpdm_cl_energy *self, cl_mem x, cl_mem E, cl_mem grad, gp
             const size_t local[2] = {16, 1}, global[2] = {round_up(np, 16), C};
             if ((status = launch(s, k, 2, global, local, GS_INV, err))) goto fail;
         }
-        k = s->k_ginv;
+        k = s->v8 ? s->k_ginv8 : s->k_ginv;
         ARG(k, 0, cC);
         ARG(k, 1, cnp);
         ARG(k, 2, s->dW);
         ARG(k, 3, s->dBt);
         ARG(k, 4, s->dfail);
         ARG(k, 5, s->dS);
-        {
+        if (s->v8) {
+            const size_t global[2] = {np, C};
+            if ((status = launch(s, k, 2, global, NULL, GS_INV, err))) goto fail;
+        } else {
             const size_t local[2] = {64, 1}, global[2] = {round_up(np * np, 64), C};
             if ((status = launch(s, k, 2, global, local, GS_INV, err))) goto fail;
         }
@@ -717,7 +720,8 @@ int gpdm_gen_cl_energy_create(struct gpdm_cl_ctx *ctx, const gpdm_dyn *dyn, int 
                   {"gen_ginv", &s->k_ginv},     {"gen_markov", &s->k_markov},
                   {"gen_contract", &s->k_contract}, {"gen_assemble", &s->k_assemble},
                   {"gen_rows_v8", &s->k_rows8},     {"gen_contract_v8", &s->k_contract8},
-                  {"gen_chol_v8", &s->k_chol8},     {"gen_kss_v8", &s->k_kss8}};
+                  {"gen_chol_v8", &s->k_chol8},     {"gen_kss_v8", &s->k_kss8},
+                  {"gen_ginv_v8", &s->k_ginv8}};
         for (size_t i = 0; i < sizeof ks / sizeof ks[0]; i++)
             if ((status = gpdm_cl_kernel_get(ctx, "gen_energy.cl", s->defines, ks[i].name,
                                              ks[i].k, err)))
