@@ -24,8 +24,10 @@ quick=${GPDM_TEST_QUICK:-0}
 MODEL="$T/m.gpdm"
 "$GPDM" learn -a "$D/cmu/07.asf" -m "$D/cmu/07_01.amc" --subsample 4 --iters 60 -o "$MODEL" -q ||
   { echo "FAIL: learn"; exit 1; }
+# (--max-drift 1: this small 30 fps model drifts up to ~0.6 length scales, past the default
+# guard; the guard's own checks are below)
 S=(-n 6 -T 30 --warmup 10 --iters 3 --leapfrog 4 --phase-jitter --phase-max 6 --spacing 1.2
-   --min-distance 0.8 --heading-jitter 20 --seed 7)
+   --min-distance 0.8 --heading-jitter 20 --seed 7 --max-drift 1)
 VID=()
 [ "$quick" != 0 ] && VID=(--no-videos)
 
@@ -64,7 +66,21 @@ assert [a["id"] for a in ag] == list(range(6))
 assert all(0 <= a["offset_frames"] <= 6 for a in ag) and len({a["offset_frames"] for a in ag}) > 1
 for a in ag:
     assert os.path.exists(os.path.join(d, a["file"])), a["file"]
-    assert a["seed"] == "7" and "accept_rate" in a["chain_diagnostics"], a
+    assert (a["seed"] == "7" and a["chain"] == a["id"]) or a["redraws"] > 0, a
+    assert "accept_rate" in a["chain_diagnostics"], a
+    assert a["chain_diagnostics"]["nearest_max_deg"] >= a["chain_diagnostics"]["nearest_mean_deg"]
+    v = a["variety"]
+    assert 0 <= v["most_similar_agent"] < 6 and v["most_similar_agent"] != a["id"], v
+    assert v["most_similar_deg"] > 0 and abs(v["most_similar_shift_frames"]) <= j["variety"]["max_shift_frames"], v
+    assert v["latent_drift"] > 0 and v["latent_drift_ls"] > 0 and v["sigma2_max"] > 0, v
+# the crowd's variety: the mean over the 15 pairs, the most similar pair's distance is its minimum
+cv = j["variety"]
+assert cv["pairs"] == 15 and cv["angle_columns"] > 10 and cv["max_shift_frames"] == round(0.5 * j["fps"]), cv
+assert cv["spread_min_deg"] == min(a["variety"]["most_similar_deg"] for a in ag), cv
+assert cv["spread_min_deg"] <= cv["spread_mean_deg"], cv
+assert abs(cv["latent_drift_ls_max"] - max(a["variety"]["latent_drift_ls"] for a in ag)) < 1e-12
+assert cv["max_drift_ls"] == 1 and cv["redraw_rounds"] == 3, cv
+assert cv["agents_redrawn"] == sum(a["redraws"] > 0 for a in ag), cv
 
 # --- BVH root paths (root OFFSET + first three channels = X Y Z position) ---
 def bvh_roots(path):
@@ -256,6 +272,24 @@ for l in links:
     assert os.path.exists(p), "broken link " + l
 for f in want: assert ("previews/" + f) in links, "report lacks " + f
 PY
+
+# --- the drift guard: a limit below every agent's drift, no redraws: one warning line ---
+"$GPDM" crowd "$MODEL" -o "$T/dr" "${S[@]}" --no-previews -q --max-drift 1e-6 --redraw 0 >"$T/o" 2>"$T/e"
+rc=$?
+[ $rc -eq 0 ] && [ "$(wc -l <"$T/e")" -eq 1 ] &&
+  grep -q "^gpdm: warning: 6 agent(s) drift out of the training region .* limit 1e-06, after 0 redraw round(s)): 0, 1, 2, 3, 4, 5$" "$T/e" &&
+  ok || { bad "drift warning (rc $rc)"; cat "$T/e"; }
+python3 -c "
+import json, sys; v = json.load(open(sys.argv[1]))['variety']
+assert v['agents_drifted'] == 6 and v['agents_redrawn'] == 0, v" "$T/dr/crowd.json" && ok || bad "manifest: 6 drifted"
+"$GPDM" crowd "$MODEL" -o "$T/dr2" "${S[@]}" --no-previews -q --max-drift 1e-6 --redraw 1 >"$T/o" 2>"$T/e"
+python3 -c "
+import json, sys; j = json.load(open(sys.argv[1])); v = j['variety']
+r = [a for a in j['agents'] if a['redraws']]
+assert v['agents_redrawn'] == len(r) and all(a['redraws'] == 1 and a['seed'] != '7' for a in r), v" \
+  "$T/dr2/crowd.json" && ok || bad "redraw round recorded in the manifest"
+"$GPDM" crowd "$MODEL" -o "$T/x" -n 2 --max-drift -1 2>/dev/null; [ $? -eq 2 ] && ok || bad "--max-drift -1 is a usage error"
+"$GPDM" crowd "$MODEL" -o "$T/x" -n 2 --redraw x 2>/dev/null; [ $? -eq 2 ] && ok || bad "--redraw x is a usage error"
 
 # --- --help, bad options, failures ---
 "$GPDM" crowd --help >"$T/h" 2>&1 && grep -q -- "--phase-jitter" "$T/h" && grep -q -- "--layout" "$T/h" &&

@@ -415,8 +415,11 @@ static void test_pipeline(void)
            cr.n, cr.T, cr.len, now_s() - t0, cr.closest, cr.place.replaced, cr.place.spacing);
     CHECK(cr.len == cr.T + 8 && cr.max_offset == 8, "sampled T + max offset frames (%d)", cr.len);
     CHECK_CLOSE(cr.unit_m, 0.0254 / 0.45, 1e-12, 0, "CMU unit in metres");
-    CHECK(crec.reports == s.sample.warmup + s.sample.iters && !crec.missing && !crec.bad_mean &&
-              !crec.bad_eps,
+    /* (the drift guard's redraw runs report too: a multiple of one run's iterations) */
+    printf("pipeline: tau %.4g, %d agents redrawn, %d still beyond %g l (drift max %.3f l)\n",
+           cr.tau, cr.redrawn, cr.drifted, s.max_drift, cr.variety.drift_ls_max);
+    CHECK(crec.reports > 0 && crec.reports % (s.sample.warmup + s.sample.iters) == 0 &&
+              !crec.missing && !crec.bad_mean && !crec.bad_eps,
           "per-chain HMC values in every report (%d reports, %d missing, %d/%d off the means)",
           crec.reports, crec.missing, crec.bad_mean, crec.bad_eps);
     {
@@ -556,6 +559,197 @@ out_model:
     gpdm_model_free(&m);
 }
 
+/* the aligned distance on synthetic motions, exact cases */
+static void test_distance(void)
+{
+    enum { T = 80, NA = 3, SH = 6 };
+    double a[T * NA], b[T * NA], c[T * NA];
+    for (int t = 0; t < T; t++)
+        for (int k = 0; k < NA; k++) {
+            a[t * NA + k] = 20 * sin(0.19 * t + k);
+            b[t * NA + k] = 20 * sin(0.19 * (t + SH) + k); /* a, SH frames ahead */
+            c[t * NA + k] = a[t * NA + k] + (k == 1 ? 3.0 : 0.0);
+        }
+    int sh = 99;
+    double d = gpdm_crowd_pose_distance(a, b, T, NA, 10, &sh);
+    CHECK(d < 1e-12 && sh == -SH, "shifted copy: distance %g at shift %d (want 0 at %d)", d, sh,
+          -SH);
+    double d0 = gpdm_crowd_pose_distance(a, b, T, NA, 0, &sh);
+    CHECK(d0 > 5 && sh == 0, "without alignment the shifted copy differs (%g)", d0);
+    d = gpdm_crowd_pose_distance(a, c, T, NA, 10, &sh);
+    CHECK_CLOSE(d, 3.0 / sqrt(3.0), 1e-12, 0, "one column offset by 3: RMS 3/sqrt(3)");
+    CHECK(sh == 0, "offset copy aligned at shift 0 (%d)", sh);
+    CHECK(gpdm_crowd_pose_distance(a, b, T, NA, 1000, &sh) < 1e-12, "shift capped at T/2, ok");
+}
+
+/* A small model, learned here (07_01 subsampled by 4). */
+static int small_model(gpdm_model *m, gpdm_skel *skel, char *mpath, size_t n)
+{
+    gpdm_err err;
+    gpdm_err_clear(&err);
+    const char *mot[1] = {test_data("cmu/07_01.amc")};
+    gpdm_learn_settings ls;
+    gpdm_learn_settings_init(&ls);
+    ls.subsample = 4;
+    ls.max_iter = quick ? 40 : 150;
+    gpdm_model_init(m);
+    gpdm_learn_result lr;
+    int rc = gpdm_learn_files(test_data("cmu/07.asf"), mot, 1, &ls, 0, NULL, NULL, m, &lr, &err);
+    if (!CHECK(rc == 0, "learn: %s", err.msg)) return rc;
+    snprintf(mpath, n, "%s/small.gpdm", test_tmpdir());
+    rc = gpdm_model_io_save(mpath, m, &err);
+    if (!rc) rc = gpdm_sample_load_skeleton(m, mpath, NULL, skel, NULL, &err);
+    CHECK(rc == 0, "model: %s", err.msg);
+    return rc;
+}
+
+/* variety grows with tau; drift measured against brute force; the drift guard redraws */
+static void test_variety(void)
+{
+    gpdm_model m;
+    gpdm_skel skel;
+    memset(&skel, 0, sizeof skel);
+    char mpath[4200];
+    if (small_model(&m, &skel, mpath, sizeof mpath)) {
+        gpdm_model_free(&m);
+        return;
+    }
+    gpdm_err err;
+    gpdm_crowd_settings s;
+    gpdm_crowd_settings_init(&s);
+    s.agents = quick ? 4 : 6;
+    s.frames = quick ? 20 : 40;
+    s.place.min_dist = 0;
+    s.sample.seed = 5;
+    s.sample.warmup = quick ? 8 : 20;
+    s.sample.iters = quick ? 3 : 6;
+    s.sample.leapfrog = 5;
+    s.sample.opt_iters = 30;
+    s.max_drift = 0; /* measure only */
+    s.tau_auto = 0;  /* the taus below as given */
+    double spread[2] = {0, 0};
+    const double taus[2] = {1, 256};
+    for (int k = 0; k < 2; k++) {
+        s.sample.tau = taus[k];
+        gpdm_crowd c;
+        gpdm_crowd_init(&c);
+        gpdm_err_clear(&err);
+        if (!CHECK(gpdm_crowd_build(&m, &skel, &s, &c, &err) == 0, "build tau %g: %s", taus[k],
+                   err.msg))
+            continue;
+        const gpdm_crowd_variety *v = &c.variety;
+        spread[k] = v->spread_mean_deg;
+        printf("variety tau %g: spread %.4f deg (min %.4f, pair %d-%d), drift %.3f l, %d pairs\n",
+               taus[k], v->spread_mean_deg, v->spread_min_deg, v->min_a, v->min_b, v->drift_ls_max,
+               v->pairs);
+        CHECK(v->pairs == c.n * (c.n - 1) / 2 && v->columns > 10 && v->max_shift > 0,
+              "all %d pairs over %d joint-angle columns", v->pairs, v->columns);
+        CHECK(v->spread_min_deg <= v->spread_mean_deg && v->min_a >= 0 && v->min_a < v->min_b,
+              "most similar pair");
+        /* drift and the most similar agent, against brute force */
+        const int T = c.res.T, q = c.res.q;
+        int bad = 0;
+        for (int i = 0; i < c.n; i++) {
+            double worst = 0;
+            for (int t = 0; t < T; t++) {
+                double best = INFINITY;
+                for (int j = 0; j < m.N; j++) {
+                    double d2 = 0;
+                    for (int e = 0; e < q; e++) {
+                        double u = c.res.latent[((size_t)i * T + t) * q + e] - m.X[j + e * m.N];
+                        d2 += u * u;
+                    }
+                    best = fmin(best, d2);
+                }
+                worst = fmax(worst, sqrt(best));
+            }
+            bad += fabs(worst - c.diag[i].drift) > 1e-12 * fmax(1, worst) ||
+                   fabs(c.diag[i].drift_ls - worst * sqrt(m.a[1])) > 1e-9 * fmax(1, worst);
+            bad += c.diag[i].similar < 0 || c.diag[i].similar == i ||
+                   c.diag[i].similar_deg < v->spread_min_deg;
+        }
+        CHECK(!bad, "tau %g: %d agents with a wrong drift or most similar agent", taus[k], bad);
+        CHECK(c.drifted == 0 && c.redrawn == 0, "guard off: nothing redrawn or flagged");
+        gpdm_crowd_free(&c);
+    }
+    CHECK(spread[1] > 3 * spread[0] && spread[0] > 0,
+          "tau 256 spreads the agents more than tau 1 (%g vs %g deg)", spread[1], spread[0]);
+
+    /* THE TEMPERATURE: tau = max(1, a4 (R s)^2), s the median consecutive latent distance */
+    {
+        double st[4096], step;
+        int k = 0;
+        for (int i = 0; i + 1 < m.N && k < 4096; i++) {
+            double d2 = 0;
+            for (int e = 0; e < m.q; e++)
+                d2 += pow(m.X[i + 1 + e * m.N] - m.X[i + e * m.N], 2);
+            st[k++] = sqrt(d2);
+        }
+        int below = 0, above = 0;
+        const int K = s.sample.warmup + s.sample.iters;
+        const double tau = gpdm_crowd_auto_tau(&m, 0.2, K, &step);
+        for (int i = 0; i < k; i++) {
+            below += st[i] < step;
+            above += st[i] > step;
+        }
+        CHECK(abs(below - above) <= 1 && step > 0, "step %g is the median (%d below, %d above)",
+              step, below, above);
+        CHECK_CLOSE(tau, fmax(1, m.a[3] * pow(0.2 * step, 2) * 50.0 / K), 1e-12, 0, "auto tau");
+        CHECK_CLOSE(gpdm_crowd_auto_tau(&m, 0.2, 4 * K, NULL), fmax(1, tau / 4), 1e-12, 0,
+                    "4x the iterations: a quarter of the temperature");
+        CHECK(gpdm_crowd_auto_tau(&m, 0, K, NULL) == 1, "variety 0: tau 1");
+        gpdm_crowd_settings sa = s;
+        sa.tau_auto = 1;
+        sa.variety = 0.2;
+        gpdm_crowd ca;
+        gpdm_crowd_init(&ca);
+        if (CHECK(gpdm_crowd_build(&m, &skel, &sa, &ca, &err) == 0, "auto tau build: %s", err.msg))
+            CHECK(ca.tau == tau && ca.step == step, "the crowd samples at the auto tau %g (%g)",
+                  tau, ca.tau);
+        gpdm_crowd_free(&ca);
+    }
+
+    /* the guard: a limit below every agent's drift flags them all; redraws keep a motion only
+     * when it drifts less, with the redraw run's seed and chain */
+    s.sample.tau = 1;
+    s.max_drift = 1e-9;
+    s.redraw = 0;
+    gpdm_crowd c0, c1;
+    gpdm_crowd_init(&c0);
+    gpdm_crowd_init(&c1);
+    if (CHECK(gpdm_crowd_build(&m, &skel, &s, &c0, &err) == 0, "guard, 0 rounds: %s", err.msg))
+        CHECK(c0.drifted == c0.n && c0.redrawn == 0, "0 rounds: all %d flagged (%d), none redrawn",
+              c0.n, c0.drifted);
+    s.redraw = 2;
+    if (CHECK(gpdm_crowd_build(&m, &skel, &s, &c1, &err) == 0, "guard, 2 rounds: %s", err.msg) &&
+        c0.diag) {
+        int bad = 0, redrawn = 0;
+        for (int i = 0; i < c1.n; i++) {
+            if (c1.src_redraws[i] == 0) {
+                bad += c1.src_seed[i] != s.sample.seed || c1.src_chain[i] != i ||
+                       c1.diag[i].drift != c0.diag[i].drift;
+                continue;
+            }
+            redrawn++;
+            const uint64_t want =
+                s.sample.seed + (uint64_t)c1.src_redraws[i] * 0x9E3779B97F4A7C15ull;
+            bad += c1.src_redraws[i] > 2 || c1.src_seed[i] != want || c1.src_chain[i] < 0 ||
+                   c1.src_chain[i] >= c1.n || !(c1.diag[i].drift < c0.diag[i].drift);
+        }
+        CHECK(!bad && redrawn == c1.redrawn && c1.drifted == c1.n,
+              "2 rounds: %d redrawn (%d bad records), all still flagged at this limit", redrawn,
+              bad);
+        printf("guard: %d of %d agents redrawn to a smaller drift\n", redrawn, c1.n);
+    }
+    gpdm_crowd_free(&c0);
+    gpdm_crowd_free(&c1);
+    s.max_drift = -1;
+    CHECK(gpdm_crowd_build(&m, &skel, &s, &c0, &err) == GPDM_ERR_INVALID, "negative guard refused");
+    gpdm_crowd_free(&c0);
+    gpdm_skel_free(&skel);
+    gpdm_model_free(&m);
+}
+
 int main(void)
 {
     const char *qe = getenv("GPDM_TEST_QUICK");
@@ -563,7 +757,9 @@ int main(void)
     test_layouts();
     test_guarantee();
     test_quat();
+    test_distance();
     test_require_data();
     test_pipeline();
+    test_variety();
     return test_summary();
 }

@@ -27,10 +27,12 @@ static void usage(FILE *f)
             "                             bone meshes per agent, one animation; opens in\n"
             "                             Blender: File > Import > glTF 2.0)\n"
             "  DIR/crowd.json             manifest: per agent its file, position, heading,\n"
-            "                             start-time offset, seed and chain diagnostics\n"
+            "                             start-time offset, seed, chain diagnostics and\n"
+            "                             variety (most similar agent, latent drift); the\n"
+            "                             crowd's spread (phase-aligned joint-angle distance)\n"
             "  DIR/previews/              latent-space figures (PNG+SVG), motion filmstrip and\n"
             "                             MP4, crowd from above and three-quarter (PNG+MP4),\n"
-            "                             HMC warm-up and sigma_Y^2 plots\n"
+            "                             HMC warm-up and sigma_Y^2 plots, learning curve\n"
             "  DIR/index.html             the report page of all of it ('gpdm report DIR')\n"
             "Every file is written to a temporary file and renamed.\n"
             "\n"
@@ -49,9 +51,28 @@ static void usage(FILE *f)
             "      --phase-max F       largest offset in frames (default: 1 s of motion)\n"
             "      --unit-m M          metres per skeleton file unit (default: from the ASF\n"
             "                          units; for a BVH skeleton 1.7 m / its height)\n"
-            "      --tau T             sampling temperature (default 1; > 1 more varied)\n"
+            "      --variety R         how differently the agents move (default %g): sample at\n"
+            "                          tau = max(1, a4 (R s)^2 50 / K), s the median step between\n"
+            "                          consecutive training latents, K = --warmup + --iters: at\n"
+            "                          K 50 a one-step dynamics noise of R s (the agents spread\n"
+            "                          like a diffusion, ~ tau K: this holds tau K); 0: tau 1,\n"
+            "                          the model's own posterior. On the demo's model (07_01 at\n"
+            "                          60 fps, 24 agents; docs/variety.md, scripts/variety-study):\n"
+            "                            R 0 (tau 1):  agents 0.04 deg apart (joint angles, phase-\n"
+            "                                          aligned), nearest training pose 1.05 deg\n"
+            "                            R 0.2, K 50:  1.90 deg apart, nearest pose 1.40 deg\n"
+            "                            R 0.2, K 200: 1.55 deg apart, nearest pose 1.30 deg\n"
+            "                          (the walker's own successive steps differ by 2.8 deg);\n"
+            "                          tau K of 2e5 and more puts frames at the mean pose\n"
+            "      --tau T             sampling temperature, instead of --variety\n"
+            "      --max-drift G       drift guard: an agent whose latents come farther than G\n"
+            "                          length scales of the dynamics kernel (1/sqrt(a2)) from\n"
+            "                          every training latent is redrawn with a new seed (default\n"
+            "                          %g; 0: off); agents still beyond it are named in a warning\n"
+            "      --redraw K          redraw rounds of the drift guard (default %d; 0: warn only)\n"
             "      --seed S            random seed of sampling and placement (default 1)\n"
-            "      --start-frame K     start from training frames K, K+1, or 'random' (default 0)\n"
+            "      --start-frame K     start from training frames K, K+1, or 'random' (default 0;\n"
+            "                          random adds no variety on 07_01, its agents drift away)\n"
             "      --warmup W          HMC warm-up iterations (default %d)\n"
             "      --iters I           HMC sampling iterations (default %d)\n"
             "      --leapfrog L        leapfrog steps per iteration (default %d)\n"
@@ -71,7 +92,8 @@ static void usage(FILE *f)
             "Exit status: 0 ok, 1 failure (one line 'gpdm: ...'; also when the agents cannot be\n"
             "placed apart), 2 usage error.\n",
             GPDM_CROWD_AGENTS, GPDM_SAMPLE_FRAMES, GPDM_CROWD_SPACING_M, GPDM_CROWD_MIN_DIST_M,
-            GPDM_CROWD_HEADING_DEG, GPDM_SAMPLE_WARMUP, GPDM_SAMPLE_ITERS, GPDM_SAMPLE_LEAPFROG);
+            GPDM_CROWD_HEADING_DEG, GPDM_CROWD_VARIETY, GPDM_CROWD_MAX_DRIFT, GPDM_CROWD_REDRAW,
+            GPDM_SAMPLE_WARMUP, GPDM_SAMPLE_ITERS, GPDM_SAMPLE_LEAPFROG);
 }
 
 static int parse_int_opt(const char *s, long lo, long hi, int *out)
@@ -123,7 +145,10 @@ int gpdm_cli_crowd(int argc, char **argv)
         O_THREADS,
         O_SKEL,
         O_NOPREV,
-        O_NOVID
+        O_NOVID,
+        O_MAXDRIFT,
+        O_REDRAW,
+        O_VARIETY
     };
     static const struct option opts[] = {{"output", required_argument, 0, 'o'},
                                          {"agents", required_argument, 0, 'n'},
@@ -148,6 +173,9 @@ int gpdm_cli_crowd(int argc, char **argv)
                                          {"skeleton", required_argument, 0, O_SKEL},
                                          {"no-previews", no_argument, 0, O_NOPREV},
                                          {"no-videos", no_argument, 0, O_NOVID},
+                                         {"max-drift", required_argument, 0, O_MAXDRIFT},
+                                         {"redraw", required_argument, 0, O_REDRAW},
+                                         {"variety", required_argument, 0, O_VARIETY},
                                          {"quiet", no_argument, 0, 'q'},
                                          {"verbose", no_argument, 0, 'v'},
                                          {"help", no_argument, 0, 'h'},
@@ -211,6 +239,14 @@ int gpdm_cli_crowd(int argc, char **argv)
             if (!gpdm_parse_double(optarg, &v) || !(v > 0))
                 return gpdm_cli_usage_error("crowd", "--tau needs a number > 0, got '%s'", optarg);
             set.sample.tau = v;
+            set.tau_auto = 0;
+            break;
+        case O_VARIETY:
+            if (!gpdm_parse_double(optarg, &v) || v < 0 || v > 100)
+                return gpdm_cli_usage_error("crowd", "--variety needs a number 0 .. 100, got '%s'",
+                                            optarg);
+            set.variety = v;
+            set.tau_auto = 1;
             break;
         case O_SEED: {
             char *end;
@@ -278,6 +314,17 @@ int gpdm_cli_crowd(int argc, char **argv)
         case O_SKEL: skel_override = optarg; break;
         case O_NOPREV: previews = 0; break;
         case O_NOVID: videos = 0; break;
+        case O_MAXDRIFT:
+            if (!gpdm_parse_double(optarg, &v) || v < 0 || v > 1e6)
+                return gpdm_cli_usage_error(
+                    "crowd", "--max-drift needs length scales >= 0 (0: off), got '%s'", optarg);
+            set.max_drift = v;
+            break;
+        case O_REDRAW:
+            if (!parse_int_opt(optarg, 0, 1000, &set.redraw))
+                return gpdm_cli_usage_error("crowd", "--redraw needs an integer 0 .. 1000, got '%s'",
+                                            optarg);
+            break;
         case 'q': verbosity = 0; break;
         case 'v': verbosity = 2; break;
         case 'h': usage(stdout); return 0;
@@ -321,6 +368,23 @@ int gpdm_cli_crowd(int argc, char **argv)
     set.sample.progress_inst = &verbosity;
     rc = gpdm_crowd_build(&m, &skel, &set, &cr, &err);
     if (rc) goto fail;
+    if (cr.drifted > 0) { /* one line, also with -q: these agents may look wrong */
+        char list[512];
+        size_t k = 0;
+        int shown = 0;
+        list[0] = '\0';
+        for (int i = 0; i < cr.n && k + 16 < sizeof list; i++)
+            if (cr.diag[i].drift_ls > set.max_drift) {
+                k += (size_t)snprintf(list + k, sizeof list - k, "%s%d", shown ? ", " : "", i);
+                shown++;
+            }
+        if (shown < cr.drifted) snprintf(list + k, sizeof list - k, ", ...");
+        fprintf(stderr,
+                "gpdm: warning: %d agent(s) drift out of the training region (latents up to "
+                "%.3g length scales from the nearest training latent, limit %g, after %d "
+                "redraw round(s)): %s\n",
+                cr.drifted, cr.variety.drift_ls_max, set.max_drift, cr.rounds, list);
+    }
     rc = gpdm_crowd_write(out, model_path, skel_used, &m, &set, &cr, &err);
     if (rc) goto fail;
     int skipped = 0;
@@ -355,6 +419,15 @@ int gpdm_cli_crowd(int argc, char **argv)
                "previews %.1f s, total %.1f s\n",
                cr.t_sample, cr.res.hmc.mean_accept, cr.res.hmc.total_divergences, cr.t_place,
                cr.t_build, t_prev, now_s() - t0);
+        printf("  variety: agents differ by %.2f deg on average (joint angles, phase-aligned; the "
+               "most similar pair %d, %d: %.2f deg); nearest training pose %.2f deg mean, %.2f "
+               "max; drift up to %.2f length scales%s\n",
+               cr.variety.spread_mean_deg, cr.variety.min_a, cr.variety.min_b,
+               cr.variety.spread_min_deg, cr.res.nearest_stat.mean, cr.res.nearest_stat.max,
+               cr.variety.drift_ls_max, cr.redrawn ? " (after redrawing)" : "");
+        if (cr.redrawn)
+            printf("  redrawn: %d agent(s) had drifted beyond %g length scales\n", cr.redrawn,
+                   set.max_drift);
     }
     gpdm_crowd_free(&cr);
     gpdm_skel_free(&skel);

@@ -394,6 +394,10 @@ void gpdm_crowd_settings_init(gpdm_crowd_settings *s)
     s->frames = GPDM_SAMPLE_FRAMES;
     gpdm_crowd_place_opts_init(&s->place);
     gpdm_sample_settings_init(&s->sample);
+    s->max_drift = GPDM_CROWD_MAX_DRIFT;
+    s->redraw = GPDM_CROWD_REDRAW;
+    s->tau_auto = 1;
+    s->variety = GPDM_CROWD_VARIETY;
 }
 
 void gpdm_crowd_init(gpdm_crowd *c)
@@ -415,6 +419,10 @@ void gpdm_crowd_free(gpdm_crowd *c)
     free(c->motion);
     free(c->warm_accept);
     free(c->warm_eps);
+    free(c->diag);
+    free(c->src_seed);
+    free(c->src_chain);
+    free(c->src_redraws);
     memset(c, 0, sizeof *c);
     gpdm_sample_result_init(&c->res);
 }
@@ -449,6 +457,114 @@ static double scene_unit(const gpdm_skel *skel, double given)
     return h > 0 ? 1.7 / h : 1.0;
 }
 
+static gpdm_sample_stat stat_of(const double *v, size_t n)
+{
+    gpdm_sample_stat s = {NAN, NAN, NAN, NAN};
+    if (n == 0) return s;
+    double sum = 0, ss = 0, mn = v[0], mx = v[0];
+    for (size_t i = 0; i < n; i++) {
+        sum += v[i];
+        mn = fmin(mn, v[i]);
+        mx = fmax(mx, v[i]);
+    }
+    const double mean = sum / (double)n;
+    for (size_t i = 0; i < n; i++)
+        ss += (v[i] - mean) * (v[i] - mean);
+    s.mean = mean;
+    s.sd = n > 1 ? sqrt(ss / (double)(n - 1)) : 0;
+    s.min = mn;
+    s.max = mx;
+    return s;
+}
+
+/* Moves motion j of r (M = k) into motion o of res (same T, q, D; draws_out 1). */
+static void take_motion(gpdm_sample_result *res, int o, const gpdm_sample_result *r, int j)
+{
+    const int T = res->T, q = res->q, D = res->D;
+    const size_t ld = (size_t)res->M * T, ldr = (size_t)r->M * T;
+    res->chain[o] = r->chain[j];
+    res->motion[o] = r->motion[j];
+    res->motion[o].chain = o;
+    memcpy(res->latent + (size_t)o * T * q, r->latent + (size_t)j * T * q,
+           sizeof(double) * (size_t)T * q);
+    for (int col = 0; col < D; col++)
+        memcpy(res->poses + (size_t)o * T + col * ld, r->poses + (size_t)j * T + col * ldr,
+               sizeof(double) * (size_t)T);
+    memcpy(res->sigma2 + (size_t)o * T, r->sigma2 + (size_t)j * T, sizeof(double) * (size_t)T);
+    memcpy(res->nearest + (size_t)o * T, r->nearest + (size_t)j * T, sizeof(double) * (size_t)T);
+}
+
+/* The drift guard (crowd.h, THE DRIFT GUARD) on c->res, then c->variety and c->diag anew. */
+static int redraw_drifted(const gpdm_model *m, const gpdm_crowd_settings *s,
+                          const gpdm_sample_settings *ss, gpdm_crowd *c, int max_shift,
+                          gpdm_err *err)
+{
+    const int n = c->n;
+    int *idx = malloc(sizeof(int) * (size_t)n);
+    gpdm_sample_result r;
+    gpdm_sample_result_init(&r);
+    int rc = idx ? GPDM_OK : gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
+    for (int round = 1; !rc && round <= s->redraw; round++) {
+        int k = 0;
+        for (int i = 0; i < n; i++)
+            if (c->diag[i].drift_ls > s->max_drift) idx[k++] = i;
+        if (!k) break;
+        c->rounds = round;
+        gpdm_sample_settings rs = *ss;
+        rs.chains = k;
+        rs.seed = ss->seed + (uint64_t)round * 0x9E3779B97F4A7C15ull;
+        rs.progress =
+            s->sample.progress; /* the caller's: the crowd's traces stay the first run's */
+        rs.progress_inst = s->sample.progress_inst;
+        rc = gpdm_sample_run(m, &rs, &r, err);
+        if (rc) break;
+        int back = 0; /* agents this round brought within the limit */
+        for (int j = 0; j < k; j++) {
+            const int i = idx[j];
+            const double dr = gpdm_crowd_latent_drift(m, r.latent + (size_t)j * r.T * r.q, r.T) /
+                              c->variety.ls_dyn;
+            if (!(dr < c->diag[i].drift_ls) || r.motion[j].fallback) continue;
+            take_motion(&c->res, i, &r, j);
+            c->diag[i].drift_ls = dr; /* recomputed below with the rest */
+            c->src_seed[i] = rs.seed;
+            c->src_chain[i] = j;
+            c->src_redraws[i] = round;
+            back += dr <= s->max_drift;
+        }
+        gpdm_sample_result_free(&r);
+        if (!back) break; /* the drift is the model's, not the draw's: more rounds cost only */
+    }
+    free(idx);
+    if (rc) return rc;
+    gpdm_sample_result *res = &c->res;
+    const size_t MT = (size_t)res->M * res->T;
+    double *cm = calloc((size_t)n, sizeof(double)), *cn = calloc((size_t)n, sizeof(double));
+    if (!cm || !cn) {
+        free(cm);
+        free(cn);
+        return gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
+    }
+    res->fallbacks = 0;
+    c->redrawn = 0;
+    for (int i = 0; i < n; i++) {
+        cm[i] = res->motion[i].sigma2_mean;
+        cn[i] = res->motion[i].nearest_mean;
+        res->fallbacks += res->motion[i].fallback != 0;
+        c->redrawn += c->src_redraws[i] > 0;
+    }
+    res->sigma2_stat = stat_of(res->sigma2, MT);
+    res->nearest_stat = stat_of(res->nearest, MT);
+    res->chain_sigma2_stat = stat_of(cm, (size_t)n);
+    res->chain_nearest_stat = stat_of(cn, (size_t)n);
+    free(cm);
+    free(cn);
+    rc = gpdm_crowd_variety_compute(m, res, max_shift, &c->variety, c->diag, err);
+    c->drifted = 0;
+    for (int i = 0; i < n && !rc; i++)
+        c->drifted += c->diag[i].drift_ls > s->max_drift;
+    return rc;
+}
+
 int gpdm_crowd_build(const gpdm_model *m, const gpdm_skel *skel, const gpdm_crowd_settings *s,
                      gpdm_crowd *c, gpdm_err *err)
 {
@@ -461,6 +577,12 @@ int gpdm_crowd_build(const gpdm_model *m, const gpdm_skel *skel, const gpdm_crow
                             "crowd: phase offset must be 0 .. 1000000 frames");
     if (!(s->unit_m >= 0) || !isfinite(s->unit_m))
         return gpdm_err_set(err, GPDM_ERR_INVALID, "crowd: unit must be > 0 metres");
+    if (s->tau_auto && (!(s->variety >= 0) || !(s->variety <= 100)))
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "crowd: variety %g (0 .. 100)", s->variety);
+    if (!(s->max_drift >= 0) || !isfinite(s->max_drift) || s->redraw < 0 || s->redraw > 1000)
+        return gpdm_err_set(err, GPDM_ERR_INVALID,
+                            "crowd: drift guard %g length scales, %d rounds (>= 0, 0..1000)",
+                            s->max_drift, s->redraw);
     const double t0 = now_s();
     const int n = s->agents, T = s->frames;
     c->n = n;
@@ -476,6 +598,9 @@ int gpdm_crowd_build(const gpdm_model *m, const gpdm_skel *skel, const gpdm_crow
     c->len = T + c->max_offset;
 
     gpdm_sample_settings ss = s->sample;
+    c->step = 0;
+    if (s->tau_auto) ss.tau = gpdm_crowd_auto_tau(m, s->variety, ss.warmup + ss.iters, &c->step);
+    c->tau = ss.tau;
     ss.chains = n;
     ss.frames = c->len;
     ss.placement = NULL;
@@ -502,6 +627,24 @@ int gpdm_crowd_build(const gpdm_model *m, const gpdm_skel *skel, const gpdm_crow
     }
     rc = gpdm_sample_run(m, &ss, &c->res, err);
     if (rc) goto fail;
+    c->diag = malloc(sizeof *c->diag * (size_t)n);
+    c->src_seed = malloc(sizeof *c->src_seed * (size_t)n);
+    c->src_chain = malloc(sizeof *c->src_chain * (size_t)n);
+    c->src_redraws = calloc((size_t)n, sizeof *c->src_redraws);
+    if (!c->diag || !c->src_seed || !c->src_chain || !c->src_redraws) {
+        rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
+        goto fail;
+    }
+    for (int i = 0; i < n; i++) {
+        c->src_seed[i] = ss.seed;
+        c->src_chain[i] = i;
+    }
+    {
+        const int max_shift = (int)lround(GPDM_CROWD_ALIGN_S / c->frame_time);
+        rc = gpdm_crowd_variety_compute(m, &c->res, max_shift, &c->variety, c->diag, err);
+        if (!rc && s->max_drift > 0) rc = redraw_drifted(m, s, &ss, c, max_shift, err);
+        if (rc) goto fail;
+    }
     c->t_sample = now_s() - t0;
 
     /* root paths at heading 0, relative to each path's first frame, metres */
@@ -690,7 +833,17 @@ static int write_manifest(const char *path, const char *model_path, const char *
     gpdm_json_obj_end(&j);
     gpdm_json_obj_begin(&j, "sampling");
     gpdm_json_str(&j, "seed", seed);
-    gpdm_json_num(&j, "tau", s->sample.tau);
+    gpdm_json_num(&j, "tau", c->tau);
+    if (s->tau_auto) {
+        gpdm_json_str(&j, "tau_rule",
+                      "max(1, a4 (variety * step)^2 * 50 / (warmup + iters)) (crowd.h THE "
+                      "TEMPERATURE)");
+        gpdm_json_num(&j, "variety", s->variety);
+        gpdm_json_num(&j, "step", c->step);
+        gpdm_json_num(&j, "noise_sd", sqrt(c->tau / m->a[3])); /* one-step, at this tau */
+    } else {
+        gpdm_json_str(&j, "tau_rule", "given");
+    }
     if (s->sample.start_frame == GPDM_SAMPLE_START_RANDOM)
         gpdm_json_str(&j, "start_frame", "random");
     else
@@ -731,8 +884,12 @@ static int write_manifest(const char *path, const char *model_path, const char *
         gpdm_json_arr_end(&j);
         gpdm_json_num(&j, "heading_deg", a->heading_deg);
         gpdm_json_int(&j, "offset_frames", a->offset);
-        gpdm_json_str(&j, "seed", seed);
-        gpdm_json_int(&j, "chain", i);
+        char aseed[32];
+        snprintf(aseed, sizeof aseed, "%llu",
+                 (unsigned long long)(c->src_seed ? c->src_seed[i] : s->sample.seed));
+        gpdm_json_str(&j, "seed", aseed);
+        gpdm_json_int(&j, "chain", c->src_chain ? c->src_chain[i] : i);
+        gpdm_json_int(&j, "redraws", c->src_redraws ? c->src_redraws[i] : 0);
         gpdm_json_int(&j, "replacements", a->replaced);
         gpdm_json_obj_begin(&j, "chain_diagnostics");
         gpdm_json_int(&j, "start_frame", ch->start_frame);
@@ -745,13 +902,52 @@ static int write_manifest(const char *path, const char *model_path, const char *
         gpdm_json_num(&j, "sigma2_mean", mo->sigma2_mean);
         gpdm_json_num(&j, "sigma2_max", mo->sigma2_max);
         gpdm_json_num(&j, "nearest_mean_deg", mo->nearest_mean);
+        gpdm_json_num(&j, "nearest_max_deg", mo->nearest_max);
         gpdm_json_str(&j, "fallback",
                       mo->fallback == 0 ? "none"
                                         : (mo->fallback == 1 ? "earlier-draw" : "optimised-start"));
         gpdm_json_obj_end(&j);
+        if (c->diag) {
+            const gpdm_crowd_diag *dg = &c->diag[i];
+            gpdm_json_obj_begin(&j, "variety");
+            gpdm_json_int(&j, "most_similar_agent", dg->similar);
+            gpdm_json_num(&j, "most_similar_deg", dg->similar_deg);
+            gpdm_json_int(&j, "most_similar_shift_frames", dg->similar_shift);
+            gpdm_json_num(&j, "latent_drift", dg->drift);
+            gpdm_json_num(&j, "latent_drift_ls", dg->drift_ls);
+            gpdm_json_num(&j, "sigma2_max", dg->sigma2_max);
+            gpdm_json_num(&j, "nearest_max_deg", dg->nearest_max);
+            gpdm_json_obj_end(&j);
+        }
         gpdm_json_obj_end(&j);
     }
     gpdm_json_arr_end(&j);
+    if (c->diag) {
+        const gpdm_crowd_variety *v = &c->variety;
+        gpdm_json_obj_begin(&j, "variety");
+        gpdm_json_str(&j, "measure",
+                      "aligned RMS joint-angle distance between two agents, degrees "
+                      "(best time shift within +-max_shift frames; crowd.h VARIETY AND DRIFT)");
+        gpdm_json_num(&j, "spread_mean_deg", v->spread_mean_deg);
+        gpdm_json_num(&j, "spread_min_deg", v->spread_min_deg);
+        gpdm_json_arr_begin(&j, "most_similar_pair");
+        gpdm_json_int(&j, NULL, v->min_a);
+        gpdm_json_int(&j, NULL, v->min_b);
+        gpdm_json_arr_end(&j);
+        gpdm_json_int(&j, "pairs", v->pairs);
+        gpdm_json_int(&j, "max_shift_frames", v->max_shift);
+        gpdm_json_int(&j, "angle_columns", v->columns);
+        gpdm_json_num(&j, "dyn_length_scale", v->ls_dyn);
+        gpdm_json_num(&j, "latent_drift_ls_max", v->drift_ls_max);
+        gpdm_json_num(&j, "max_drift_ls", s->max_drift);
+        gpdm_json_int(&j, "redraw_rounds", s->redraw);
+        gpdm_json_int(&j, "redraw_rounds_run", c->rounds);
+        gpdm_json_int(&j, "agents_redrawn", c->redrawn);
+        gpdm_json_int(&j, "agents_drifted", c->drifted);
+        gpdm_json_num(&j, "nearest_max_deg", c->res.nearest_stat.max);
+        gpdm_json_num(&j, "sigma2_max", c->res.sigma2_stat.max);
+        gpdm_json_obj_end(&j);
+    }
     gpdm_json_obj_begin(&j, "timings");
     gpdm_json_num(&j, "sample_s", c->t_sample);
     gpdm_json_num(&j, "place_s", c->t_place);

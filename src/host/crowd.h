@@ -47,6 +47,41 @@
  * GPDM_RNG_PLACEMENT (sub-stream 0: k = 0 heading, 1 offset, 2-3 nudge; sub-stream 1: the
  * random layout's darts, iteration = dart): the same inputs give the same placement.
  *
+ * VARIETY AND DRIFT (crowd_variety.c). Two agents "move alike but never identically" when
+ * their joint angles differ by a visible amount after the better of their phases is found:
+ * the distance between agents a and b is min over shifts s in [-S, S] (S = max_shift) of
+ * the RMS over the frames t that both have (t and t + s in 0..len-1; S is capped at len/2)
+ * and over the JOINT-ANGLE columns (role GPDM_POSE_ANGLE: not the root orientation, not the
+ * root velocity) of P_a(t) - P_b(t + s), in degrees, on the sampled poses (the whole len
+ * frames, before placement). The crowd's spread is the mean of it over the pairs (all pairs
+ * while n (n - 1) / 2 <= GPDM_CROWD_VARIETY_PAIRS, else each agent against the next
+ * GPDM_CROWD_VARIETY_PAIRS / n indices, cyclically); each agent records its most similar
+ * other agent. Drift of an agent: the largest, over its frames, distance from its latent
+ * point to the nearest training latent, also in units of the dynamics kernel's RBF length
+ * scale l = 1 / sqrt(a2) (k_X = a1 exp(-|x - x'|^2 / (2 l^2)) + ...): beyond a few l the
+ * dynamics only extrapolate linearly and the poses fall back towards the mean pose.
+ * THE TEMPERATURE. At tau = 1 the agents are the model's own posterior samples, and a GPDM
+ * learns very small dynamics noise (1/a4; 07_01 reaches the clamp a4 = 1e6), so they come
+ * out nearly identical (0.04 deg apart, docs/variety.md). Sampling exp(-E/tau) scales the
+ * dynamics noise variance by tau, so the crowd picks tau by the noise it wants: with
+ * settings.tau_auto, tau = max(1, a4 (R s)^2 K0 / K), s = the median distance between
+ * consecutive training latents, K = warm-up + sampling iterations, K0 =
+ * GPDM_CROWD_VARIETY_ITERS (gpdm_crowd_auto_tau): at K = K0 a one-step noise sd of R s, a
+ * fraction R of a typical step along the training trajectory, whatever the model's a4 and
+ * latent scale. The K0 / K: the agents are a short HMC run from one optimised trajectory,
+ * far from mixed, and they spread like a diffusion, spread^2 ~ tau K (measured on 07_01:
+ * spread^2 / (tau K) = 2-5e-5 deg^2 from tau 1 to 16384 and K 50 to 200), so holding tau K
+ * fixed keeps the variety, and the closeness to the clip, when the run is made longer.
+ * THE DRIFT GUARD (settings.max_drift = G > 0): after sampling, every agent with drift > G l
+ * is redrawn: round r = 1 .. settings.redraw samples the k agents still beyond G as chains
+ * 0..k-1 of one run with seed s + r * 0x9E3779B97F4A7C15 (mod 2^64; s = the crowd's seed,
+ * the same settings otherwise); agent i takes the new motion when its drift is smaller than
+ * the one it has. A round that brings no agent within G ends the redrawing (the drift is
+ * then the model's - its mean dynamics leave the training region - not the draw's; 07_02
+ * at 60 fps drifts so at every seed, docs/variety.md). Agents still beyond G after the last round
+ * are counted in gpdm_crowd.drifted (the CLI names them in a warning). The warm-up traces stay
+ * those of the first run; the manifest records each agent's seed, chain and redraws.
+ *
  * OWNERSHIP. gpdm_crowd_placement and gpdm_crowd own their arrays (their _free functions are
  * idempotent and accept zeroed structs). The model and skeleton are borrowed. */
 #ifndef GPDM_CROWD_H
@@ -131,6 +166,52 @@ void gpdm_crowd_world(const gpdm_crowd_paths *p, const gpdm_crowd_agent *a, int 
  * frame; INFINITY (and -1) when n < 2. */
 double gpdm_crowd_min_distance(const double *xz, int n, int T, int *a, int *b, int *frame);
 
+/* ---- variety and drift (crowd_variety.c; see VARIETY AND DRIFT) ------------------------ */
+#define GPDM_CROWD_VARIETY_PAIRS 20000 /* pairs evaluated at most */
+#define GPDM_CROWD_ALIGN_S       0.5   /* max_shift of the crowd's measure: half a second */
+#define GPDM_CROWD_MAX_DRIFT     0.5   /* default drift guard, in l (docs/variety.md) */
+#define GPDM_CROWD_VARIETY       0.2   /* default R of THE TEMPERATURE (docs/variety.md) */
+#define GPDM_CROWD_VARIETY_ITERS 50    /* K0 of THE TEMPERATURE */
+#define GPDM_CROWD_REDRAW        3     /* default redraw rounds */
+
+typedef struct gpdm_crowd_diag {
+    int similar;        /* the most similar other agent (-1 when there is none) */
+    double similar_deg; /* the aligned RMS joint-angle distance to it, degrees (NaN: none) */
+    int similar_shift;  /* the alignment: frame t of this agent ~ frame t + shift of it */
+    double drift;       /* largest distance to the nearest training latent (latent units) */
+    double drift_ls;    /* drift / l (dynamics length scale) */
+    double sigma2_max;  /* largest sigma_Y^2 over its frames */
+    double nearest_mean, nearest_max; /* distance to the nearest training pose, degrees */
+} gpdm_crowd_diag;
+
+typedef struct gpdm_crowd_variety {
+    double spread_mean_deg; /* mean aligned distance over the evaluated pairs (NaN: none) */
+    double spread_min_deg;  /* the most similar pair's (NaN: none) */
+    int min_a, min_b;       /* that pair (-1: none) */
+    int pairs;              /* pairs evaluated */
+    int max_shift;          /* S, frames */
+    int columns;            /* joint-angle columns compared */
+    double ls_dyn;          /* l = 1 / sqrt(a2) */
+    double drift_ls_max;    /* largest drift over the agents, in l */
+} gpdm_crowd_variety;
+
+/* Aligned distance of two motions a, b (T frames of na values each, frame-major:
+ * a[t * na + k]) as in VARIETY AND DRIFT; *shift (may be NULL) gets the best s. */
+double gpdm_crowd_pose_distance(const double *a, const double *b, int T, int na, int max_shift,
+                                int *shift /* OUT */);
+/* Drift of a latent trajectory x (T x q frame-major) from the model's training latents. */
+double gpdm_crowd_latent_drift(const gpdm_model *m, const double *x, int T);
+/* l = 1 / sqrt(a2) of the model's dynamics kernel. */
+double gpdm_crowd_dyn_length_scale(const gpdm_model *m);
+/* THE TEMPERATURE: tau for variety R (>= 0) and K = iterations (warm-up + sampling; <= 0:
+ * K = GPDM_CROWD_VARIETY_ITERS); *step (OUT, may be NULL): s. */
+double gpdm_crowd_auto_tau(const gpdm_model *m, double R, int iterations, double *step /* OUT */);
+/* Variety and drift of the res->M sampled motions (draws_out = 1: motion i = agent i):
+ * v (OUT) and d (OUT, res->M records). */
+int gpdm_crowd_variety_compute(const gpdm_model *m, const gpdm_sample_result *res, int max_shift,
+                               gpdm_crowd_variety *v /* OUT */, gpdm_crowd_diag *d /* OUT */,
+                               gpdm_err *err);
+
 /* ---- the whole scene ------------------------------------------------------------------- */
 typedef struct gpdm_crowd_settings {
     int agents;                  /* >= 1 (default GPDM_CROWD_AGENTS) */
@@ -138,6 +219,15 @@ typedef struct gpdm_crowd_settings {
     gpdm_crowd_place_opts place; /* seed: sample.seed is used */
     int phase_jitter;            /* 1: start-time offsets (default 0) */
     int phase_max;               /* max offset in frames; 0 (default): 1 s of motion */
+    double max_drift;            /* drift guard, in dynamics length scales l (VARIETY AND
+                                  * DRIFT): agents whose latents come farther than this from
+                                  * every training latent are redrawn; 0: off (default
+                                  * GPDM_CROWD_MAX_DRIFT) */
+    int redraw;                  /* redraw rounds (default GPDM_CROWD_REDRAW); 0: only
+                                  * flag them (gpdm_crowd.drifted) */
+    int tau_auto;                /* 1 (default): the sampling temperature from variety (THE
+                                  * TEMPERATURE); 0: sample.tau as given */
+    double variety;              /* R >= 0 of THE TEMPERATURE (default GPDM_CROWD_VARIETY) */
     double unit_m;               /* metres per file unit; 0 (default): see UNITS */
     gpdm_sample_settings sample; /* seed, tau, warm-up, iterations, leapfrog, backend, ...;
                                   * chains, frames and placement are set by the crowd */
@@ -146,6 +236,8 @@ void gpdm_crowd_settings_init(gpdm_crowd_settings *s /* OUT */);
 
 typedef struct gpdm_crowd {
     int n, T, len;     /* agents, scene frames, sampled frames (T + max offset) */
+    double tau;        /* the sampling temperature used (THE TEMPERATURE) */
+    double step;       /* s of THE TEMPERATURE (0 when tau was given) */
     double unit_m;     /* metres per model file unit */
     double frame_time; /* seconds per scene frame */
     double travel_yaw; /* of the sampled motions at heading 0 */
@@ -163,6 +255,15 @@ typedef struct gpdm_crowd {
      * warm-up iteration k at [i * nwarm + k] (NULL when there was no warm-up) */
     int nwarm;
     double *warm_accept, *warm_eps;
+    gpdm_crowd_variety variety; /* how alike the agents move, how far they drift */
+    gpdm_crowd_diag *diag;      /* n (owned) */
+    /* where agent i's motion comes from (n each, owned): the run seed and chain i, or, after
+     * a redraw (settings.max_drift), the redraw run's seed and chain */
+    uint64_t *src_seed;
+    int *src_chain, *src_redraws;
+    int redrawn; /* agents redrawn at least once */
+    int rounds;  /* redraw rounds run (<= settings.redraw) */
+    int drifted; /* agents still beyond max_drift after the last round (0 when off) */
     double t_sample, t_place, t_build; /* seconds */
 } gpdm_crowd;
 void gpdm_crowd_init(gpdm_crowd *c);
