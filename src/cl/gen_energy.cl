@@ -158,9 +158,11 @@ __kernel void gen_kss(const int C, const int np, __global const REAL *Uh, const 
 }
 
 /* gen_kss for a CPU device: work-item (j, c) fills column j of chain c's lower triangle,
- * rows i >= j, 8 rows at a time (exp on REAL8). */
+ * rows i >= j, 8 rows at a time (exp on REAL8), and both triangles of the RBF part into Kq
+ * (C x np x np) for gen_contract_v8, which then needs no exp of its own. */
 __kernel void gen_kss_v8(const int C, const int np, __global const REAL *Uh, const REAL a1,
-                         const REAL a2, const REAL a3, const REAL noise, __global REAL *S)
+                         const REAL a2, const REAL a3, const REAL noise, __global REAL *S,
+                         __global REAL *Kq)
 {
     const int j = (int)get_global_id(0), c = (int)get_global_id(1);
     if (j >= np || c >= C) return;
@@ -181,11 +183,18 @@ __kernel void gen_kss_v8(const int C, const int np, __global const REAL *Uh, con
             r2 += df * df;
             dot += ui * uj[d];
         }
-        GEN_REAL8 v = a1 * exp((REAL)-0.5 * a2 * r2) + a3 * dot;
+        const GEN_REAL8 kr = a1 * exp((REAL)-0.5 * a2 * r2);
+        GEN_REAL8 v = kr + a3 * dot;
         if (i0 == j) v.s0 += noise;
-        REAL t[8];
+        REAL t[8], tk[8];
         vstore8(v, 0, t);
-        for (int r = 0; r < n; r++) sc[i0 + r] = t[r];
+        vstore8(kr, 0, tk);
+        __global REAL *kq = Kq + (size_t)c * np * np;
+        for (int r = 0; r < n; r++) {
+            sc[i0 + r] = t[r];
+            kq[GPDM_CM(i0 + r, j, np)] = tk[r];
+            kq[GPDM_CM(j, i0 + r, np)] = tk[r];
+        }
     }
 }
 
@@ -272,7 +281,8 @@ void gen_chol(const int np, __global REAL *S, __global const REAL *R, __global i
 /* gen_chol for a CPU device: one work-item per chain c < C, the same factorisation in
  * right-looking column form (each update a contiguous REAL8 axmy down a column). */
 __kernel void gen_chol_v8(const int np, const int C, __global REAL *S, __global const REAL *R,
-                          __global int *fail, __global REAL *Bt, __global REAL *Ep)
+                          __global int *fail, __global REAL *Bt, __global REAL *Ep,
+                          __global REAL *W)
 {
     const int c = (int)get_global_id(0);
     if (c >= C) return;
@@ -302,7 +312,23 @@ __kernel void gen_chol_v8(const int np, const int C, __global REAL *S, __global 
     __global REAL *Bc = Bt + (size_t)c * np * GEN_Q;
     __global const REAL *Rc = R + (size_t)c * np * GEN_Q;
     REAL tr = (REAL)0;
-    for (int k = 0; k < GEN_Q; k++) gen_chol_solve(np, Sc, Rc, Bc, k);
+    /* the solves on one contiguous column at a time (chain c's W, overwritten later by
+     * gen_trinv, is the scratch): both substitutions then run on REAL8 */
+    __global REAL *w = W + (size_t)c * np * np;
+    for (int k = 0; k < GEN_Q; k++) {
+        for (int i = 0; i < np; i++) w[i] = Rc[i * GEN_Q + k];
+        for (int j = 0; j < np; j++) { /* L y = r, column form */
+            __global const REAL *lj = Sc + (size_t)j * np;
+            const REAL y = w[j] / lj[j];
+            w[j] = y;
+            gen_axmy(np - j - 1, y, lj + j + 1, w + j + 1);
+        }
+        for (int j = np - 1; j >= 0; j--) { /* L^T b = y, dot form */
+            __global const REAL *lj = Sc + (size_t)j * np;
+            w[j] = (w[j] - gen_dot(np - j - 1, lj + j + 1, w + j + 1)) / lj[j];
+        }
+        for (int i = 0; i < np; i++) Bc[i * GEN_Q + k] = w[i];
+    }
     for (int i = 0; i < np * GEN_Q; i++) tr += Rc[i] * Bc[i];
     const REAL e = (REAL)0.5 * GEN_Q * ((REAL)2 * ldet) + (REAL)0.5 * tr;
     Ec[0] = isfinite(e) ? e : INFINITY;
@@ -531,13 +557,14 @@ __kernel void gen_rows_v8(const int nd, const int np, __global const REAL *Up,
 }
 
 /* gen_contract for one column cm = get_global_id(0) < CM (gen_contract's arguments, then
- * CM). */
+ * CM and, joint form, Kq: the RBF part of K_** from gen_kss_v8, so a1 is unused). */
 __kernel void gen_contract_v8(const int nd, const int np, const int joint,
                               __global const REAL *Up, __global const REAL *Ap,
                               __global const REAL *Kr, __global const REAL *HP,
                               __global const REAL *Bt, __global const REAL *G,
                               __global const REAL *Uh, __global const int *fail, const REAL a1,
-                              const REAL a2, const REAL a3, __global REAL *dU, const int CM)
+                              const REAL a2, const REAL a3, __global REAL *dU, const int CM,
+                              __global const REAL *Kq)
 {
     const int cm = (int)get_global_id(0);
     if (cm >= CM) return;
@@ -577,22 +604,18 @@ __kernel void gen_contract_v8(const int nd, const int np, const int joint,
         GEN_REAL8 akv[GEN_Q2];
         _Pragma("unroll") for (int d = 0; d < GEN_Q2; d++) akv[d] = (GEN_REAL8)((REAL)0);
         __global const REAL *uc = Uh + (size_t)c * np * GEN_Q2, *gm = Gc + (size_t)m * np;
+        __global const REAL *km = Kq + (size_t)c * np * np + (size_t)m * np;
         for (int s0 = 0; s0 < np; s0 += 8) {
-            REAL t[8], ud[GEN_Q2][8];
+            REAL t[8], tk[8], ud[GEN_Q2][8];
             for (int r = 0; r < 8; r++) {
                 const int s = s0 + r, ok = s < np && s != m;
                 t[r] = ok ? (REAL)2 * gm[s] : (REAL)0;
+                tk[r] = ok ? km[s] : (REAL)0;
                 for (int d = 0; d < GEN_Q2; d++) ud[d][r] = ok ? uc[(size_t)s * GEN_Q2 + d] : um[d];
             }
-            const GEN_REAL8 gs = vload8(0, t);
-            GEN_REAL8 us[GEN_Q2], r2 = (GEN_REAL8)((REAL)0);
-            _Pragma("unroll") for (int d = 0; d < GEN_Q2; d++)
-            {
-                us[d] = vload8(0, ud[d]);
-                const GEN_REAL8 df = um[d] - us[d];
-                r2 += df * df;
-            }
-            const GEN_REAL8 k = a1 * exp((REAL)-0.5 * a2 * r2);
+            const GEN_REAL8 gs = vload8(0, t), k = vload8(0, tk);
+            GEN_REAL8 us[GEN_Q2];
+            _Pragma("unroll") for (int d = 0; d < GEN_Q2; d++) us[d] = vload8(0, ud[d]);
             _Pragma("unroll") for (int d = 0; d < GEN_Q2; d++)
                 akv[d] += gs * (-a2 * k * (um[d] - us[d]) + a3 * us[d]);
         }

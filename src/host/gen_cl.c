@@ -36,7 +36,7 @@ typedef struct gcl {
     char defines[160], gdefines[160];
     cl_kernel k_gather, k_rows, k_kss, k_bgemm, k_v8, k_p8, k_v8tn, k_chol, k_trinv, k_ginv, k_markov,
         k_contract, k_assemble, k_rows8, k_contract8, k_chol8, k_kss8, k_ginv8;
-    cl_mem dU, dA, dUp, dAp, dVt, dLinv, dLinvT, dLinvP, dLinvTP, dstarts, dUh, dfail, dB1, dKr, dB2, dR, dBt, dS, dW, dEp, dgd, ddU;
+    cl_mem dU, dA, dUp, dAp, dVt, dKq, dLinv, dLinvT, dLinvP, dLinvTP, dstarts, dUh, dfail, dB1, dKr, dB2, dR, dBt, dS, dW, dEp, dgd, ddU;
     cl_mem dx, dE, dgrad; /* for gpdm_gen_cl_energy_eval */
     /* profiling */
     int prof;
@@ -264,6 +264,7 @@ static int gcl_enqueue(gpdm_cl_energy *self, cl_mem x, cl_mem E, cl_mem grad, gp
         ARG(k, 5, a3);
         ARG(k, 6, noise);
         ARG(k, 7, s->dS);
+        if (s->v8) ARG(k, 8, s->dKq);
         {
             if (s->v8) {
                 const size_t global[2] = {np, C};
@@ -344,6 +345,7 @@ static int gcl_enqueue(gpdm_cl_energy *self, cl_mem x, cl_mem E, cl_mem grad, gp
             ARG(k, 4, s->dfail);
             ARG(k, 5, s->dBt);
             ARG(k, 6, s->dEp);
+            ARG(k, 7, s->dW);
             if ((status = launch(s, k, 1, &C, NULL, GS_CHOL, err))) goto fail;
         } else { /* one work-group per chain */
             k = s->k_chol;
@@ -411,6 +413,7 @@ static int gcl_enqueue(gpdm_cl_energy *self, cl_mem x, cl_mem E, cl_mem grad, gp
     ARG(k, 14, s->ddU);
     if (s->v8) {
         ARG(k, 15, cCM);
+        ARG(k, 16, s->dKq); /* unused in the markov form */
         if ((status = launch(s, k, 1, &CM, NULL, GS_CONTRACT, err))) goto fail;
     } else {
         const size_t g = CM * wg;
@@ -529,7 +532,7 @@ static void gcl_free_state(gpdm_cl_energy *self)
     if (!self || !self->state) return;
     gcl *s = self->state;
     release_events(s);
-    cl_mem *bufs[] = {&s->dU,  &s->dA, &s->dUp, &s->dAp, &s->dVt, &s->dLinv, &s->dLinvT, &s->dLinvP, &s->dLinvTP, &s->dstarts, &s->dUh, &s->dfail, &s->dB1,
+    cl_mem *bufs[] = {&s->dU,  &s->dA, &s->dUp, &s->dAp, &s->dVt, &s->dKq, &s->dLinv, &s->dLinvT, &s->dLinvP, &s->dLinvTP, &s->dstarts, &s->dUh, &s->dfail, &s->dB1,
                       &s->dKr, &s->dB2, &s->dR,    &s->dBt,     &s->dS,  &s->dW,    &s->dEp,
                       &s->dgd, &s->ddU, &s->dx,   &s->dE,      &s->dgrad};
     for (size_t i = 0; i < sizeof bufs / sizeof bufs[0]; i++)
@@ -786,6 +789,7 @@ int gpdm_gen_cl_energy_create(struct gpdm_cl_ctx *ctx, const gpdm_dyn *dyn, int 
         (status = mkbuf(s, &s->dB1, (s->p8 ? Np : Nd) * CM * dsz, NULL, err)) ||
         (status = mkbuf(s, &s->dKr, Nd * CM * dsz, NULL, err)) ||
         (status = mkbuf(s, &s->dB2, Nd * CM * dsz, NULL, err)) ||
+        (status = mkbuf(s, &s->dKq, s->v8 && joint ? (size_t)C * np * np * dsz : 0, NULL, err)) ||
         (status = mkbuf(s, &s->dVt, s->p8 && joint ? (size_t)C * ((np + 7) / 8) * 8 * Nd * dsz : 0,
                         NULL, err)) ||
         (status = mkbuf(s, &s->dR, CM * qq * dsz, NULL, err)) ||
