@@ -63,8 +63,13 @@ sed '/^curve /,/^end$/{/^end$/!d}' "$T/m.gpdm" >"$T/old.gpdm"
 [ $rc -eq 1 ] && [ "$(wc -l <"$T/e")" -eq 1 ] && grep -q "^gpdm: $T/old.gpdm: the model holds no learning curve" "$T/e" && [ ! -e "$T/none.png" ] && ok || { bad "model without a curve: exit $rc"; cat "$T/e"; }
 "$GPDM" preview --learning-curve "$T/m.gpdm" -m "$D/cmu/07_01.amc" -o "$T/none.png" 2>/dev/null; [ $? -eq 2 ] && ok || bad "--learning-curve with -m is a usage error"
 rm -f "$T/old.gpdm" "$T/m.gpdm"
-# report over the folder
+# report over the folder (pictures two folder levels down are gathered too, three are not)
+mkdir -p "$T/run/previews/deeper"
+cp "$T/curve.png" "$T/run/previews/two_down.png"
+cp "$T/curve.png" "$T/run/previews/deeper/three_down.png"
 "$GPDM" report -q "$T" && [ -s "$T/index.html" ] && ok || bad "report"
+grep -q 'run/previews/two_down.png' "$T/index.html" && ! grep -q 'three_down.png' "$T/index.html" &&
+  ok || bad "report gathers two folder levels, not three"
 python3 - "$T/index.html" <<'PY' && ok || bad "report links resolve, no http"
 import html.parser, os, sys, urllib.parse
 page = sys.argv[1]; base = os.path.dirname(page); text = open(page).read()

@@ -368,7 +368,8 @@ int gpdm_viz_anim_crowd(const char *path, const gpdm_viz_track *tracks, int n,
 
 /* ---- report --------------------------------------------------------------------------- */
 /* Writes an HTML page (out_path; NULL: RUN_DIR/index.html) gathering the pictures (PNG,
- * SVG, MP4) of run_dir and its subfolders (one level), the key numbers of each JSON file
+ * SVG, MP4) of run_dir and its subfolders (two levels: a demo folder's crowd/previews/),
+ * the key numbers of each JSON file
  * (top-level and second-level scalars) with the file preformatted under them, and links to
  * the other files. Links are relative to the page; no network; atomic write. */
 int gpdm_viz_report_write(const char *run_dir, const char *out_path, const char *title,

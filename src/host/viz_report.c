@@ -62,7 +62,7 @@ static int list_dir(const char *root, const char *sub, int depth, const char *sk
         struct stat sb;
         if (stat(full, &sb)) continue;
         if (S_ISDIR(sb.st_mode)) {
-            if (depth < 1) rc = list_dir(root, rel, depth + 1, skip_abs, L, err);
+            if (depth < 2) rc = list_dir(root, rel, depth + 1, skip_abs, L, err);
             continue;
         }
         if (!S_ISREG(sb.st_mode)) continue;
