@@ -41,12 +41,6 @@
 #include "gen_cl.h"
 #include "gen_dyn.h"
 
-static double urand(unsigned long long *s)
-{
-    *s = *s * 6364136223846793005ull + 1442695040888963407ull;
-    return (double)(*s >> 11) * (1.0 / 9007199254740992.0) * 2.0 - 1.0;
-}
-
 static int parse_list(const char *v, int *out, int max)
 {
     int n = 0;
@@ -119,19 +113,7 @@ int main(int argc, char **argv)
 
     /* model */
     double *X = malloc((size_t)N * q * sizeof *X);
-    for (int d = 0; d < q; d++) {
-        double amp[3], om[3], ph[3];
-        for (int j = 0; j < 3; j++) {
-            amp[j] = (0.3 + 0.5 * fabs(urand(&seed))) / (j + 1);
-            om[j] = (j + 1) * (2 * 3.14159265358979 / 105.0) * (1 + 0.1 * urand(&seed));
-            ph[j] = 3.0 * urand(&seed);
-        }
-        for (int t = 0; t < N; t++) {
-            double v = 0.005 * urand(&seed);
-            for (int j = 0; j < 3; j++) v += amp[j] * sin(om[j] * t + ph[j]);
-            X[t + (size_t)d * N] = v;
-        }
-    }
+    gpdm_bench_walk_latents(X, N, q, &seed);
     const int starts0 = 0;
     const double a[4] = {1.0, 1.0, 0.1, 1000.0};
     gpdm_dyn dyn;
@@ -167,7 +149,7 @@ int main(int argc, char **argv)
             double x1[8], x2[8];
             for (int k = 0; k < q; k++) x1[k] = X[f0 + (size_t)k * N], x2[k] = X[f0 + 1 + (size_t)k * N];
             gpdm_dyn_mean(&dyn, x1, x2, T, Xc, NULL, NULL, NULL);
-            for (size_t i = 2 * (size_t)q; i < tq; i++) Xc[i] += 0.02 * urand(&seed);
+            for (size_t i = 2 * (size_t)q; i < tq; i++) Xc[i] += 0.02 * gpdm_bench_urand(&seed);
             memcpy(st + (size_t)c * 2 * q, Xc, 2 * (size_t)q * sizeof *Xc);
             memcpy(x + (size_t)c * n, Xc + 2 * q, (size_t)n * sizeof *x);
         }

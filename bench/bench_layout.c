@@ -70,6 +70,7 @@
 #include "cl_program.h"
 #include "cl_util.h"
 #include "gpdm_io.h"
+#include "gpdm_linalg.h"
 
 #define LS_MAXC 16
 #define LS_TOL 1e-10
@@ -95,12 +96,6 @@ typedef struct ls_row {
     gpdm_bench_stats st;
     double flop, bytes, diff;
 } ls_row;
-
-static double urand(unsigned long long *s)
-{
-    *s = *s * 6364136223846793005ull + 1442695040888963407ull;
-    return (double)(*s >> 11) * (1.0 / 9007199254740992.0) * 2.0 - 1.0;
-}
 
 static void usage(FILE *fp)
 {
@@ -144,18 +139,6 @@ static void data_free(ls_data *d)
     memset(d, 0, sizeof *d);
 }
 
-/* gen_cl.c's pack8: M x K column-major -> panels of 8 rows, k-major, rows past M zero. */
-static void pack8(const double *A, int M, int K, double *out)
-{
-    const size_t P = ((size_t)M + 7) / 8;
-    for (size_t p = 0; p < P; p++)
-        for (size_t k = 0; k < (size_t)K; k++)
-            for (size_t r = 0; r < 8; r++) {
-                const size_t i = 8 * p + r;
-                out[(p * (size_t)K + k) * 8 + r] = i < (size_t)M ? A[i + k * (size_t)M] : 0.0;
-            }
-}
-
 static int data_init(ls_data *d, int C, int np, int nd, int q, unsigned long long seed)
 {
     memset(d, 0, sizeof *d);
@@ -174,33 +157,21 @@ static int data_init(ls_data *d, int C, int np, int nd, int q, unsigned long lon
         data_free(d);
         return -1;
     }
-    for (int k = 0; k < q; k++) { /* bench_energy's synthetic latents */
-        double amp[3], om[3], ph[3];
-        for (int j = 0; j < 3; j++) {
-            amp[j] = (0.3 + 0.5 * fabs(urand(&seed))) / (j + 1);
-            om[j] = (j + 1) * (2 * 3.14159265358979 / 105.0) * (1 + 0.1 * urand(&seed));
-            ph[j] = 3.0 * urand(&seed);
-        }
-        for (int t = 0; t < N; t++) {
-            double v = 0.005 * urand(&seed);
-            for (int j = 0; j < 3; j++) v += amp[j] * sin(om[j] * t + ph[j]);
-            X[t + (size_t)k * N] = v;
-        }
-    }
+    gpdm_bench_walk_latents(X, N, q, &seed); /* bench_energy's synthetic latents */
     for (int i = 0; i < nd; i++)
         for (int k = 0; k < q; k++) {
             d->U[i + (size_t)k * nd] = X[i + 1 + (size_t)k * N];
             d->U[i + (size_t)(q + k) * nd] = X[i + (size_t)k * N];
         }
-    for (size_t i = 0; i < (size_t)nd * q; i++) d->A[i] = urand(&seed);
-    pack8(d->U, nd, q2, d->Up);
-    pack8(d->A, nd, q, d->Ap);
+    for (size_t i = 0; i < (size_t)nd * q; i++) d->A[i] = gpdm_bench_urand(&seed);
+    gpdm_linalg_pack8(d->U, nd, q2, nd, 0, d->Up);
+    gpdm_linalg_pack8(d->A, nd, q, nd, 0, d->Ap);
     for (int c = 0; c < C; c++) {
         const int f0 = (7 * c) % N;
         double *xc = d->Xc + (size_t)c * (np + 2) * q;
         for (int t = 0; t < np + 2; t++)
             for (int k = 0; k < q; k++)
-                xc[t * q + k] = X[(f0 + t) % N + (size_t)k * N] + 0.02 * urand(&seed);
+                xc[t * q + k] = X[(f0 + t) % N + (size_t)k * N] + 0.02 * gpdm_bench_urand(&seed);
         for (int m = 0; m < np; m++) {
             double *u = d->Uh + ((size_t)c * np + m) * q2;
             for (int k = 0; k < q; k++) u[k] = xc[(m + 1) * q + k], u[q + k] = xc[m * q + k];
@@ -500,7 +471,7 @@ static int bench_chol(gpdm_cl_ctx *ctx, cl_program prog, const ls_opts *o, const
                 Sc[i + (size_t)j * np] = exp(-0.5 * r2) + (i == j ? 0.05 : 0.0);
             }
     }
-    for (size_t i = 0; i < nB * C; i++) Rh[i] = urand(&s);
+    for (size_t i = 0; i < nB * C; i++) Rh[i] = gpdm_bench_urand(&s);
     host_to_il(nS, C, S0, S0i);
     host_to_il(nB, C, Rh, Rhi);
     /* reference: LAPACKE per chain (B column-major np x q in tmp) */

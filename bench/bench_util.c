@@ -1,4 +1,5 @@
 /* bench_util: see bench_util.h. */
+#include <math.h>
 #include "bench_util.h"
 
 #include <stdarg.h>
@@ -116,4 +117,27 @@ void gpdm_bench_csv_row(FILE *fp, const char *fmt, ...)
     vfprintf(fp, fmt, ap);
     va_end(ap);
     fputc('\n', fp);
+}
+
+double gpdm_bench_urand(unsigned long long *s)
+{
+    *s = *s * 6364136223846793005ull + 1442695040888963407ull;
+    return (double)(*s >> 11) * (1.0 / 9007199254740992.0) * 2.0 - 1.0;
+}
+
+void gpdm_bench_walk_latents(double *X, int N, int q, unsigned long long *s)
+{
+    for (int d = 0; d < q; d++) {
+        double amp[3], om[3], ph[3];
+        for (int j = 0; j < 3; j++) {
+            amp[j] = (0.3 + 0.5 * fabs(gpdm_bench_urand(s))) / (j + 1);
+            om[j] = (j + 1) * (2 * 3.14159265358979 / 105.0) * (1 + 0.1 * gpdm_bench_urand(s));
+            ph[j] = 3.0 * gpdm_bench_urand(s);
+        }
+        for (int t = 0; t < N; t++) {
+            double v = 0.005 * gpdm_bench_urand(s);
+            for (int j = 0; j < 3; j++) v += amp[j] * sin(om[j] * t + ph[j]);
+            X[t + (size_t)d * N] = v;
+        }
+    }
 }

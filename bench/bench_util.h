@@ -27,6 +27,14 @@ void gpdm_bench_banner(FILE *fp, const char *device);
  * warm-up. Returns < 0 when the matrices cannot be allocated. */
 double gpdm_bench_dgemm_gflops(int n, int reps);
 
+/* Uniform in [-1, 1) from a 64-bit LCG state (deterministic across platforms). */
+double gpdm_bench_urand(unsigned long long *s);
+
+/* Smooth synthetic latents, N frames x q (column-major, X[t + d N]): three sinusoids per
+ * coordinate with a period near 105 frames (a walk cycle's shape) plus noise 0.005, drawn
+ * from the state s (bench_energy's and bench_layout's model). */
+void gpdm_bench_walk_latents(double *X, int N, int q, unsigned long long *s);
+
 /* CSV: a header line of comma-separated names, then rows. Strings are written as they are
  * (the callers pass names without commas or quotes). */
 void gpdm_bench_csv_header(FILE *fp, const char *const *cols, int ncols);

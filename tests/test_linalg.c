@@ -222,9 +222,56 @@ static void test_jitter_and_refusals(void)
           "in-place inverse with different ld accepted");
 }
 
+/* gpdm_linalg_tri_inverse_lower (L inv = I, zeros above, refusals) and gpdm_linalg_pack8
+ * (every element where gemm.cl's p8 kernel reads it, both transposes, zero tails). */
+static void test_tri_inverse_and_pack(void)
+{
+    uint64_t rng = 99;
+    gpdm_err err = {0};
+    for (int n = 1; n <= 19; n += 6) {
+        const int ld = n + 3;
+        double *a = calloc((size_t)ld * n, sizeof *a), *inv = calloc((size_t)n * n, sizeof *inv);
+        double *w = calloc((size_t)n, sizeof *w);
+        make_spd(n, a, ld, &rng);
+        CHECK(gpdm_linalg_chol(n, a, ld, 0, w, NULL, &err) == GPDM_OK, "chol n %d", n);
+        CHECK(gpdm_linalg_tri_inverse_lower(n, a, ld, inv, "t", &err) == GPDM_OK, "inverse n %d",
+              n);
+        double worst = 0;
+        int upper_zero = 1;
+        for (int j = 0; j < n; j++)
+            for (int i = 0; i < n; i++) {
+                double v = 0; /* (L inv)(i, j) */
+                for (int k = j; k <= i; k++) v += a[i + (size_t)k * ld] * inv[k + (size_t)j * n];
+                if (i >= j) worst = fmax(worst, fabs(v - (i == j)));
+                else upper_zero &= inv[i + (size_t)j * n] == 0.0;
+            }
+        CHECK(worst < 1e-12 && upper_zero, "L L^-1 = I, n %d: worst %.3g", n, worst);
+        /* pack: op(a) m x k from the n x n block of a (ld ld), both transposes */
+        const int m = n, k = n, P = (m + 7) / 8;
+        double *pk = malloc((size_t)P * 8 * k * sizeof *pk);
+        for (int tr = 0; tr < 2; tr++) {
+            gpdm_linalg_pack8(a, m, k, ld, tr, pk);
+            int ok = 1;
+            for (int i = 0; i < 8 * P; i++)
+                for (int kk = 0; kk < k; kk++) {
+                    const double want = i >= m ? 0.0 : tr ? a[kk + (size_t)i * ld] : a[i + (size_t)kk * ld];
+                    ok &= pk[((size_t)(i / 8) * k + kk) * 8 + i % 8] == want;
+                }
+            CHECK(ok, "pack8 n %d trans %d", n, tr);
+        }
+        free(pk);
+        a[0] = 0.0; /* a zero pivot: singular */
+        CHECK(gpdm_linalg_tri_inverse_lower(n, a, ld, inv, "what", &err) == GPDM_ERR_NUMERIC &&
+                  strstr(err.msg, "what: "),
+              "singular factor refused, n %d: %s", n, err.msg);
+        free(a), free(inv), free(w);
+    }
+}
+
 int main(void)
 {
     test_random_spd();
     test_jitter_and_refusals();
+    test_tri_inverse_and_pack();
     return test_summary();
 }

@@ -8,10 +8,10 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include <lapacke.h>
-
+#include "cl_gemm.h"
 #include "cl_program.h"
 #include "cl_util.h"
+#include "gpdm_linalg.h"
 
 #define GCL_WG 64
 #define GCL_GEMM_TS 16
@@ -153,45 +153,16 @@ fail:
     return status;
 }
 
-/* C_b = alpha A_b B_b + beta C_b for b < nb with A_b packed in 8-row panels (gpdm_gemm_p8; sa
- * its batch stride): C column-major (ldc, sc; lower: the lower triangle only), or packed in
- * batches of pn columns when pn > 0; Ct (tpn > 0): C^T packed too, in batches of tpn. */
+/* C_b = alpha A_b B_b + beta C_b for b < nb with A_b packed in 8-row panels (gpdm_gemm_p8,
+ * cl_gemm.h; sa its batch stride): C column-major (ldc, sc; lower: the lower triangle only),
+ * or packed in batches of pn columns when pn > 0; Ct (tpn > 0): C^T packed too. */
 static int p8_gemm(gcl *s, int stage, int M, int N, int K, double alpha, cl_mem Ap, long sa,
                    int tri, cl_mem B, int ldb, long sb, double beta, cl_mem C, int ldc, long sc,
                    int pn, int lower, cl_mem Ct, int tpn, int nb, gpdm_err *err)
 {
-    int status = GPDM_OK;
-    cl_kernel k = s->k_p8;
-    const cl_int cM = M, cN = N, cK = K, ctri = tri, cldb = ldb, cldc = ldc, cpn = pn,
-                 clo = lower, ctpn = tpn;
-    const cl_long csa = sa, csb = sb, csc = sc;
-    const cl_double ca = alpha, cb = beta;
-    if (!Ct) Ct = C; /* not written when tpn == 0 */
-    ARG(k, 0, cM);
-    ARG(k, 1, cN);
-    ARG(k, 2, cK);
-    ARG(k, 3, ca);
-    ARG(k, 4, Ap);
-    ARG(k, 5, csa);
-    ARG(k, 6, ctri);
-    ARG(k, 7, B);
-    ARG(k, 8, cldb);
-    ARG(k, 9, csb);
-    ARG(k, 10, cb);
-    ARG(k, 11, C);
-    ARG(k, 12, cldc);
-    ARG(k, 13, csc);
-    ARG(k, 14, cpn);
-    ARG(k, 15, clo);
-    ARG(k, 16, Ct);
-    ARG(k, 17, ctpn);
-    {
-        const size_t nbv = (size_t)s->p8nb;
-        const size_t global[3] = {((size_t)M + 7) / 8, ((size_t)N + nbv - 1) / nbv, (size_t)nb};
-        status = launch(s, k, 3, global, NULL, stage, err);
-    }
-fail:
-    return status;
+    const gpdm_cl_p8 p = {M,  N,  K,  alpha, Ap, sa,    tri, B,  ldb, sb,
+                          beta, C, ldc, sc, pn, lower, Ct, tpn, nb};
+    return gpdm_cl_gemm_p8(s->ctx->queue, s->k_p8, s->p8nb, &p, evp(s, stage), err);
 }
 
 static int gcl_enqueue(gpdm_cl_energy *self, cl_mem x, cl_mem E, cl_mem grad, gpdm_err *err)
@@ -561,20 +532,6 @@ static int parse_tile(const char *name, int *ts, int *wpt, gpdm_err *err)
     return GPDM_OK;
 }
 
-/* The M x K column-major A (lda = M) in gpdm_gemm_p8's packed form (also the training data
- * U and A for gen_energy.cl's *_v8 kernels): panels of 8 rows, each k-major, rows past M
- * zero; out holds 8 ceil(M/8) K values. */
-static void pack8(const double *A, int M, int K, double *out)
-{
-    const size_t P = ((size_t)M + 7) / 8;
-    for (size_t p = 0; p < P; p++)
-        for (size_t k = 0; k < (size_t)K; k++)
-            for (size_t r = 0; r < 8; r++) {
-                const size_t i = 8 * p + r;
-                out[(p * (size_t)K + k) * 8 + r] = i < (size_t)M ? A[i + k * (size_t)M] : 0.0;
-            }
-}
-
 static int mkbuf(gcl *s, cl_mem *m, size_t bytes, const void *host, gpdm_err *err)
 {
     int status = GPDM_OK;
@@ -750,30 +707,17 @@ int gpdm_gen_cl_energy_create(struct gpdm_cl_ctx *ctx, const gpdm_dyn *dyn, int 
         status = gpdm_err_set(err, GPDM_ERR_NOMEM, "gen_cl: out of memory (L^-1)");
         goto fail;
     }
+    if ((status = gpdm_linalg_tri_inverse_lower(s->Nd, dyn->L, s->Nd, linv, "gen_cl: K_X",
+                                                err)))
+        goto fail;
     for (size_t j = 0; j < Nd; j++)
-        memcpy(linv + j * Nd + j, dyn->L + j * Nd + j, (Nd - j) * dsz);
-    {
-        lapack_int info = LAPACKE_dtrtri(LAPACK_COL_MAJOR, 'L', 'N', s->Nd, linv, s->Nd);
-        if (info != 0) {
-            status = gpdm_err_set(err, GPDM_ERR_NUMERIC,
-                                  "gen_cl: the K_X factor cannot be inverted (dtrtri info %d)",
-                                  (int)info);
-            goto fail;
-        }
-        for (size_t i = 0; i < Nd * Nd; i++)
-            if (!isfinite(linv[i])) {
-                status = gpdm_err_set(err, GPDM_ERR_NUMERIC, "gen_cl: L^-1 is not finite");
-                goto fail;
-            }
-        for (size_t j = 0; j < Nd; j++)
-            for (size_t i = 0; i < Nd; i++) linv[Nd * Nd + j + i * Nd] = linv[i + j * Nd];
-        pack8(linv, s->Nd, s->Nd, linv + 2 * Nd * Nd);
-        pack8(linv + Nd * Nd, s->Nd, s->Nd, linv + 2 * Nd * Nd + Np * Nd);
-    }
+        for (size_t i = 0; i < Nd; i++) linv[Nd * Nd + j + i * Nd] = linv[i + j * Nd];
+    gpdm_linalg_pack8(linv, s->Nd, s->Nd, s->Nd, 0, linv + 2 * Nd * Nd);
+    gpdm_linalg_pack8(linv, s->Nd, s->Nd, s->Nd, 1, linv + 2 * Nd * Nd + Np * Nd);
     const int joint = mode == GPDM_DYN_JOINT;
     double *Upk = linv + 2 * Nd * Nd + 2 * Np * Nd, *Apk = Upk + Np * 2 * qq;
-    pack8(dyn->U, s->Nd, 2 * q, Upk);
-    pack8(dyn->A, s->Nd, q, Apk);
+    gpdm_linalg_pack8(dyn->U, s->Nd, 2 * q, s->Nd, 0, Upk);
+    gpdm_linalg_pack8(dyn->A, s->Nd, q, s->Nd, 0, Apk);
     if ((status = mkbuf(s, &s->dU, Nd * 2 * qq * dsz, dyn->U, err)) ||
         (status = mkbuf(s, &s->dA, Nd * qq * dsz, dyn->A, err)) ||
         (status = mkbuf(s, &s->dUp, Np * 2 * qq * dsz, Upk, err)) ||

@@ -114,3 +114,35 @@ double gpdm_linalg_chol_logdet(int n, const double *l, int ldl)
     for (int i = 0; i < n; i++) s += log(l[IDX(i, i, ldl)]);
     return 2.0 * s;
 }
+
+int gpdm_linalg_tri_inverse_lower(int n, const double *l, int ldl, double *inv, const char *what,
+                                  gpdm_err *err)
+{
+    if (n < 0 || !l || !inv || ldl < (n > 1 ? n : 1))
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "%s: bad triangular inverse arguments", what);
+    const size_t N = (size_t)n;
+    for (size_t j = 0; j < N; j++)
+        for (size_t i = 0; i < N; i++) inv[i + j * N] = i >= j ? l[i + j * (size_t)ldl] : 0.0;
+    if (n == 0) return GPDM_OK;
+    const lapack_int info = LAPACKE_dtrtri(LAPACK_COL_MAJOR, 'L', 'N', n, inv, n);
+    if (info != 0)
+        return gpdm_err_set(err, GPDM_ERR_NUMERIC,
+                            "%s: the factor cannot be inverted (dtrtri info %d)", what, (int)info);
+    for (size_t i = 0; i < N * N; i++)
+        if (!isfinite(inv[i]))
+            return gpdm_err_set(err, GPDM_ERR_NUMERIC, "%s: L^-1 is not finite", what);
+    return GPDM_OK;
+}
+
+void gpdm_linalg_pack8(const double *a, int m, int k, int lda, int trans, double *out)
+{
+    const size_t P = ((size_t)m + 7) / 8, K = (size_t)k, ld = (size_t)lda;
+    for (size_t p = 0; p < P; p++)
+        for (size_t kk = 0; kk < K; kk++)
+            for (size_t r = 0; r < 8; r++) {
+                const size_t i = 8 * p + r;
+                double v = 0.0;
+                if (i < (size_t)m) v = trans ? a[kk + i * ld] : a[i + kk * ld];
+                out[(p * K + kk) * 8 + r] = v;
+            }
+}

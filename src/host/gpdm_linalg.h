@@ -53,4 +53,17 @@ double gpdm_linalg_chol_logdet(int n, const double *l, int ldl);
 /* Copies the lower triangle of a (n x n, ld lda) into its upper triangle. */
 void gpdm_linalg_sym_fill_upper(int n, double *a, int lda);
 
+/* L^-1 of the lower triangular l (n x n, ld ldl: only the lower triangle read) into inv
+ * (n x n, ld n, caller-owned, not overlapping l): the lower triangle of the inverse, zeros
+ * above. GPDM_ERR_NUMERIC (message naming `what`) when dtrtri fails or a value is not
+ * finite. For the OpenCL paths that apply L^-1 as one product (gen_cl, recon_cl). */
+int gpdm_linalg_tri_inverse_lower(int n, const double *l, int ldl, double *inv /* OUT */,
+                                  const char *what, gpdm_err *err);
+
+/* The m x k matrix op(a) (a column-major with ld lda; trans != 0: op(a) = a^T, a being
+ * k x m) in the packed panel form of gemm.cl's gpdm_gemm_p8 and gen_energy.cl's *_v8
+ * kernels: panels of 8 rows, each k-major, rows past m zero:
+ *   out[(i / 8 * k + kk) * 8 + i % 8] = op(a)(i, kk)        (8 ceil(m/8) k values) */
+void gpdm_linalg_pack8(const double *a, int m, int k, int lda, int trans, double *out /* OUT */);
+
 #endif

@@ -14,10 +14,10 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include <lapacke.h>
-
+#include "cl_gemm.h"
 #include "cl_program.h"
 #include "cl_util.h"
+#include "gpdm_linalg.h"
 #include "recon.h"
 
 #define RC_GEMM_TS  16
@@ -71,21 +71,6 @@ void gpdm_recon_cl_free(gpdm_recon_cl **rcp)
     *rcp = NULL;
 }
 
-/* The M x K column-major A (ld lda) packed as gpdm_gemm_p8 reads it: panels of 8 rows, each
- * k-major, rows past M zero (8 ceil(M/8) K values). trans: A^T instead (A is K x M). */
-static void pack8(const double *A, int M, int K, int lda, int trans, double *out)
-{
-    const size_t P = ((size_t)M + 7) / 8;
-    for (size_t p = 0; p < P; p++)
-        for (size_t k = 0; k < (size_t)K; k++)
-            for (size_t r = 0; r < 8; r++) {
-                const size_t i = 8 * p + r;
-                double v = 0.0;
-                if (i < (size_t)M) v = trans ? A[k + i * (size_t)lda] : A[i + k * (size_t)lda];
-                out[(p * (size_t)K + k) * 8 + r] = v;
-            }
-}
-
 static int mkbuf(gpdm_cl_ctx *ctx, cl_mem *m, size_t bytes, const double *host, gpdm_err *err)
 {
     int status = GPDM_OK;
@@ -120,18 +105,11 @@ static int create_v8(gpdm_recon_cl *rc, gpdm_err *err)
         goto fail;
     }
     double *linv = tmp, *lp = linv + N * N, *bp = lp + N8 * N, *xp = bp + D8 * N;
-    memset(linv, 0, N * N * ds);
-    for (size_t j = 0; j < N; j++) memcpy(linv + j * N + j, r->L + j * N + j, (N - j) * ds);
-    const lapack_int info = LAPACKE_dtrtri(LAPACK_COL_MAJOR, 'L', 'N', r->N, linv, r->N);
-    if (info != 0) {
-        status = gpdm_err_set(err, GPDM_ERR_NUMERIC,
-                              "recon (cl): the K_Y factor cannot be inverted (dtrtri info %d)",
-                              (int)info);
+    if ((status = gpdm_linalg_tri_inverse_lower(r->N, r->L, r->N, linv, "recon (cl): K_Y", err)))
         goto fail;
-    }
-    pack8(linv, r->N, r->N, r->N, 0, lp);
-    pack8(r->B, r->D, r->N, r->N, 1, bp);
-    pack8(r->X, r->N, r->q, r->N, 0, xp);
+    gpdm_linalg_pack8(linv, r->N, r->N, r->N, 0, lp);
+    gpdm_linalg_pack8(r->B, r->D, r->N, r->N, 1, bp);
+    gpdm_linalg_pack8(r->X, r->N, r->q, r->N, 0, xp);
     if ((status = mkbuf(ctx, &rc->dLinvp, N8 * N * ds, lp, err)) ||
         (status = mkbuf(ctx, &rc->dBtp, D8 * N * ds, bp, err)) ||
         (status = mkbuf(ctx, &rc->dXp, N8 * q * ds, xp, err)) ||
@@ -148,36 +126,9 @@ fail:
 static int p8(gpdm_recon_cl *rc, int M, int N, int K, cl_mem A, int tri, cl_mem B, cl_mem C,
               gpdm_err *err)
 {
-    int status = GPDM_OK;
-    cl_kernel k = rc->k_p8;
-    const cl_int cM = M, cN = N, cK = K, ctri = tri, cldb = K, cldc = M, zero = 0;
-    const cl_long z = 0;
-    const cl_double one = 1.0, beta = 0.0;
-    ARG(k, 0, cM);
-    ARG(k, 1, cN);
-    ARG(k, 2, cK);
-    ARG(k, 3, one);
-    ARG(k, 4, A);
-    ARG(k, 5, z);
-    ARG(k, 6, ctri);
-    ARG(k, 7, B);
-    ARG(k, 8, cldb);
-    ARG(k, 9, z);
-    ARG(k, 10, beta);
-    ARG(k, 11, C);
-    ARG(k, 12, cldc);
-    ARG(k, 13, z);
-    ARG(k, 14, zero);
-    ARG(k, 15, zero);
-    ARG(k, 16, C); /* Ct: not written (tpn 0) */
-    ARG(k, 17, zero);
-    {
-        const size_t global[3] = {((size_t)M + 7) / 8, ((size_t)N + RC_P8_NB - 1) / RC_P8_NB, 1};
-        GPDM_CL_TRY(clEnqueueNDRangeKernel(rc->ctx->queue, k, 3, NULL, global, NULL, 0, NULL,
-                                           NULL));
-    }
-fail:
-    return status;
+    const gpdm_cl_p8 p = {.M = M, .N = N, .K = K, .alpha = 1.0, .A = A, .tri = tri, .B = B,
+                          .ldb = K, .C = C, .ldc = M, .nb = 1};
+    return gpdm_cl_gemm_p8(rc->ctx->queue, rc->k_p8, RC_P8_NB, &p, NULL, err);
 }
 
 /* The CPU form of one call (see the top): Y (ld ldy, mean added) and sigma2 (may be NULL). */
