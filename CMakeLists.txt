@@ -5,6 +5,7 @@ project(gpdm_crowd VERSION 0.1.0 LANGUAGES C)
 option(GPDM_WERROR "Treat warnings as errors" ON)
 option(GPDM_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(GPDM_FUZZ "Build the libFuzzer targets in fuzz/ (needs CC=clang; scripts/fuzz)" OFF)
+option(GPDM_BENCH_LAYOUT "Build bench_layout, the issue-7 kernel-layout study (bench/cl/layout_study.cl)" OFF)
 set(GPDM_DATA_DIR "" CACHE PATH "Folder with cmu/, bvh/, mcmc/, fixtures/ (default: ../shared/data, else ./data)")
 
 set(CMAKE_C_STANDARD 11)
@@ -45,6 +46,10 @@ message(STATUS "gpdm: data folder ${GPDM_DATA_DIR}")
 
 # ---- OpenCL kernels embedded at build time (cmake -P, no Python) -----------------------
 file(GLOB GPDM_CL_FILES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/cl/*.cl ${CMAKE_SOURCE_DIR}/src/cl/*.clh)
+if(GPDM_BENCH_LAYOUT)
+  # the layout study's kernels are a frozen copy of issue-7 loops, embedded only for it
+  list(APPEND GPDM_CL_FILES ${CMAKE_SOURCE_DIR}/bench/cl/layout_study.cl)
+endif()
 list(SORT GPDM_CL_FILES)
 set(GPDM_CL_GEN ${CMAKE_BINARY_DIR}/generated/gpdm_cl_sources.c)
 add_custom_command(
@@ -54,16 +59,29 @@ add_custom_command(
   COMMENT "Embedding OpenCL sources"
   VERBATIM)
 
-# ---- libgpdm ---------------------------------------------------------------------------
-file(GLOB GPDM_LIB_SRC CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/host/*.c)
-list(FILTER GPDM_LIB_SRC EXCLUDE REGEX "/(main|cli_[a-z_]*)\\.c$")
+# ---- libgpdm: one static library, its sources listed by folder (src/host/<stage>/) ----
+# core   status codes, line reader + atomic writes, JSON, LAPACKE linear algebra, Philox RNG
+# mocap  skeletons, ASF/AMC/BVH, conversion, pose vectors
+# model  kernels, objective L, backend interface (ref | cl), model file, PCA, optimisers, learning
+# gen    dynamics energy, HMC and adaptation, MCMC diagnostics, reconstruction, the sampling pipeline
+# crowd  crowd placement, variety diagnostics, previews, glTF scene export
+# viz    cairo pictures, plots, MP4, the HTML report
+# cl     every host file that touches OpenCL (runtime, programs, the OpenCL paths)
+# cli    the gpdm command (not in the library)
+set(GPDM_LIB_FOLDERS core mocap model gen crowd viz cl)
+set(GPDM_LIB_SRC "")
+foreach(folder ${GPDM_LIB_FOLDERS})
+  file(GLOB folder_src CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/host/${folder}/*.c)
+  list(APPEND GPDM_LIB_SRC ${folder_src})
+endforeach()
 add_library(gpdm STATIC ${GPDM_LIB_SRC} ${GPDM_CL_GEN})
+# includes by path from src/host: #include "gen/hmc.h"
 target_include_directories(gpdm PUBLIC ${CMAKE_SOURCE_DIR}/src/host ${LAPACKE_INCLUDE_DIR} ${RANDOM123_INCLUDE_DIR})
 target_compile_definitions(gpdm PUBLIC CL_TARGET_OPENCL_VERSION=120)
 target_link_libraries(gpdm PUBLIC OpenCL::OpenCL PkgConfig::CAIRO ${LAPACKE_LIB} ${OPENBLAS_LIB} ${M_LIB})
 
 # ---- the gpdm command ------------------------------------------------------------------
-file(GLOB GPDM_CLI_SRC CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/host/main.c ${CMAKE_SOURCE_DIR}/src/host/cli_*.c)
+file(GLOB GPDM_CLI_SRC CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/host/cli/*.c)
 add_executable(gpdm_cli ${GPDM_CLI_SRC})
 set_target_properties(gpdm_cli PROPERTIES OUTPUT_NAME gpdm)
 target_link_libraries(gpdm_cli PRIVATE gpdm)

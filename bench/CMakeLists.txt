@@ -15,7 +15,11 @@ add_executable(bench_sample bench_sample.c bench_util.c)
 target_link_libraries(bench_sample PRIVATE gpdm)
 add_executable(bench_plot bench_plot.c)
 target_link_libraries(bench_plot PRIVATE gpdm)
-# bench_layout: per-chain kernel layouts (interleaved double8 vs production) on one device;
-# its kernels are src/cl/layout_study.cl, embedded with the rest
-add_executable(bench_layout bench_layout.c bench_util.c)
-target_link_libraries(bench_layout PRIVATE gpdm)
+# bench_layout: the issue-7 study of per-chain kernel layouts (interleaved double8 vs the
+# production forms). Its kernels (bench/cl/layout_study.cl) copy production loops as they
+# were then, so it is off by default: -DGPDM_BENCH_LAYOUT=ON builds it and embeds them.
+# Its findings are in bench/README.md.
+if(GPDM_BENCH_LAYOUT)
+  add_executable(bench_layout bench_layout.c bench_util.c)
+  target_link_libraries(bench_layout PRIVATE gpdm)
+endif()

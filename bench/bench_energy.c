@@ -37,9 +37,9 @@
 #include <string.h>
 
 #include "bench_util.h"
-#include "cl_util.h"
-#include "gen_cl.h"
-#include "gen_dyn.h"
+#include "cl/cl_util.h"
+#include "cl/gen_cl.h"
+#include "gen/gen_dyn.h"
 
 static int parse_list(const char *v, int *out, int max)
 {

@@ -1,6 +1,6 @@
 /* bench_layout: which data layout an OpenCL device runs the per-chain operations of the HMC
  * energy fastest in (issue 7: "design the kernels for a GPU as well as for PoCL"), measured
- * side by side in one run. Kernels: src/cl/layout_study.cl (used by nothing else).
+ * side by side in one run. Kernels: bench/cl/layout_study.cl (used by nothing else; built with -DGPDM_BENCH_LAYOUT=ON).
  *
  *   bench_layout [--C 64,256,1024] [--np 118] [--nd 314] [--q 3] [--reps 5] [--warmup 1]
  *                [--ops chol,rows] [--lws 0] [--wg 64] [--device SPEC] [--csv]
@@ -67,10 +67,10 @@
 #include <lapacke.h>
 
 #include "bench_util.h"
-#include "cl_program.h"
-#include "cl_util.h"
-#include "gpdm_io.h"
-#include "gpdm_linalg.h"
+#include "cl/cl_program.h"
+#include "cl/cl_util.h"
+#include "core/gpdm_io.h"
+#include "core/gpdm_linalg.h"
 
 #define LS_MAXC 16
 #define LS_TOL 1e-10

@@ -41,12 +41,12 @@
 
 #include <cblas.h>
 
-#include "backend.h"
+#include "model/backend.h"
 #include "bench_flops.h"
 #include "bench_util.h"
-#include "gpdm_io.h"
-#include "learn.h"
-#include "opt.h"
+#include "core/gpdm_io.h"
+#include "model/learn.h"
+#include "model/opt.h"
 
 #ifndef GPDM_BENCH_DATA_DIR
 #define GPDM_BENCH_DATA_DIR "data"

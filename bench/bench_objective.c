@@ -34,10 +34,10 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "backend.h"
-#include "backend_cl.h"
+#include "model/backend.h"
+#include "cl/backend_cl.h"
 #include "bench_util.h"
-#include "gpdm_objective.h"
+#include "model/gpdm_objective.h"
 
 #define BENCH_PI 3.14159265358979323846
 
@@ -194,7 +194,7 @@ static void usage(void)
 
 int main(int argc, char **argv)
 {
-    /* one BLAS thread, as `gpdm` runs (src/host/main.c), so the ref rows and the dgemm
+    /* one BLAS thread, as `gpdm` runs (src/host/cli/main.c), so the ref rows and the dgemm
      * ceiling describe the configuration users get; OPENBLAS_NUM_THREADS overrides */
     if (!getenv("OPENBLAS_NUM_THREADS")) openblas_set_num_threads(1);
     int sizes[32], nsizes = 0, D = 50, q = 3, S = 1, reps = 20, warm = 3, csv = 0, prof = 0;

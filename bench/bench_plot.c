@@ -14,8 +14,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "gpdm_io.h"
-#include "viz.h"
+#include "core/gpdm_io.h"
+#include "viz/viz.h"
 
 #define MAXS 16
 #define MAXP 256

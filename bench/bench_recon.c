@@ -21,10 +21,10 @@
 
 #include "bench_flops.h"
 #include "bench_util.h"
-#include "cl_util.h"
-#include "gpdm_io.h"
-#include "model_io.h"
-#include "recon.h"
+#include "cl/cl_util.h"
+#include "core/gpdm_io.h"
+#include "model/model_io.h"
+#include "gen/recon.h"
 
 static double urand(unsigned long long *s)
 {

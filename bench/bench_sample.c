@@ -26,10 +26,10 @@
 #include <unistd.h>
 
 #include "bench_util.h"
-#include "gen_cl.h"
-#include "gpdm_io.h"
-#include "model_io.h"
-#include "sample.h"
+#include "cl/gen_cl.h"
+#include "core/gpdm_io.h"
+#include "model/model_io.h"
+#include "gen/sample.h"
 
 static void usage(void)
 {

@@ -14,8 +14,8 @@ set(GPDM_FUZZ_FLAGS -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-re
     -fno-omit-frame-pointer -g)
 set(GPDM_FUZZ_LINK -fsanitize=fuzzer,address,undefined)
 
-set(GPDM_FUZZ_LIB_SRC gpdm_io.c gpdm_status.c mocap_skel.c mocap_asf.c mocap_amc.c mocap_bvh.c
-    model_io.c gpdm_model.c pose.c)
+set(GPDM_FUZZ_LIB_SRC core/gpdm_io.c core/gpdm_status.c mocap/mocap_skel.c mocap/mocap_asf.c
+    mocap/mocap_amc.c mocap/mocap_bvh.c model/model_io.c model/gpdm_model.c mocap/pose.c)
 list(TRANSFORM GPDM_FUZZ_LIB_SRC PREPEND ${CMAKE_SOURCE_DIR}/src/host/)
 add_library(gpdm_fuzzlib STATIC ${GPDM_FUZZ_LIB_SRC})
 target_include_directories(gpdm_fuzzlib PUBLIC ${CMAKE_SOURCE_DIR}/src/host ${LAPACKE_INCLUDE_DIR}

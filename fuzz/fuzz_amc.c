@@ -8,8 +8,8 @@
 
 #include "fuzz_common.h"
 #include "fuzz_skel.h"
-#include "mocap_amc.h"
-#include "mocap_asf.h"
+#include "mocap/mocap_amc.h"
+#include "mocap/mocap_asf.h"
 
 static gpdm_skel skel;
 static int have_skel;

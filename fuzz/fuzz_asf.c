@@ -5,7 +5,7 @@
 #include <math.h>
 
 #include "fuzz_common.h"
-#include "mocap_asf.h"
+#include "mocap/mocap_asf.h"
 
 static void check_skel(const gpdm_skel *s)
 {

@@ -6,7 +6,7 @@
 #include <math.h>
 
 #include "fuzz_common.h"
-#include "mocap_bvh.h"
+#include "mocap/mocap_bvh.h"
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {

@@ -4,7 +4,7 @@
  * rest of the input is the caller's), the tables must be consistent, and write -> read ->
  * write must be byte-identical. On failure: a status and a one-line message. */
 #include "fuzz_common.h"
-#include "pose.h"
+#include "mocap/pose.h"
 
 static char *write_mem(const gpdm_pose_codec *c, size_t *len)
 {

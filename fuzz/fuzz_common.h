@@ -15,7 +15,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-#include "gpdm_status.h"
+#include "core/gpdm_status.h"
 
 #define FUZZ_CHECK(cond, ...)                                                          \
     do {                                                                               \

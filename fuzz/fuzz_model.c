@@ -5,8 +5,8 @@
  * loaded numbers through the whole reference objective. On failure: a status and a
  * one-line message. */
 #include "fuzz_common.h"
-#include "gpdm_objective.h"
-#include "model_io.h"
+#include "model/gpdm_objective.h"
+#include "model/model_io.h"
 
 static char *save_mem(const gpdm_model *m, size_t *len)
 {

@@ -12,8 +12,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "gpdm_status.h"
-#include "opt.h"
+#include "core/gpdm_status.h"
+#include "model/opt.h"
 #include "test_util.h"
 
 typedef struct rec {

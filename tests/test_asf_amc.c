@@ -6,9 +6,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "mocap_amc.h"
-#include "mocap_asf.h"
-#include "mocap_skel.h"
+#include "mocap/mocap_amc.h"
+#include "mocap/mocap_asf.h"
+#include "mocap/mocap_skel.h"
 #include "test_util.h"
 
 #define M_PER_UNIT (0.0254 / 0.45)

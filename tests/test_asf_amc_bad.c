@@ -10,8 +10,8 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-#include "mocap_amc.h"
-#include "mocap_asf.h"
+#include "mocap/mocap_amc.h"
+#include "mocap/mocap_asf.h"
 #include "test_util.h"
 
 #ifndef M_PI

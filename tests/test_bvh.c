@@ -7,7 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "mocap_bvh.h"
+#include "mocap/mocap_bvh.h"
 #include "test_util.h"
 
 #ifndef M_PI

@@ -7,10 +7,10 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "mocap_amc.h"
-#include "mocap_asf.h"
-#include "mocap_bvh.h"
-#include "mocap_convert.h"
+#include "mocap/mocap_amc.h"
+#include "mocap/mocap_asf.h"
+#include "mocap/mocap_bvh.h"
+#include "mocap/mocap_convert.h"
 #include "test_util.h"
 
 static char tmp[256];

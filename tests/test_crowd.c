@@ -19,13 +19,13 @@
 #include <sys/stat.h>
 #include <time.h>
 
-#include "crowd.h"
-#include "learn.h"
-#include "mocap_bvh.h"
-#include "model_io.h"
-#include "scene_gltf.h"
+#include "crowd/crowd.h"
+#include "model/learn.h"
+#include "mocap/mocap_bvh.h"
+#include "model/model_io.h"
+#include "crowd/scene_gltf.h"
 #include "test_util.h"
-#include "viz.h"
+#include "viz/viz.h"
 
 #ifndef M_PI
 #define M_PI 3.14159265358979323846

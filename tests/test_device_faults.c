@@ -25,11 +25,11 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include "backend.h"
-#include "cl_program.h"
-#include "cl_util.h"
-#include "gpdm_cl_sources.h"
-#include "gpdm_objective.h"
+#include "model/backend.h"
+#include "cl/cl_program.h"
+#include "cl/cl_util.h"
+#include "cl/gpdm_cl_sources.h"
+#include "model/gpdm_objective.h"
 #include "test_util.h"
 
 /* The absurd-N case asks malloc for petabytes: under ASan that must return NULL (as libc

@@ -18,10 +18,10 @@
 #include <string.h>
 #include <time.h>
 
-#include "gen_dyn.h"
-#include "gpdm_io.h"
-#include "gpdm_linalg.h"
-#include "gpdm_objective.h"
+#include "gen/gen_dyn.h"
+#include "core/gpdm_io.h"
+#include "core/gpdm_linalg.h"
+#include "model/gpdm_objective.h"
 #include "test_util.h"
 
 #define IDX(i, j, ld) ((size_t)(i) + (size_t)(j) * (size_t)(ld))

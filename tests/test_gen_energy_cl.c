@@ -32,9 +32,9 @@
 
 #include <CL/cl.h>
 
-#include "cl_util.h"
-#include "gen_cl.h"
-#include "gen_dyn.h"
+#include "cl/cl_util.h"
+#include "cl/gen_cl.h"
+#include "gen/gen_dyn.h"
 #include "test_util.h"
 
 #define IDX(i, j, ld) ((size_t)(i) + (size_t)(j) * (size_t)(ld))

@@ -15,8 +15,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "hmc.h"
-#include "mcmc_diag.h"
+#include "gen/hmc.h"
+#include "gen/mcmc_diag.h"
 #include "test_util.h"
 
 /* ---- targets -------------------------------------------------------------------------- */

@@ -26,12 +26,12 @@
 #include <string.h>
 #include <time.h>
 
-#include "cl_program.h"
-#include "cl_util.h"
-#include "gpdm_rng.h"
-#include "hmc.h"
-#include "hmc_cl.h"
-#include "mcmc_diag.h"
+#include "cl/cl_program.h"
+#include "cl/cl_util.h"
+#include "core/gpdm_rng.h"
+#include "gen/hmc.h"
+#include "cl/hmc_cl.h"
+#include "gen/mcmc_diag.h"
 #include "test_util.h"
 
 static gpdm_cl_ctx ctx;

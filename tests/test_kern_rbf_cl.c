@@ -14,11 +14,11 @@
 #include <string.h>
 #include <time.h>
 
-#include "cl_kern_rbf.h"
-#include "cl_program.h"
-#include "cl_util.h"
-#include "gpdm_cl_sources.h"
-#include "kern_rbf.h"
+#include "cl/cl_kern_rbf.h"
+#include "cl/cl_program.h"
+#include "cl/cl_util.h"
+#include "cl/gpdm_cl_sources.h"
+#include "model/kern_rbf.h"
 #include "test_util.h"
 
 #define CANARY_TAIL 37

@@ -7,10 +7,10 @@
  * the rule stops at the first iteration where it holds (checked against the progress
  * trace), for L-BFGS and SCG; a caller's cancel stays a cancel; bad settings; the model file
  * records optimizer and plateau, and a file written before those keys loads as SCG, off. */
-#include "opt.h"
-#include "gpdm_status.h"
-#include "learn.h"
-#include "model_io.h"
+#include "model/opt.h"
+#include "core/gpdm_status.h"
+#include "model/learn.h"
+#include "model/model_io.h"
 #include "test_util.h"
 
 #include <math.h>

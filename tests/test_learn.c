@@ -12,9 +12,9 @@
 #include <string.h>
 #include <time.h>
 
-#include "learn.h"
-#include "model_io.h"
-#include "opt.h"
+#include "model/learn.h"
+#include "model/model_io.h"
+#include "model/opt.h"
 #include "test_util.h"
 
 static int quick;

@@ -17,9 +17,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "learn.h"
-#include "model_io.h"
-#include "opt.h"
+#include "model/learn.h"
+#include "model/model_io.h"
+#include "model/opt.h"
 #include "test_util.h"
 
 #define MAXIT 400

@@ -20,10 +20,10 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "learn.h"
-#include "learn_ckpt.h"
-#include "model_io.h"
-#include "opt.h"
+#include "model/learn.h"
+#include "model/learn_ckpt.h"
+#include "model/model_io.h"
+#include "model/opt.h"
 #include "test_util.h"
 
 static int quick;

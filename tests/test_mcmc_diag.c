@@ -7,8 +7,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "gpdm_rng.h"
-#include "mcmc_diag.h"
+#include "core/gpdm_rng.h"
+#include "gen/mcmc_diag.h"
 #include "test_util.h"
 
 #define NCH  4

@@ -8,8 +8,8 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-#include "learn.h"
-#include "model_io.h"
+#include "model/learn.h"
+#include "model/model_io.h"
 #include "test_util.h"
 
 /* ---- the saved text as lines ----------------------------------------------------------- */

@@ -13,8 +13,8 @@
 #include <string.h>
 #include <time.h>
 
-#include "gpdm_io.h"
-#include "gpdm_objective.h"
+#include "core/gpdm_io.h"
+#include "model/gpdm_objective.h"
 #include "test_util.h"
 
 #define IDX(i, j, ld) ((size_t)(i) + (size_t)(j) * (size_t)(ld))

@@ -34,9 +34,9 @@
 
 #include <CL/cl.h>
 
-#include "backend.h"
-#include "backend_cl.h"
-#include "gpdm_objective.h"
+#include "model/backend.h"
+#include "cl/backend_cl.h"
+#include "model/gpdm_objective.h"
 #include "test_util.h"
 
 /* ---- counting interposers -------------------------------------------------------------- */

@@ -6,9 +6,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "cl_program.h"
-#include "cl_util.h"
-#include "gpdm_cl_sources.h"
+#include "cl/cl_program.h"
+#include "cl/cl_util.h"
+#include "cl/gpdm_cl_sources.h"
 #include "test_util.h"
 
 /* platform 0 "Portable Computing Language": 0 CPU (fp64)

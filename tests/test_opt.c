@@ -1,8 +1,8 @@
 /* test_opt: scaled conjugate gradients on quadratics (well and ill conditioned), Rosenbrock,
  * objectives that fail or return NaN in a region, every stopping rule by name, progress
  * reporting and cancellation, the best-point contract and the workspace variant. */
-#include "opt.h"
-#include "gpdm_status.h"
+#include "model/opt.h"
+#include "core/gpdm_status.h"
 #include "test_util.h"
 
 #include <math.h>

@@ -3,8 +3,8 @@
  * variance order, the sign convention, bit-for-bit reproducibility (also across ldy and a
  * mean offset), variances against the eigenvalues of the sample covariance (computed
  * independently with dsyev), rank-deficient fill, and clean errors. */
-#include "pca.h"
-#include "gpdm_status.h"
+#include "model/pca.h"
+#include "core/gpdm_status.h"
 #include "test_util.h"
 
 #include <float.h>

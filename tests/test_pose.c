@@ -7,12 +7,12 @@
 #include <string.h>
 #include <sys/stat.h>
 
-#include "gpdm_io.h"
-#include "mocap_amc.h"
-#include "mocap_asf.h"
-#include "mocap_bvh.h"
-#include "mocap_skel.h"
-#include "pose.h"
+#include "core/gpdm_io.h"
+#include "mocap/mocap_amc.h"
+#include "mocap/mocap_asf.h"
+#include "mocap/mocap_bvh.h"
+#include "mocap/mocap_skel.h"
+#include "mocap/pose.h"
 #include "test_util.h"
 
 /* ---- synthetic skeletons --------------------------------------------------------------- */

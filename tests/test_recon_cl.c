@@ -11,8 +11,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "cl_util.h"
-#include "recon.h"
+#include "cl/cl_util.h"
+#include "gen/recon.h"
 #include "test_util.h"
 
 #define CANARY -12345.678

@@ -14,12 +14,12 @@
 #include <sys/stat.h>
 
 #include "../fuzz/fuzz_skel.h"
-#include "gpdm_io.h"
-#include "mocap_amc.h"
-#include "mocap_asf.h"
-#include "mocap_bvh.h"
-#include "model_io.h"
-#include "pose.h"
+#include "core/gpdm_io.h"
+#include "mocap/mocap_amc.h"
+#include "mocap/mocap_asf.h"
+#include "mocap/mocap_bvh.h"
+#include "model/model_io.h"
+#include "mocap/pose.h"
 #include "test_util.h"
 
 enum { P_ASF, P_AMC, P_AMC_CMU, P_BVH, P_MODEL, P_CODEC, P_COUNT };

@@ -12,7 +12,7 @@
 
 #include <Random123/philox.h>
 
-#include "gpdm_rng.h"
+#include "core/gpdm_rng.h"
 #include "test_util.h"
 
 static void test_kat(void)

@@ -11,9 +11,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "cl_program.h"
-#include "cl_util.h"
-#include "gpdm_rng.h"
+#include "cl/cl_program.h"
+#include "cl/cl_util.h"
+#include "core/gpdm_rng.h"
 #include "test_util.h"
 
 static double ulp_diff(double a, double b)

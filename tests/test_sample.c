@@ -28,17 +28,17 @@
 #include <sys/stat.h>
 #include <time.h>
 
-#include "cl_util.h"
-#include "gpdm_linalg.h"
-#include "kern_rbf.h"
-#include "learn.h"
-#include "mocap_amc.h"
-#include "mocap_asf.h"
-#include "mocap_bvh.h"
-#include "model_io.h"
-#include "pose.h"
-#include "recon.h"
-#include "sample.h"
+#include "cl/cl_util.h"
+#include "core/gpdm_linalg.h"
+#include "model/kern_rbf.h"
+#include "model/learn.h"
+#include "mocap/mocap_amc.h"
+#include "mocap/mocap_asf.h"
+#include "mocap/mocap_bvh.h"
+#include "model/model_io.h"
+#include "mocap/pose.h"
+#include "gen/recon.h"
+#include "gen/sample.h"
 #include "test_util.h"
 
 static int quick;

@@ -9,9 +9,9 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-#include "mocap.h"
+#include "mocap/mocap.h"
 #include "test_util.h"
-#include "viz.h"
+#include "viz/viz.h"
 
 static int exists(const char *p)
 {

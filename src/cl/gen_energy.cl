@@ -1,5 +1,5 @@
 /* gen_energy.cl: the GPDM trajectory energy E and dE/dx for C chains at once (spec section 3,
- * the same maths as the reference src/host/gen_dyn.c; host side in src/host/gen_cl.c). The
+ * the same maths as the reference src/host/gen/gen_dyn.c; host side in src/host/cl/gen_cl.c). The
  * dense products (V = L^-1 K_*, P = L^-T V, S = K_** - V^T V, H = -2 P G) are gemm.cl's
  * kernels; this file has everything else.
  *

@@ -1,6 +1,6 @@
 //@requires philox.clh
-/* hmc.cl: the kernels of the OpenCL HMC driver (host side src/host/hmc_cl.c; the maths and
- * the reference are src/host/hmc.h and hmc.c, whose arithmetic these kernels repeat
+/* hmc.cl: the kernels of the OpenCL HMC driver (host side src/host/cl/hmc_cl.c; the maths and
+ * the reference are src/host/gen/hmc.h and hmc.c, whose arithmetic these kernels repeat
  * operation for operation, in the same order, with contraction into FMA switched off, so
  * that given the same energy values a device trajectory is the host's bit for bit).
  *

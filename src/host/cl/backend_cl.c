@@ -1,0 +1,886 @@
+/* backend_cl: the OpenCL objective backend ("cl", backend.h). Same L and gradient as the
+ * reference (gpdm_objective.h: theta layout, clamping, jitter policy, W modes, lambda = 0),
+ * with the O(N^2) and O(N^2 D) work on the device and the Cholesky on the host:
+ *
+ *   device  K_Y (kern_rbf.cl) and K_X (kern_linrbf.cl: gather u_t = [x_{t-1}; x_{t-2}],
+ *           linear + RBF build), read back
+ *   host    LAPACKE dpotrf with the reference's jitter escalation (gpdm_linalg_chol),
+ *           ln|K| from the factor, dpotri (gpdm_linalg_chol_inverse), K^-1 uploaded
+ *   device  B_Y = K_Y^-1 Y and B_X = K_X^-1 X_out (gemm.cl), diag(Y^T B_Y) and
+ *           sum(X_out .* B_X) (column reductions); with the gradient also
+ *           G_Y = D/2 K_Y^-1 - 1/2 B_Y W^2 B_Y^T, G_X = lambda (q/2 K_X^-1 - 1/2 B_X B_X^T)
+ *           (gemm.cl), the contractions of G with the kernel derivatives (dL/dX from K_Y,
+ *           dL/dU from K_X, per-row partial sums for the hyperparameters), two-stage
+ *           deterministic reductions (no atomics), the final dL/dX with the split of dL/dU
+ *           onto x_{t-1}, x_{t-2}, the direct lambda K_X^-1 X_out term and the start priors
+ *   host    the scalar terms (log-dets, traces, priors, W terms, constants) and the
+ *           hyperparameter and W gradient entries, in the reference's order.
+ *
+ * Set-up once (create): context + in-order queue on the selected device, four programs
+ * (kern_rbf.cl, gemm.cl, objective.cl, kern_linrbf.cl; built once, kernels cached), every
+ * device buffer sized from (N, D, q, S), Y uploaded once (packed to ld N), the pair tables.
+ * Per evaluation: no buffer, program or kernel is created; arguments are set and commands
+ * enqueued; the host blocks three times: for K_Y, for K_X (waited on by event, so the host
+ * factors K_Y while the device builds K_X, and factors K_X while the device runs the Y-side
+ * products), and for the final results (one read of dL/dX and the reduced scalars).
+ * On a CPU device (PoCL) that overlap is switched off - host LAPACKE threads and the
+ * device's threads would fight over the same cores (measured: the K_X factorisation took
+ * 4x longer overlapped) - so the host waits for the device to be idle before each
+ * factorisation. Env GPDM_CL_OVERLAP=0 / 1 forces either way.
+ *
+ * Borrowing: Y is read at create only (the problem must not change Y, N, D, q or the
+ * sequences afterwards); lambda, W mode, masks, a, b, w, kappa^2 may change between
+ * evaluations, as for the reference workspace. */
+#include "cl/backend_cl.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "model/backend_impl.h"
+#include "cl/cl_program.h"
+#include "cl/cl_util.h"
+#include "core/gpdm_linalg.h"
+
+/* Work-group sizes; passed to the programs as -D defines (the kernels' defaults match). */
+#define CLB_GEMM_TS 16
+#define CLB_GEMM_WPT 4
+#define CLB_ROW_WG 64
+#define CLB_RED_WG 64
+#define CLB_BUILD_WG0 16
+#define CLB_BUILD_WG1 8
+/* The GEMM tile can be tuned without a rebuild: env GPDM_CL_GEMM="TS:WPT" (TS in 8..64, a
+ * power of two; WPT divides TS), e.g. GPDM_CL_GEMM=32:8. */
+
+static const double LN_2PI = 1.8378770664093454835606594728112;
+
+/* ---- profiling stages -------------------------------------------------------------------- */
+enum {
+    ST_UPLOAD, ST_BUILD_KY, ST_BUILD_KX, ST_READ_K, ST_HOST_Y, ST_HOST_X, ST_UPLOAD_KINV,
+    ST_GEMM_BY, ST_GEMM_GY, ST_CONTRACT_Y, ST_GEMM_BX, ST_GEMM_GX, ST_CONTRACT_X, ST_REDUCE,
+    ST_ASSEMBLE, ST_READ_RES, ST_WALL, ST_N
+};
+static const char *const stage_name[ST_N] = {
+    "upload X, w",         "build K_Y",          "build K_X (gather+build)", "read K_Y, K_X",
+    "host chol+inv K_Y",   "host chol+inv K_X",  "upload K^-1",              "gemm K_Y^-1 Y",
+    "gemm G_Y",            "contract G_Y",       "gemm K_X^-1 X_out",        "gemm G_X",
+    "contract G_X",        "reductions",         "assemble dL/dX",           "read results",
+    "whole evaluation"};
+static const int stage_dev[ST_N] = {1, 1, 1, 1, 0, 0, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 0};
+#define MAX_EV 40
+
+typedef struct clb {
+    gpdm_cl_ctx ctx;
+    int N, D, q, S, Nd;
+    int gemm_ts, gemm_wpt;
+    int serialize; /* CPU device: no host/device overlap (they would share the cores) */
+    char defines[128];
+    cl_kernel k_rbf, k_gemm, k_cy, k_coldot, k_asm, k_gather, k_xbuild, k_cx;
+    size_t l_build[2], l_row_rbf, l_rows; /* local sizes (build 2-D, 1-D row kernels) */
+    /* device buffers */
+    cl_mem dX, dY, dKy, dKyi, dBy, dGy, dw2, dgXy, dPy;
+    cl_mem dpt, dpof, drole;
+    cl_mem dU, dXo, dKx, dRx, dKxi, dGx, dBx, ddU, dPx;
+    cl_mem dres;
+    int nbuf;
+    size_t bytes;
+    /* host buffers (one block) */
+    double *hmem, *hKy, *hKx, *hscr, *hres, *hw2, *hwv, *hwact;
+    size_t r_cy, r_trx, r_sy, r_sx, r_n; /* offsets into the results vector (after dL/dX) */
+    /* profiling */
+    int prof;
+    double ms[ST_N];
+    long cnt[ST_N], evals;
+    cl_event ev[MAX_EV];
+    int evst[MAX_EV], nev;
+} clb;
+
+static double now_ms(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return 1e3 * (double)ts.tv_sec + 1e-6 * (double)ts.tv_nsec;
+}
+
+/* Event slot for a command of `stage` when profiling, else NULL. */
+static cl_event *evp(clb *s, int stage)
+{
+    return gpdm_cl_event_slot(s->prof, s->ev, s->evst, &s->nev, MAX_EV, stage);
+}
+
+static void release_events(clb *s) { gpdm_cl_events_release(s->ev, &s->nev); }
+
+static void collect_events(clb *s) { gpdm_cl_events_collect(s->ev, s->evst, &s->nev, s->ms, s->cnt); }
+
+/* ---- hyperparameters, exactly as the reference resolves them ----------------------------- */
+static double hyp_from_log(double l, double *active)
+{
+    double h = exp(l);
+    if (h < GPDM_OBJ_HYP_MIN) {
+        *active = 0.0;
+        return GPDM_OBJ_HYP_MIN;
+    }
+    if (h > GPDM_OBJ_HYP_MAX) {
+        *active = 0.0;
+        return GPDM_OBJ_HYP_MAX;
+    }
+    *active = 1.0;
+    return h;
+}
+
+static double hyp_clamp(double h)
+{
+    return h < GPDM_OBJ_HYP_MIN ? GPDM_OBJ_HYP_MIN : h > GPDM_OBJ_HYP_MAX ? GPDM_OBJ_HYP_MAX : h;
+}
+
+typedef struct hyp {
+    double a[4], b[3];
+    double act_a[4], act_b[3];
+} hyp;
+
+static void resolve(const gpdm_obj_problem *p, const gpdm_obj_layout *lay, const double *theta,
+                    hyp *h, double *wv, double *wact)
+{
+    for (int j = 0; j < 4; j++) {
+        if (lay->ia[j] >= 0) {
+            h->a[j] = hyp_from_log(theta[lay->ia[j]], &h->act_a[j]);
+        } else {
+            h->a[j] = hyp_clamp(p->a[j]);
+            h->act_a[j] = 0.0;
+        }
+    }
+    for (int j = 0; j < 3; j++) {
+        if (lay->ib[j] >= 0) {
+            h->b[j] = hyp_from_log(theta[lay->ib[j]], &h->act_b[j]);
+        } else {
+            h->b[j] = hyp_clamp(p->b[j]);
+            h->act_b[j] = 0.0;
+        }
+    }
+    for (int k = 0; k < p->D; k++) {
+        if (p->w_mode == GPDM_OBJ_W_LEARN) {
+            wv[k] = hyp_from_log(theta[lay->iw + k], &wact[k]);
+        } else {
+            wv[k] = (p->w_mode == GPDM_OBJ_W_FIXED && p->w) ? hyp_clamp(p->w[k]) : 1.0;
+            wact[k] = 0.0;
+        }
+    }
+}
+
+static int all_finite(const double *v, size_t n)
+{
+    for (size_t i = 0; i < n; i++)
+        if (!isfinite(v[i])) return 0;
+    return 1;
+}
+
+static size_t round_up(size_t v, size_t m) { return (v + m - 1) / m * m; }
+
+/* Re-records the linalg message as "objective (cl): WHAT: message". */
+static int prefix_err(gpdm_err *err, int st, const char *what)
+{
+    if (!err) return st;
+    char tmp[512];
+    size_t n = strnlen(err->msg, sizeof tmp - 1);
+    memcpy(tmp, err->msg, n);
+    tmp[n] = '\0';
+    return gpdm_err_reset(err, st, "objective (cl): %s: %s", what, tmp);
+}
+
+/* ---- enqueue helpers --------------------------------------------------------------------- */
+#define ARG(k, i, v) GPDM_CL_TRY(clSetKernelArg((k), (i), sizeof(v), &(v)))
+
+/* C = alpha A diag(s) op(B) + beta Cin; A is M x K, see gemm.cl. s == NULL: no scaling. */
+static int gemm(clb *s, int stage, int M, int N, int K, double alpha, cl_mem A, int lda,
+                cl_mem B, int ldb, int transb, cl_mem sv, double beta, cl_mem Cin, int ldci,
+                cl_mem C, int ldc, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    if (M == 0 || N == 0) return GPDM_OK;
+    cl_kernel k = s->k_gemm;
+    const cl_int cM = M, cN = N, cK = K, clda = lda, cldb = ldb, ctb = transb, cus = sv != NULL,
+                 cldci = ldci, cldc = ldc;
+    const cl_double ca = alpha, cb = beta;
+    cl_mem svv = sv ? sv : A, cin = Cin ? Cin : C;
+    ARG(k, 0, cM);
+    ARG(k, 1, cN);
+    ARG(k, 2, cK);
+    ARG(k, 3, ca);
+    ARG(k, 4, A);
+    ARG(k, 5, clda);
+    ARG(k, 6, B);
+    ARG(k, 7, cldb);
+    ARG(k, 8, ctb);
+    ARG(k, 9, svv);
+    ARG(k, 10, cus);
+    ARG(k, 11, cb);
+    ARG(k, 12, cin);
+    ARG(k, 13, cldci);
+    ARG(k, 14, C);
+    ARG(k, 15, cldc);
+    const size_t ts = (size_t)s->gemm_ts, wpt = (size_t)s->gemm_wpt;
+    const size_t local[2] = {ts, ts / wpt};
+    const size_t global[2] = {round_up((size_t)M, ts), round_up((size_t)N, ts) / wpt};
+    GPDM_CL_TRY(clEnqueueNDRangeKernel(s->ctx.queue, k, 2, NULL, global, local, 0, NULL,
+                                       evp(s, stage)));
+fail:
+    return status;
+}
+
+/* out[off + c] = sum_i A[i,c] (* B[i,c]) for c < ncols, i < n. */
+static int coldot(clb *s, int n, int ncols, cl_mem A, int lda, cl_mem B, int ldb, cl_mem out,
+                  size_t off, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    if (ncols == 0) return GPDM_OK;
+    cl_kernel k = s->k_coldot;
+    const cl_int cn = n, clda = lda, cldb = ldb, cub = B != NULL, coff = (cl_int)off;
+    cl_mem bb = B ? B : A;
+    ARG(k, 0, cn);
+    ARG(k, 1, A);
+    ARG(k, 2, clda);
+    ARG(k, 3, bb);
+    ARG(k, 4, cldb);
+    ARG(k, 5, cub);
+    ARG(k, 6, out);
+    ARG(k, 7, coff);
+    const size_t local = CLB_RED_WG, global = (size_t)ncols * CLB_RED_WG;
+    GPDM_CL_TRY(clEnqueueNDRangeKernel(s->ctx.queue, k, 1, NULL, &global, &local, 0, NULL,
+                                       evp(s, ST_REDUCE)));
+fail:
+    return status;
+}
+
+static int launch1(clb *s, cl_kernel k, size_t n, size_t local, int stage, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    if (n == 0) return GPDM_OK;
+    const size_t global = round_up(n, local);
+    GPDM_CL_TRY(clEnqueueNDRangeKernel(s->ctx.queue, k, 1, NULL, &global, &local, 0, NULL,
+                                       evp(s, stage)));
+fail:
+    return status;
+}
+
+static int launch2(clb *s, cl_kernel k, size_t n, size_t m, int stage, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    if (n == 0 || m == 0) return GPDM_OK;
+    const size_t global[2] = {round_up(n, s->l_build[0]), round_up(m, s->l_build[1])};
+    GPDM_CL_TRY(clEnqueueNDRangeKernel(s->ctx.queue, k, 2, NULL, global, s->l_build, 0, NULL,
+                                       evp(s, stage)));
+fail:
+    return status;
+}
+
+static int write_buf(clb *s, cl_mem m, size_t bytes, const void *src, int stage, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    if (bytes == 0) return GPDM_OK;
+    GPDM_CL_TRY(clEnqueueWriteBuffer(s->ctx.queue, m, CL_FALSE, 0, bytes, src, 0, NULL,
+                                     evp(s, stage)));
+fail:
+    return status;
+}
+
+/* ---- evaluation -------------------------------------------------------------------------- */
+static int cl_eval(gpdm_obj_backend *b, const double *theta, double *f, double *grad,
+                   gpdm_err *err)
+{
+    clb *s = b->state;
+    const gpdm_obj_problem *p = b->p;
+    int status = gpdm_obj_problem_check(p, err);
+    if (status) return status;
+    if (p->N != s->N || p->D != s->D || p->q != s->q || p->S != s->S)
+        return gpdm_err_set(err, GPDM_ERR_INVALID,
+                            "objective (cl): backend was not built for this problem's sizes");
+    if (!theta)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "objective (cl): no parameter vector");
+    gpdm_obj_layout lay;
+    gpdm_obj_layout_get(p, &lay);
+    if (!all_finite(theta, lay.n))
+        return gpdm_err_set(err, GPDM_ERR_NUMERIC, "objective (cl): non-finite parameter");
+
+    const double t_start = now_ms();
+    const int N = s->N, D = s->D, q = s->q, S = s->S, Nd = s->Nd, q2 = 2 * q;
+    const double lambda = p->lambda;
+    const double kappa2 = p->kappa2 > 0.0 ? p->kappa2 : GPDM_OBJ_KAPPA2_DEFAULT;
+    const int dyn = lambda > 0.0, xk = dyn && Nd > 0;
+    cl_command_queue Q = s->ctx.queue;
+    cl_event ev_ky = NULL, ev_kx = NULL;
+    hyp h;
+    resolve(p, &lay, theta, &h, s->hwv, s->hwact);
+    for (int k = 0; k < D; k++) s->hw2[k] = s->hwv[k] * s->hwv[k];
+    b->jitter_y = b->jitter_x = 0.0;
+    double jy = 0.0, jx = 0.0, ldet_y = 0.0, ldet_x = 0.0;
+    const size_t szN = (size_t)N, szNd = (size_t)Nd, szq = (size_t)q;
+    const size_t dsz = sizeof(double);
+
+    /* 1. X up, K_Y and K_X built and read back (events on the two reads) */
+    status = write_buf(s, s->dX, szN * szq * dsz, theta, ST_UPLOAD, err);
+    if (status) goto fail;
+    {
+        cl_kernel k = s->k_rbf;
+        const cl_int cn = N, cq = q, cld = N;
+        const cl_double b1 = h.b[0], b2 = h.b[1], noise = 1.0 / h.b[2];
+        ARG(k, 0, cn);
+        ARG(k, 1, cn);
+        ARG(k, 2, cq);
+        ARG(k, 3, s->dX);
+        ARG(k, 4, cld);
+        ARG(k, 5, s->dX);
+        ARG(k, 6, cld);
+        ARG(k, 7, b1);
+        ARG(k, 8, b2);
+        ARG(k, 9, noise);
+        ARG(k, 10, s->dKy);
+        ARG(k, 11, cld);
+        if ((status = launch2(s, k, szN, szN, ST_BUILD_KY, err))) goto fail;
+    }
+    GPDM_CL_TRY(clEnqueueReadBuffer(Q, s->dKy, CL_FALSE, 0, szN * szN * dsz, s->hKy, 0, NULL,
+                                    &ev_ky));
+    if (xk) {
+        cl_kernel k = s->k_gather;
+        const cl_int cn = N, cnd = Nd, cq = q, cq2 = q2;
+        ARG(k, 0, cn);
+        ARG(k, 1, cnd);
+        ARG(k, 2, cq);
+        ARG(k, 3, s->dX);
+        ARG(k, 4, s->dpt);
+        ARG(k, 5, s->dU);
+        ARG(k, 6, s->dXo);
+        if ((status = launch1(s, k, szNd * szq, s->l_rows, ST_BUILD_KX, err))) goto fail;
+        k = s->k_xbuild;
+        const cl_double a1 = h.a[0], a2 = h.a[1], a3 = h.a[2], noise = 1.0 / h.a[3];
+        ARG(k, 0, cnd);
+        ARG(k, 1, cq2);
+        ARG(k, 2, s->dU);
+        ARG(k, 3, a1);
+        ARG(k, 4, a2);
+        ARG(k, 5, a3);
+        ARG(k, 6, noise);
+        ARG(k, 7, s->dKx);
+        ARG(k, 8, s->dRx);
+        if ((status = launch2(s, k, szNd, szNd, ST_BUILD_KX, err))) goto fail;
+        GPDM_CL_TRY(clEnqueueReadBuffer(Q, s->dKx, CL_FALSE, 0, szNd * szNd * dsz, s->hKx, 0,
+                                        NULL, &ev_kx));
+    }
+    GPDM_CL_TRY(clFlush(Q));
+
+    /* 2. K_Y factor on the host (while the device builds K_X), K_Y^-1 up, Y-side products */
+    GPDM_CL_TRY(clWaitForEvents(1, s->serialize && ev_kx ? &ev_kx : &ev_ky));
+    double t0 = now_ms();
+    status = gpdm_linalg_chol(N, s->hKy, N, GPDM_LINALG_JITTER_MAX_REL, s->hscr, &jy, err);
+    if (status) {
+        status = prefix_err(err, status, "K_Y");
+        goto fail;
+    }
+    ldet_y = gpdm_linalg_chol_logdet(N, s->hKy, N);
+    if ((status = gpdm_linalg_chol_inverse(N, s->hKy, N, s->hKy, N, err))) goto fail;
+    if (s->prof) {
+        s->ms[ST_HOST_Y] += now_ms() - t0;
+        s->cnt[ST_HOST_Y]++;
+    }
+    if ((status = write_buf(s, s->dKyi, szN * szN * dsz, s->hKy, ST_UPLOAD_KINV, err)))
+        goto fail;
+    if ((status = gemm(s, ST_GEMM_BY, N, D, N, 1.0, s->dKyi, N, s->dY, N, 0, NULL, 0.0, NULL, N,
+                       s->dBy, N, err)))
+        goto fail;
+    if ((status = coldot(s, N, D, s->dY, N, s->dBy, N, s->dres, s->r_cy, err))) goto fail;
+    if (grad) {
+        if ((status = write_buf(s, s->dw2, (size_t)D * dsz, s->hw2, ST_UPLOAD, err))) goto fail;
+        if ((status = gemm(s, ST_GEMM_GY, N, N, D, -0.5, s->dBy, N, s->dBy, N, 1, s->dw2,
+                           0.5 * D, s->dKyi, N, s->dGy, N, err)))
+            goto fail;
+        cl_kernel k = s->k_cy;
+        const cl_int cn = N, cq = q;
+        const cl_double b1 = h.b[0], b2 = h.b[1];
+        ARG(k, 0, cn);
+        ARG(k, 1, cq);
+        ARG(k, 2, s->dX);
+        ARG(k, 3, s->dKy);
+        ARG(k, 4, s->dGy);
+        ARG(k, 5, b1);
+        ARG(k, 6, b2);
+        ARG(k, 7, s->dgXy);
+        ARG(k, 8, s->dPy);
+        if ((status = launch1(s, k, szN, s->l_row_rbf, ST_CONTRACT_Y, err))) goto fail;
+        if ((status = coldot(s, N, 3, s->dPy, N, NULL, N, s->dres, s->r_sy, err))) goto fail;
+    }
+    GPDM_CL_TRY(clFlush(Q));
+
+    /* 3. K_X factor on the host (while the device runs the Y side), X-side products */
+    if (xk) {
+        if (s->serialize)
+            GPDM_CL_TRY(clFinish(Q));
+        else
+            GPDM_CL_TRY(clWaitForEvents(1, &ev_kx));
+        t0 = now_ms();
+        status = gpdm_linalg_chol(Nd, s->hKx, Nd, GPDM_LINALG_JITTER_MAX_REL, s->hscr, &jx, err);
+        if (status) {
+            status = prefix_err(err, status, "K_X");
+            goto fail;
+        }
+        ldet_x = gpdm_linalg_chol_logdet(Nd, s->hKx, Nd);
+        if ((status = gpdm_linalg_chol_inverse(Nd, s->hKx, Nd, s->hKx, Nd, err))) goto fail;
+        if (s->prof) {
+            s->ms[ST_HOST_X] += now_ms() - t0;
+            s->cnt[ST_HOST_X]++;
+        }
+        if ((status = write_buf(s, s->dKxi, szNd * szNd * dsz, s->hKx, ST_UPLOAD_KINV, err)))
+            goto fail;
+        if ((status = gemm(s, ST_GEMM_BX, Nd, q, Nd, 1.0, s->dKxi, Nd, s->dXo, Nd, 0, NULL, 0.0,
+                           NULL, Nd, s->dBx, Nd, err)))
+            goto fail;
+        if ((status = coldot(s, Nd, q, s->dXo, Nd, s->dBx, Nd, s->dres, s->r_trx, err)))
+            goto fail;
+        if (grad) {
+            if ((status = gemm(s, ST_GEMM_GX, Nd, Nd, q, -0.5 * lambda, s->dBx, Nd, s->dBx, Nd, 1,
+                               NULL, 0.5 * q * lambda, s->dKxi, Nd, s->dGx, Nd, err)))
+                goto fail;
+            cl_kernel k = s->k_cx;
+            const cl_int cnd = Nd, cq2 = q2;
+            const cl_double a2 = h.a[1], a3 = h.a[2];
+            ARG(k, 0, cnd);
+            ARG(k, 1, cq2);
+            ARG(k, 2, s->dU);
+            ARG(k, 3, s->dGx);
+            ARG(k, 4, s->dRx);
+            ARG(k, 5, a2);
+            ARG(k, 6, a3);
+            ARG(k, 7, s->ddU);
+            ARG(k, 8, s->dPx);
+            if ((status = launch1(s, k, szNd, s->l_rows, ST_CONTRACT_X, err))) goto fail;
+            if ((status = coldot(s, Nd, 4, s->dPx, Nd, NULL, Nd, s->dres, s->r_sx, err)))
+                goto fail;
+        }
+    }
+    if (grad) {
+        cl_kernel k = s->k_asm;
+        const cl_int cn = N, cq = q, cnd = Nd, cdyn = dyn; /* pof is all -1 when Nd = 0 */
+        const cl_double cl = lambda;
+        ARG(k, 0, cn);
+        ARG(k, 1, cq);
+        ARG(k, 2, cnd);
+        ARG(k, 3, cdyn);
+        ARG(k, 4, cl);
+        ARG(k, 5, s->dX);
+        ARG(k, 6, s->dgXy);
+        ARG(k, 7, s->ddU);
+        ARG(k, 8, s->dBx);
+        ARG(k, 9, s->dpof);
+        ARG(k, 10, s->drole);
+        ARG(k, 11, s->dres);
+        if ((status = launch1(s, k, szN * szq, s->l_rows, ST_ASSEMBLE, err))) goto fail;
+    }
+    /* 4. one blocking read: dL/dX and the scalars (or only the scalars without a gradient) */
+    {
+        const size_t off = grad ? 0 : s->r_cy;
+        GPDM_CL_TRY(clEnqueueReadBuffer(Q, s->dres, CL_TRUE, off * dsz, (s->r_n - off) * dsz,
+                                        s->hres + off, 0, NULL, evp(s, ST_READ_RES)));
+    }
+    if (s->prof) {
+        /* the two K reads carry their own events */
+        cl_event pe[2] = {ev_ky, ev_kx};
+        for (int i = 0; i < 2; i++) {
+            cl_ulong a = 0, z = 0;
+            if (pe[i] &&
+                clGetEventProfilingInfo(pe[i], CL_PROFILING_COMMAND_START, sizeof a, &a, NULL) ==
+                    CL_SUCCESS &&
+                clGetEventProfilingInfo(pe[i], CL_PROFILING_COMMAND_END, sizeof z, &z, NULL) ==
+                    CL_SUCCESS &&
+                z >= a) {
+                s->ms[ST_READ_K] += 1e-6 * (double)(z - a);
+                s->cnt[ST_READ_K]++;
+            }
+        }
+        collect_events(s);
+    }
+    if (ev_ky) clReleaseEvent(ev_ky);
+    if (ev_kx) clReleaseEvent(ev_kx);
+    ev_ky = ev_kx = NULL;
+    b->jitter_y = jy;
+    b->jitter_x = jx;
+
+    /* 5. the scalar terms and hyperparameter gradients, in the reference's order */
+    const double *cy = s->hres + s->r_cy, *sy = s->hres + s->r_sy, *sx = s->hres + s->r_sx;
+    gpdm_obj_terms t;
+    memset(&t, 0, sizeof t);
+    t.y_logdet = 0.5 * D * ldet_y;
+    double tr = 0.0;
+    for (int k = 0; k < D; k++) tr += s->hwv[k] * s->hwv[k] * cy[k];
+    t.y_trace = 0.5 * tr;
+    if (grad) {
+        memset(grad, 0, lay.n * sizeof *grad);
+        memcpy(grad, s->hres, szN * szq * dsz);
+        const double b2 = h.b[1];
+        const double gb[3] = {sy[0] + 1.0, -0.5 * b2 * sy[1] + 1.0, -sy[2] / h.b[2] + 1.0};
+        for (int j = 0; j < 3; j++)
+            if (lay.ib[j] >= 0) grad[lay.ib[j]] = h.act_b[j] * gb[j];
+    }
+    if (dyn) {
+        double trx = 0.0;
+        if (xk)
+            for (int d = 0; d < q; d++) trx += s->hres[s->r_trx + (size_t)d];
+        t.x_logdet = lambda * 0.5 * q * ldet_x;
+        t.x_trace = lambda * 0.5 * trx;
+        double ga[4] = {1.0, 1.0, 1.0, 1.0};
+        if (grad && xk) {
+            ga[0] = sx[0] + 1.0;
+            ga[1] = -0.5 * h.a[1] * sx[1] + 1.0;
+            ga[2] = h.a[2] * sx[2] + 1.0;
+            ga[3] = -sx[3] / h.a[3] + 1.0;
+        }
+        if (grad)
+            for (int j = 0; j < 4; j++)
+                if (lay.ia[j] >= 0) grad[lay.ia[j]] = h.act_a[j] * ga[j];
+        double sp = 0.0;
+        for (int sq = 0; sq < S; sq++) {
+            const int t0f = p->starts[sq];
+            for (int d = 0; d < q; d++) {
+                const double x1 = theta[(size_t)t0f + (size_t)d * szN];
+                const double x2 = theta[(size_t)t0f + 1 + (size_t)d * szN], dx = x2 - x1;
+                sp += 0.5 * (x1 * x1 + dx * dx);
+            }
+        }
+        t.x_start = lambda * sp;
+    } else if (grad) {
+        for (int j = 0; j < 4; j++)
+            if (lay.ia[j] >= 0) grad[lay.ia[j]] = h.act_a[j];
+    }
+    t.constant = (0.5 * N * D + lambda * (0.5 * Nd * q + (double)S * q)) * LN_2PI;
+    if (p->w_mode != GPDM_OBJ_W_OFF) {
+        double sl = 0.0, s2 = 0.0;
+        for (int k = 0; k < D; k++) {
+            const double wk = s->hwv[k];
+            sl += log(wk);
+            s2 += wk * wk;
+            if (grad && lay.iw >= 0)
+                grad[lay.iw + k] = s->hwact[k] * (wk * wk * cy[k] - (double)N + wk * wk / kappa2);
+        }
+        t.w_logdet = -(double)N * sl;
+        t.w_prior = s2 / (2.0 * kappa2);
+        t.constant += -D * log(2.0) + 0.5 * D * (LN_2PI + log(kappa2));
+    }
+    for (int j = 0; j < 4; j++) t.hyp_a += log(h.a[j]);
+    for (int j = 0; j < 3; j++) t.hyp_b += log(h.b[j]);
+    t.total = t.y_logdet + t.y_trace + t.w_logdet + t.w_prior + t.x_logdet + t.x_trace +
+              t.x_start + t.hyp_a + t.hyp_b + t.constant;
+    if (s->prof) {
+        s->ms[ST_WALL] += now_ms() - t_start;
+        s->cnt[ST_WALL]++;
+        s->evals++;
+    }
+    if (!isfinite(t.total))
+        return gpdm_err_set(err, GPDM_ERR_NUMERIC, "objective (cl): L is not finite");
+    if (grad && !all_finite(grad, lay.n))
+        return gpdm_err_set(err, GPDM_ERR_NUMERIC, "objective (cl): gradient is not finite");
+    if (f) *f = t.total;
+    return GPDM_OK;
+fail:
+    /* let every queued command finish before the caller reuses theta or frees anything */
+    if (Q) clFinish(Q);
+    if (ev_ky) clReleaseEvent(ev_ky);
+    if (ev_kx) clReleaseEvent(ev_kx);
+    release_events(s);
+    return status;
+}
+
+/* ---- set-up and teardown ----------------------------------------------------------------- */
+static void cl_free(gpdm_obj_backend *b)
+{
+    clb *s = b->state;
+    if (!s) return;
+    release_events(s);
+    cl_mem *all[] = {&s->dX,  &s->dY,  &s->dKy,  &s->dKyi, &s->dBy,  &s->dGy, &s->dw2,
+                     &s->dgXy, &s->dPy, &s->dpt,  &s->dpof, &s->drole, &s->dU, &s->dXo,
+                     &s->dKx, &s->dRx, &s->dKxi, &s->dGx,  &s->dBx,  &s->ddU, &s->dPx,
+                     &s->dres};
+    for (size_t i = 0; i < sizeof all / sizeof all[0]; i++)
+        if (*all[i]) {
+            clReleaseMemObject(*all[i]);
+            *all[i] = NULL;
+        }
+    gpdm_cl_ctx_free(&s->ctx); /* kernels and programs belong to the ctx */
+    free(s->hmem);
+    free(s);
+    b->state = NULL;
+}
+
+static const gpdm_obj_backend_i cl_iface = {"cl", cl_eval, cl_free};
+
+/* A device buffer of at least one double (so that empty K_X buffers are still valid
+ * kernel arguments), refused early when it exceeds the device's largest allocation. */
+static int mkbuf(clb *s, cl_mem *out, size_t bytes, cl_mem_flags flags, const char *what,
+                 gpdm_err *err)
+{
+    int status = GPDM_OK;
+    cl_int clrc;
+    if (bytes < sizeof(double)) bytes = sizeof(double);
+    if (s->ctx.info.max_alloc && bytes > s->ctx.info.max_alloc)
+        return gpdm_err_set(err, GPDM_ERR_UNSUPPORTED,
+                            "objective (cl): %s needs %.1f MiB, more than the device's largest "
+                            "allocation (%.1f MiB)",
+                            what, (double)bytes / 1048576.0,
+                            (double)s->ctx.info.max_alloc / 1048576.0);
+    GPDM_CL_TRY_PAR(*out = clCreateBuffer(s->ctx.context, flags, bytes, NULL, &clrc), clrc);
+    s->nbuf++;
+    s->bytes += bytes;
+fail:
+    return status;
+}
+
+/* Largest power of two <= want that the kernel and device accept. */
+static int local_1d(clb *s, cl_kernel k, size_t want, size_t *out, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    size_t kwg = 0;
+    GPDM_CL_TRY(clGetKernelWorkGroupInfo(k, s->ctx.info.id, CL_KERNEL_WORK_GROUP_SIZE,
+                                         sizeof kwg, &kwg, NULL));
+    if (kwg > s->ctx.info.max_wg_size) kwg = s->ctx.info.max_wg_size;
+    *out = want;
+    while (*out > 1 && *out > kwg) *out /= 2;
+fail:
+    return status;
+}
+
+/* Kernels with local memory need their exact work-group size. */
+static int require_wg(clb *s, cl_kernel k, const char *name, size_t need, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    size_t kwg = 0;
+    GPDM_CL_TRY(clGetKernelWorkGroupInfo(k, s->ctx.info.id, CL_KERNEL_WORK_GROUP_SIZE,
+                                         sizeof kwg, &kwg, NULL));
+    if (kwg < need || s->ctx.info.max_wg_size < need)
+        return gpdm_err_set(err, GPDM_ERR_UNSUPPORTED,
+                            "objective (cl): kernel %s needs work-groups of %zu on '%s', which "
+                            "allows %zu",
+                            name, need, s->ctx.info.name, kwg);
+fail:
+    return status;
+}
+
+int gpdm_obj_backend_cl_create(gpdm_obj_backend *b, const gpdm_backend_opts *opts, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    const gpdm_obj_problem *p = b->p;
+    int *itmp = NULL;
+    double *ytmp = NULL;
+    clb *s = calloc(1, sizeof *s);
+    if (!s) return gpdm_err_set(err, GPDM_ERR_NOMEM, "out of memory for the cl backend");
+    b->iface = &cl_iface;
+    b->state = s; /* from here on, a failure is cleaned up by cl_free via the caller */
+    s->N = p->N;
+    s->D = p->D;
+    s->q = p->q;
+    s->S = p->S;
+    s->Nd = p->N - 2 * p->S;
+    const size_t N = (size_t)s->N, D = (size_t)s->D, q = (size_t)s->q, Nd = (size_t)s->Nd;
+    const size_t dsz = sizeof(double);
+
+    s->gemm_ts = CLB_GEMM_TS;
+    s->gemm_wpt = CLB_GEMM_WPT;
+    const char *tune = getenv("GPDM_CL_GEMM");
+    if (tune && *tune) {
+        int ts = 0, wpt = 0;
+        char extra;
+        if (sscanf(tune, "%d:%d%c", &ts, &wpt, &extra) != 2 || ts < 8 || ts > 64 ||
+            (ts & (ts - 1)) || wpt < 1 || ts % wpt) {
+            status = gpdm_err_set(err, GPDM_ERR_INVALID,
+                                  "GPDM_CL_GEMM='%s': want TS:WPT with TS a power of two in "
+                                  "8..64 and WPT dividing TS",
+                                  tune);
+            goto fail;
+        }
+        s->gemm_ts = ts;
+        s->gemm_wpt = wpt;
+    }
+    snprintf(s->defines, sizeof s->defines, "GEMM_TS=%d GEMM_WPT=%d ROW_WG=%d RED_WG=%d",
+             s->gemm_ts, s->gemm_wpt, CLB_ROW_WG, CLB_RED_WG);
+    status = gpdm_cl_ctx_init(&s->ctx, opts ? opts->device : NULL, err);
+    if (status) goto fail;
+    gpdm_cl_ctx *c = &s->ctx;
+    s->serialize = (c->info.type & CL_DEVICE_TYPE_CPU) != 0;
+    const char *ov = getenv("GPDM_CL_OVERLAP");
+    if (ov && (!strcmp(ov, "0") || !strcmp(ov, "1"))) s->serialize = ov[0] == '0';
+    if ((status = gpdm_cl_kernel_get(c, "kern_rbf.cl", NULL, "gpdm_kern_rbf", &s->k_rbf, err)) ||
+        (status = gpdm_cl_kernel_get(c, "gemm.cl", s->defines, "gpdm_gemm", &s->k_gemm, err)) ||
+        (status = gpdm_cl_kernel_get(c, "objective.cl", s->defines, "gpdm_obj_contract_y",
+                                     &s->k_cy, err)) ||
+        (status = gpdm_cl_kernel_get(c, "objective.cl", s->defines, "gpdm_obj_coldot",
+                                     &s->k_coldot, err)) ||
+        (status = gpdm_cl_kernel_get(c, "objective.cl", s->defines, "gpdm_obj_assemble_gx",
+                                     &s->k_asm, err)) ||
+        (status = gpdm_cl_kernel_get(c, "kern_linrbf.cl", s->defines, "gpdm_linrbf_gather",
+                                     &s->k_gather, err)) ||
+        (status = gpdm_cl_kernel_get(c, "kern_linrbf.cl", s->defines, "gpdm_linrbf_build",
+                                     &s->k_xbuild, err)) ||
+        (status = gpdm_cl_kernel_get(c, "kern_linrbf.cl", s->defines, "gpdm_linrbf_contract",
+                                     &s->k_cx, err)))
+        goto fail;
+    if ((status = require_wg(s, s->k_gemm, "gpdm_gemm", (size_t)(s->gemm_ts * s->gemm_ts / s->gemm_wpt),
+                             err)) ||
+        (status = require_wg(s, s->k_coldot, "gpdm_obj_coldot", CLB_RED_WG, err)))
+        goto fail;
+    {
+        /* 2-D builds: BUILD_WG0 x BUILD_WG1, halved (columns first) to fit both kernels */
+        size_t w0 = 0, w1 = 0, lim = 0;
+        if ((status = local_1d(s, s->k_rbf, CLB_BUILD_WG0 * CLB_BUILD_WG1, &w0, err)) ||
+            (status = local_1d(s, s->k_xbuild, CLB_BUILD_WG0 * CLB_BUILD_WG1, &w1, err)))
+            goto fail;
+        lim = w0 < w1 ? w0 : w1;
+        s->l_build[0] = CLB_BUILD_WG0;
+        s->l_build[1] = CLB_BUILD_WG1;
+        while (s->l_build[1] > 1 && s->l_build[0] * s->l_build[1] > lim) s->l_build[1] /= 2;
+        while (s->l_build[0] > 1 && s->l_build[0] * s->l_build[1] > lim) s->l_build[0] /= 2;
+        size_t l1, l2, l3;
+        if ((status = local_1d(s, s->k_cy, CLB_ROW_WG, &s->l_row_rbf, err)) ||
+            (status = local_1d(s, s->k_gather, CLB_ROW_WG, &l1, err)) ||
+            (status = local_1d(s, s->k_cx, CLB_ROW_WG, &l2, err)) ||
+            (status = local_1d(s, s->k_asm, CLB_ROW_WG, &l3, err)))
+            goto fail;
+        s->l_rows = l1 < l2 ? l1 : l2;
+        if (l3 < s->l_rows) s->l_rows = l3;
+    }
+
+    /* host buffers: K_Y, K_X (factor, then inverse, in place), scratch, results, w */
+    s->r_cy = N * q;
+    s->r_trx = s->r_cy + D;
+    s->r_sy = s->r_trx + q;
+    s->r_sx = s->r_sy + 3;
+    s->r_n = s->r_sx + 4;
+    const size_t nh = N * N + Nd * Nd + (N > Nd ? N : Nd) + s->r_n + 3 * D;
+    s->hmem = malloc(nh * dsz);
+    if (!s->hmem) {
+        status = gpdm_err_set(err, GPDM_ERR_NOMEM, "objective (cl): out of memory (N=%zu)", N);
+        goto fail;
+    }
+    memset(s->hmem, 0, nh * dsz);
+    double *m = s->hmem;
+    s->hKy = m; m += N * N;
+    s->hKx = m; m += Nd * Nd;
+    s->hscr = m; m += N > Nd ? N : Nd;
+    s->hres = m; m += s->r_n;
+    s->hw2 = m; m += D;
+    s->hwv = m; m += D;
+    s->hwact = m;
+
+    const cl_mem_flags RW = CL_MEM_READ_WRITE, RO = CL_MEM_READ_ONLY;
+    if ((status = mkbuf(s, &s->dX, N * q * dsz, RO, "X", err)) ||
+        (status = mkbuf(s, &s->dY, N * D * dsz, RO, "Y", err)) ||
+        (status = mkbuf(s, &s->dKy, N * N * dsz, RW, "K_Y", err)) ||
+        (status = mkbuf(s, &s->dKyi, N * N * dsz, RO, "K_Y^-1", err)) ||
+        (status = mkbuf(s, &s->dBy, N * D * dsz, RW, "K_Y^-1 Y", err)) ||
+        (status = mkbuf(s, &s->dGy, N * N * dsz, RW, "G_Y", err)) ||
+        (status = mkbuf(s, &s->dw2, D * dsz, RO, "W^2", err)) ||
+        (status = mkbuf(s, &s->dgXy, N * q * dsz, RW, "dL/dX (K_Y)", err)) ||
+        (status = mkbuf(s, &s->dPy, N * 3 * dsz, RW, "partials Y", err)) ||
+        (status = mkbuf(s, &s->dpt, Nd * sizeof(cl_int), RO, "pair table", err)) ||
+        (status = mkbuf(s, &s->dpof, N * sizeof(cl_int), RO, "pair-of-frame table", err)) ||
+        (status = mkbuf(s, &s->drole, N * sizeof(cl_int), RO, "start-frame table", err)) ||
+        (status = mkbuf(s, &s->dU, Nd * 2 * q * dsz, RW, "U", err)) ||
+        (status = mkbuf(s, &s->dXo, Nd * q * dsz, RW, "X_out", err)) ||
+        (status = mkbuf(s, &s->dKx, Nd * Nd * dsz, RW, "K_X", err)) ||
+        (status = mkbuf(s, &s->dRx, Nd * Nd * dsz, RW, "K_X (RBF part)", err)) ||
+        (status = mkbuf(s, &s->dKxi, Nd * Nd * dsz, RO, "K_X^-1", err)) ||
+        (status = mkbuf(s, &s->dGx, Nd * Nd * dsz, RW, "G_X", err)) ||
+        (status = mkbuf(s, &s->dBx, Nd * q * dsz, RW, "K_X^-1 X_out", err)) ||
+        (status = mkbuf(s, &s->ddU, Nd * 2 * q * dsz, RW, "dL/dU", err)) ||
+        (status = mkbuf(s, &s->dPx, Nd * 4 * dsz, RW, "partials X", err)) ||
+        (status = mkbuf(s, &s->dres, s->r_n * dsz, RW, "results", err)))
+        goto fail;
+
+    /* Y packed to ld N; pair tables (pair_t, pair of frame, start role); blocking writes */
+    ytmp = malloc(N * D * dsz);
+    itmp = malloc((Nd + 2 * N) * sizeof(int));
+    if (!ytmp || !itmp) {
+        status = gpdm_err_set(err, GPDM_ERR_NOMEM, "objective (cl): out of memory (N=%zu)", N);
+        goto fail;
+    }
+    for (size_t k = 0; k < D; k++) memcpy(ytmp + k * N, p->Y + k * (size_t)p->ldy, N * dsz);
+    int *pt = itmp, *pof = itmp + Nd, *role = pof + N, np = 0;
+    for (size_t i = 0; i < N; i++) pof[i] = -1, role[i] = 0;
+    for (int sq = 0; sq < p->S; sq++) {
+        const int end = sq + 1 < p->S ? p->starts[sq + 1] : p->N;
+        role[p->starts[sq]] = 1;
+        role[p->starts[sq] + 1] = 2;
+        for (int t = p->starts[sq] + 2; t < end; t++) {
+            pof[t] = np;
+            pt[np++] = t;
+        }
+    }
+    GPDM_CL_TRY(clEnqueueWriteBuffer(c->queue, s->dY, CL_TRUE, 0, N * D * dsz, ytmp, 0, NULL,
+                                     NULL));
+    if (Nd)
+        GPDM_CL_TRY(clEnqueueWriteBuffer(c->queue, s->dpt, CL_TRUE, 0, Nd * sizeof(cl_int), pt,
+                                         0, NULL, NULL));
+    GPDM_CL_TRY(clEnqueueWriteBuffer(c->queue, s->dpof, CL_TRUE, 0, N * sizeof(cl_int), pof, 0,
+                                     NULL, NULL));
+    GPDM_CL_TRY(clEnqueueWriteBuffer(c->queue, s->drole, CL_TRUE, 0, N * sizeof(cl_int), role, 0,
+                                     NULL, NULL));
+    free(ytmp);
+    free(itmp);
+    snprintf(b->describe, sizeof b->describe,
+             "OpenCL %.96s (%.64s), fp64; %d device buffers, %.1f MiB; gemm tile %d:%d; K^-1 "
+             "via host LAPACKE",
+             c->info.name, c->platform_name, s->nbuf, (double)s->bytes / 1048576.0, s->gemm_ts,
+             s->gemm_wpt);
+    if (opts && opts->verbose) fprintf(stderr, "gpdm: objective backend: %s\n", b->describe);
+    return GPDM_OK;
+fail:
+    free(ytmp);
+    free(itmp);
+    return status; /* b->state is released by gpdm_obj_backend_free -> cl_free */
+}
+
+/* ---- extras (backend_cl.h) --------------------------------------------------------------- */
+static clb *state_of(const gpdm_obj_backend *b, gpdm_err *err)
+{
+    if (!b || !b->iface || b->iface != &cl_iface || !b->state) {
+        gpdm_err_set(err, GPDM_ERR_INVALID, "not an OpenCL (cl) objective backend");
+        return NULL;
+    }
+    return b->state;
+}
+
+int gpdm_obj_backend_cl_profile(gpdm_obj_backend *b, int enable, gpdm_err *err)
+{
+    clb *s = state_of(b, err);
+    if (!s) return GPDM_ERR_INVALID;
+    s->prof = enable ? 1 : 0;
+    if (enable) {
+        memset(s->ms, 0, sizeof s->ms);
+        memset(s->cnt, 0, sizeof s->cnt);
+        s->evals = 0;
+    }
+    return GPDM_OK;
+}
+
+int gpdm_obj_backend_cl_profile_get(const gpdm_obj_backend *b, gpdm_cl_obj_profile *out,
+                                    gpdm_err *err)
+{
+    clb *s = state_of(b, err);
+    if (!s) return GPDM_ERR_INVALID;
+    memset(out, 0, sizeof *out);
+    out->nstages = ST_N;
+    for (int i = 0; i < ST_N; i++) {
+        out->stage[i] = stage_name[i];
+        out->on_device[i] = stage_dev[i];
+        out->ms[i] = s->ms[i];
+        out->count[i] = s->cnt[i];
+    }
+    out->evals = s->evals;
+    return GPDM_OK;
+}
+
+int gpdm_obj_backend_cl_buffers(const gpdm_obj_backend *b, int *count, size_t *bytes,
+                                gpdm_err *err)
+{
+    clb *s = state_of(b, err);
+    if (!s) return GPDM_ERR_INVALID;
+    if (count) *count = s->nbuf;
+    if (bytes) *bytes = s->bytes;
+    return GPDM_OK;
+}

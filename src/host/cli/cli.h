@@ -1,0 +1,40 @@
+/* cli: the subcommand table and helpers shared by the cli_*.c files.
+ * Each subcommand is `int gpdm_cli_NAME(int argc, char **argv)` with argv[0] = NAME; it
+ * returns the process exit status: 0 ok, 1 failure (one line "gpdm: ..." on stderr),
+ * 2 usage error. */
+#ifndef GPDM_CLI_H
+#define GPDM_CLI_H
+
+#include <stdio.h>
+
+#include "core/gpdm_status.h"
+
+typedef struct gpdm_cli_cmd {
+    const char *name;
+    int (*run)(int argc, char **argv);
+    const char *summary;
+} gpdm_cli_cmd;
+
+extern const gpdm_cli_cmd gpdm_cli_commands[]; /* NULL-name terminated */
+
+int gpdm_cli_devices(int argc, char **argv);
+int gpdm_cli_info(int argc, char **argv);
+int gpdm_cli_convert(int argc, char **argv);
+int gpdm_cli_preview(int argc, char **argv);
+int gpdm_cli_report(int argc, char **argv);
+int gpdm_cli_learn(int argc, char **argv);
+int gpdm_cli_sample(int argc, char **argv);
+int gpdm_cli_crowd(int argc, char **argv);
+/* `gpdm info MODEL` for .gpdm model files (cli_info_model.c): summary + every term of L,
+ * text or JSON on stdout. Returns the exit status (0, or 1 after printing 'gpdm: ...'). */
+int gpdm_cli_info_model(const char *path, int json);
+
+/* Prints "gpdm: <err->msg>" (or the status name) to stderr and returns 1. */
+int gpdm_cli_fail(const gpdm_err *err);
+/* Prints "gpdm: <cmd>: <message>" plus a hint to stderr and returns 2. */
+int gpdm_cli_usage_error(const char *cmd, const char *fmt, ...) GPDM_PRINTF(2, 3);
+
+/* Global verbosity: 0 quiet (-q), 1 normal, 2 verbose (-v). Progress goes to stderr. */
+extern int gpdm_cli_verbosity;
+
+#endif

@@ -1,0 +1,39 @@
+/* cli_common: the subcommand table and error printing shared by all subcommands. */
+#include <stdarg.h>
+#include <stdio.h>
+
+#include "cli/cli.h"
+
+int gpdm_cli_verbosity = 1;
+
+const gpdm_cli_cmd gpdm_cli_commands[] = {
+    {"devices", gpdm_cli_devices, "list OpenCL platforms and devices"},
+    {"info", gpdm_cli_info, "describe an ASF, AMC, BVH or model file"},
+    {"convert", gpdm_cli_convert, "convert an ASF/AMC motion (or a BVH) to BVH or AMC"},
+    {"learn", gpdm_cli_learn, "learn a GPDM from motions and save the model"},
+    {"sample", gpdm_cli_sample, "generate new motions from a learned model (HMC)"},
+    {"crowd", gpdm_cli_crowd, "a placed crowd scene (BVH per agent, glTF scene, previews)"},
+    {"preview", gpdm_cli_preview, "draw motions as a filmstrip (PNG/SVG) or an animation (MP4)"},
+    {"report", gpdm_cli_report, "write an HTML page of a run folder's pictures and numbers"},
+    {NULL, NULL, NULL},
+};
+
+int gpdm_cli_fail(const gpdm_err *err)
+{
+    if (err && err->msg[0])
+        fprintf(stderr, "gpdm: %s\n", err->msg);
+    else
+        fprintf(stderr, "gpdm: %s\n", gpdm_strerror(err ? err->code : GPDM_ERR_INVALID));
+    return 1;
+}
+
+int gpdm_cli_usage_error(const char *cmd, const char *fmt, ...)
+{
+    fprintf(stderr, "gpdm: %s: ", cmd);
+    va_list ap;
+    va_start(ap, fmt);
+    vfprintf(stderr, fmt, ap);
+    va_end(ap);
+    fprintf(stderr, " (try 'gpdm %s --help')\n", cmd);
+    return 2;
+}

@@ -1,0 +1,441 @@
+/* cli_crowd: `gpdm crowd` - a placed crowd scene from a learned model (crowd.h). */
+#include <getopt.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "cli/cli.h"
+#include "crowd/crowd.h"
+#include "core/gpdm_io.h"
+#include "model/model_io.h"
+#include "viz/viz.h"
+
+static void usage(FILE *f)
+{
+    fprintf(f,
+            "usage: gpdm crowd MODEL -n AGENTS -o DIR [options]\n"
+            "\n"
+            "Builds a crowd scene: samples one new motion per agent from the learned model\n"
+            "(as 'gpdm sample': trajectory optimisation, then HMC), places every agent on the\n"
+            "floor (layout, heading, start-time offset) so that no two agents' roots come\n"
+            "closer than --min-distance at any frame, and writes, in metres with y up and the\n"
+            "crowd walking towards +z:\n"
+            "  DIR/agents/agent_NNN.bvh   one BVH per agent, already placed in world space\n"
+            "  DIR/scene.gltf + scene.bin one glTF 2.0 scene of all agents (a node tree with\n"
+            "                             bone meshes per agent, one animation; opens in\n"
+            "                             Blender: File > Import > glTF 2.0)\n"
+            "  DIR/crowd.json             manifest: per agent its file, position, heading,\n"
+            "                             start-time offset, seed, chain diagnostics and\n"
+            "                             variety (most similar agent, latent drift); the\n"
+            "                             crowd's spread (phase-aligned joint-angle distance)\n"
+            "  DIR/previews/              latent-space figures (PNG+SVG), motion filmstrip and\n"
+            "                             MP4, crowd from above and three-quarter (PNG+MP4),\n"
+            "                             HMC warm-up and sigma_Y^2 plots, learning curve\n"
+            "  DIR/index.html             the report page of all of it ('gpdm report DIR')\n"
+            "Every file is written to a temporary file and renamed.\n"
+            "\n"
+            "  -o, --output DIR        output folder (required; created if missing)\n"
+            "  -n, --agents N          number of agents (default %d)\n"
+            "  -T, --frames T          frames of the scene, >= 3 (default %d)\n"
+            "      --layout L          grid (marching block, default), line (one rank),\n"
+            "                          random (scattered), circle (a ring walking round)\n"
+            "      --spacing M         distance between neighbours in metres (default %g)\n"
+            "      --min-distance M    smallest allowed distance between two agents' roots at\n"
+            "                          any frame, metres (default %g; 0: no check)\n"
+            "      --heading-jitter D  random heading change per agent, +-D degrees (default %g)\n"
+            "      --phase-jitter      start-time offsets: agent i shows its motion from frame\n"
+            "                          o_i on, o_i random in 0..--phase-max, so the crowd is not\n"
+            "                          in lock-step (the motions are sampled that much longer)\n"
+            "      --phase-max F       largest offset in frames (default: 1 s of motion)\n"
+            "      --unit-m M          metres per skeleton file unit (default: from the ASF\n"
+            "                          units; for a BVH skeleton 1.7 m / its height)\n"
+            "      --variety R         how differently the agents move (default %g): sample at\n"
+            "                          tau = max(1, a4 (R s)^2 50 / K), s the median step between\n"
+            "                          consecutive training latents, K = --warmup + --iters: at\n"
+            "                          K 50 a one-step dynamics noise of R s (the agents spread\n"
+            "                          like a diffusion, ~ tau K: this holds tau K); 0: tau 1,\n"
+            "                          the model's own posterior. On the demo's model (07_01 at\n"
+            "                          60 fps, 24 agents; docs/variety.md, scripts/variety-study):\n"
+            "                            R 0 (tau 1):  agents 0.04 deg apart (joint angles, phase-\n"
+            "                                          aligned), nearest training pose 1.05 deg\n"
+            "                            R 0.2, K 50:  1.90 deg apart, nearest pose 1.40 deg\n"
+            "                            R 0.2, K 200: 1.55 deg apart, nearest pose 1.30 deg\n"
+            "                          (the walker's own successive steps differ by 2.8 deg);\n"
+            "                          tau K of 2e5 and more puts frames at the mean pose\n"
+            "      --tau T             sampling temperature, instead of --variety\n"
+            "      --max-drift G       drift guard: an agent whose latents come farther than G\n"
+            "                          length scales of the dynamics kernel (1/sqrt(a2)) from\n"
+            "                          every training latent is redrawn with a new seed (default\n"
+            "                          %g; 0: off); agents still beyond it are named in a warning\n"
+            "      --redraw K          redraw rounds of the drift guard (default %d; 0: warn only)\n"
+            "      --seed S            random seed of sampling and placement (default 1)\n"
+            "      --start-frame K     start from training frames K, K+1, or 'random' (default 0;\n"
+            "                          random adds no variety on 07_01, its agents drift away)\n"
+            "      --warmup W          HMC warm-up iterations (default %d)\n"
+            "      --iters I           HMC sampling iterations (default %d)\n"
+            "      --leapfrog L        leapfrog steps per iteration (default %d)\n"
+            "      --mode M            energy: joint (default) or markov\n"
+            "      --backend B         ref (default) or cl\n"
+            "      --device SPEC       OpenCL device for --backend cl\n"
+            "      --threads N         threads of the ref energy (default 0 = all cores)\n"
+            "      --skeleton FILE     skeleton to decode on (default: the one the model names)\n"
+            "      --no-previews       write no previews and no report page\n"
+            "      --no-videos         previews without the MP4 animations\n"
+            "  -q, --quiet             print nothing on success (default: progress per HMC\n"
+            "                          iteration - acceptance, step size, divergences - and\n"
+            "                          the stages on stderr)\n"
+            "  -v, --verbose           accepted like the other commands (progress is on by default)\n"
+            "  -h, --help              this help\n"
+            "\n"
+            "Exit status: 0 ok, 1 failure (one line 'gpdm: ...'; also when the agents cannot be\n"
+            "placed apart), 2 usage error.\n",
+            GPDM_CROWD_AGENTS, GPDM_SAMPLE_FRAMES, GPDM_CROWD_SPACING_M, GPDM_CROWD_MIN_DIST_M,
+            GPDM_CROWD_HEADING_DEG, GPDM_CROWD_VARIETY, GPDM_CROWD_MAX_DRIFT, GPDM_CROWD_REDRAW,
+            GPDM_SAMPLE_WARMUP, GPDM_SAMPLE_ITERS, GPDM_SAMPLE_LEAPFROG);
+}
+
+static int parse_int_opt(const char *s, long lo, long hi, int *out)
+{
+    long v;
+    if (!gpdm_parse_int(s, &v) || v < lo || v > hi) return 0;
+    *out = (int)v;
+    return 1;
+}
+
+static int on_progress(void *inst, const gpdm_sample_report *r)
+{
+    int verbosity = *(const int *)inst;
+    if (verbosity < 1) return 0;
+    if (!strcmp(r->stage, "optimise"))
+        fprintf(stderr, "optimise %d/%d\n", r->iteration, r->total);
+    else
+        fprintf(stderr, "%-6s %5d/%d  accept %.3f  eps %.4g  div %ld\n", r->stage, r->iteration,
+                r->total, r->mean_accept, r->eps, r->divergences);
+    return 0;
+}
+
+static double now_s(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+
+int gpdm_cli_crowd(int argc, char **argv)
+{
+    enum {
+        O_LAYOUT = 256,
+        O_SPACING,
+        O_MIND,
+        O_HJIT,
+        O_PHASE,
+        O_PHMAX,
+        O_UNIT,
+        O_TAU,
+        O_SEED,
+        O_START,
+        O_WARMUP,
+        O_ITERS,
+        O_LEAP,
+        O_MODE,
+        O_BACKEND,
+        O_DEVICE,
+        O_THREADS,
+        O_SKEL,
+        O_NOPREV,
+        O_NOVID,
+        O_MAXDRIFT,
+        O_REDRAW,
+        O_VARIETY
+    };
+    static const struct option opts[] = {{"output", required_argument, 0, 'o'},
+                                         {"agents", required_argument, 0, 'n'},
+                                         {"frames", required_argument, 0, 'T'},
+                                         {"layout", required_argument, 0, O_LAYOUT},
+                                         {"spacing", required_argument, 0, O_SPACING},
+                                         {"min-distance", required_argument, 0, O_MIND},
+                                         {"heading-jitter", required_argument, 0, O_HJIT},
+                                         {"phase-jitter", no_argument, 0, O_PHASE},
+                                         {"phase-max", required_argument, 0, O_PHMAX},
+                                         {"unit-m", required_argument, 0, O_UNIT},
+                                         {"tau", required_argument, 0, O_TAU},
+                                         {"seed", required_argument, 0, O_SEED},
+                                         {"start-frame", required_argument, 0, O_START},
+                                         {"warmup", required_argument, 0, O_WARMUP},
+                                         {"iters", required_argument, 0, O_ITERS},
+                                         {"leapfrog", required_argument, 0, O_LEAP},
+                                         {"mode", required_argument, 0, O_MODE},
+                                         {"backend", required_argument, 0, O_BACKEND},
+                                         {"device", required_argument, 0, O_DEVICE},
+                                         {"threads", required_argument, 0, O_THREADS},
+                                         {"skeleton", required_argument, 0, O_SKEL},
+                                         {"no-previews", no_argument, 0, O_NOPREV},
+                                         {"no-videos", no_argument, 0, O_NOVID},
+                                         {"max-drift", required_argument, 0, O_MAXDRIFT},
+                                         {"redraw", required_argument, 0, O_REDRAW},
+                                         {"variety", required_argument, 0, O_VARIETY},
+                                         {"quiet", no_argument, 0, 'q'},
+                                         {"verbose", no_argument, 0, 'v'},
+                                         {"help", no_argument, 0, 'h'},
+                                         {0, 0, 0, 0}};
+    const char *out = NULL, *skel_override = NULL, *model_path = NULL;
+    int verbosity = gpdm_cli_verbosity, previews = 1, videos = 1, c;
+    gpdm_crowd_settings set;
+    gpdm_crowd_settings_init(&set);
+    optind = 1;
+    opterr = 0;
+    while ((c = getopt_long(argc, argv, "o:n:T:qvh", opts, NULL)) != -1) {
+        double v;
+        switch (c) {
+        case 'o': out = optarg; break;
+        case 'n':
+            if (!parse_int_opt(optarg, 1, 100000, &set.agents))
+                return gpdm_cli_usage_error("crowd", "-n needs an integer 1 .. 100000, got '%s'",
+                                            optarg);
+            break;
+        case 'T':
+            if (!parse_int_opt(optarg, 3, 1000000, &set.frames))
+                return gpdm_cli_usage_error("crowd", "-T needs an integer 3 .. 1000000, got '%s'",
+                                            optarg);
+            break;
+        case O_LAYOUT:
+            if (!gpdm_crowd_layout_parse(optarg, &set.place.layout))
+                return gpdm_cli_usage_error(
+                    "crowd", "--layout must be grid, random, line or circle, got '%s'", optarg);
+            break;
+        case O_SPACING:
+            if (!gpdm_parse_double(optarg, &v) || !(v > 0) || v > 1e6)
+                return gpdm_cli_usage_error("crowd", "--spacing needs metres > 0, got '%s'",
+                                            optarg);
+            set.place.spacing = v;
+            break;
+        case O_MIND:
+            if (!gpdm_parse_double(optarg, &v) || v < 0 || v > 1e6)
+                return gpdm_cli_usage_error("crowd", "--min-distance needs metres >= 0, got '%s'",
+                                            optarg);
+            set.place.min_dist = v;
+            break;
+        case O_HJIT:
+            if (!gpdm_parse_double(optarg, &v) || v < 0 || v > 180)
+                return gpdm_cli_usage_error(
+                    "crowd", "--heading-jitter needs degrees 0 .. 180, got '%s'", optarg);
+            set.place.heading_jitter = v;
+            break;
+        case O_PHASE: set.phase_jitter = 1; break;
+        case O_PHMAX:
+            if (!parse_int_opt(optarg, 1, 1000000, &set.phase_max))
+                return gpdm_cli_usage_error("crowd", "--phase-max needs frames >= 1, got '%s'",
+                                            optarg);
+            set.phase_jitter = 1;
+            break;
+        case O_UNIT:
+            if (!gpdm_parse_double(optarg, &v) || !(v > 0) || v > 1e6)
+                return gpdm_cli_usage_error("crowd", "--unit-m needs metres > 0, got '%s'", optarg);
+            set.unit_m = v;
+            break;
+        case O_TAU:
+            if (!gpdm_parse_double(optarg, &v) || !(v > 0))
+                return gpdm_cli_usage_error("crowd", "--tau needs a number > 0, got '%s'", optarg);
+            set.sample.tau = v;
+            set.tau_auto = 0;
+            break;
+        case O_VARIETY:
+            if (!gpdm_parse_double(optarg, &v) || v < 0 || v > 100)
+                return gpdm_cli_usage_error("crowd", "--variety needs a number 0 .. 100, got '%s'",
+                                            optarg);
+            set.variety = v;
+            set.tau_auto = 1;
+            break;
+        case O_SEED: {
+            char *end;
+            if (!*optarg || *optarg == '-' || *optarg == '+' || *optarg == ' ')
+                return gpdm_cli_usage_error("crowd", "--seed needs an unsigned integer, got '%s'",
+                                            optarg);
+            unsigned long long sv = strtoull(optarg, &end, 0);
+            if (*end)
+                return gpdm_cli_usage_error("crowd", "--seed needs an unsigned integer, got '%s'",
+                                            optarg);
+            set.sample.seed = sv;
+            break;
+        }
+        case O_START:
+            if (!strcmp(optarg, "random"))
+                set.sample.start_frame = GPDM_SAMPLE_START_RANDOM;
+            else if (!parse_int_opt(optarg, 0, 100000000, &set.sample.start_frame))
+                return gpdm_cli_usage_error(
+                    "crowd", "--start-frame needs a frame number >= 0 or 'random', got '%s'",
+                    optarg);
+            break;
+        case O_WARMUP:
+            if (!parse_int_opt(optarg, 0, 100000000, &set.sample.warmup))
+                return gpdm_cli_usage_error("crowd", "--warmup needs an integer >= 0, got '%s'",
+                                            optarg);
+            break;
+        case O_ITERS:
+            if (!parse_int_opt(optarg, 1, 100000000, &set.sample.iters))
+                return gpdm_cli_usage_error("crowd", "--iters needs an integer >= 1, got '%s'",
+                                            optarg);
+            break;
+        case O_LEAP:
+            if (!parse_int_opt(optarg, 1, 1000000, &set.sample.leapfrog))
+                return gpdm_cli_usage_error("crowd", "--leapfrog needs an integer >= 1, got '%s'",
+                                            optarg);
+            break;
+        case O_MODE:
+            if (!strcmp(optarg, "joint"))
+                set.sample.mode = GPDM_DYN_JOINT;
+            else if (!strcmp(optarg, "markov"))
+                set.sample.mode = GPDM_DYN_MARKOV;
+            else
+                return gpdm_cli_usage_error("crowd", "--mode must be joint or markov, got '%s'",
+                                            optarg);
+            break;
+        case O_BACKEND:
+            if (!strcmp(optarg, "ref"))
+                set.sample.backend = GPDM_SAMPLE_REF;
+            else if (!strcmp(optarg, "cl"))
+                set.sample.backend = GPDM_SAMPLE_CL;
+            else
+                return gpdm_cli_usage_error("crowd", "--backend must be ref or cl, got '%s'",
+                                            optarg);
+            break;
+        case O_DEVICE:
+            if (strlen(optarg) >= sizeof set.sample.device)
+                return gpdm_cli_usage_error("crowd", "--device spec too long");
+            snprintf(set.sample.device, sizeof set.sample.device, "%s", optarg);
+            break;
+        case O_THREADS:
+            if (!parse_int_opt(optarg, 0, 16, &set.sample.threads))
+                return gpdm_cli_usage_error("crowd", "--threads needs an integer 0 .. 16, got '%s'",
+                                            optarg);
+            break;
+        case O_SKEL: skel_override = optarg; break;
+        case O_NOPREV: previews = 0; break;
+        case O_NOVID: videos = 0; break;
+        case O_MAXDRIFT:
+            if (!gpdm_parse_double(optarg, &v) || v < 0 || v > 1e6)
+                return gpdm_cli_usage_error(
+                    "crowd", "--max-drift needs length scales >= 0 (0: off), got '%s'", optarg);
+            set.max_drift = v;
+            break;
+        case O_REDRAW:
+            if (!parse_int_opt(optarg, 0, 1000, &set.redraw))
+                return gpdm_cli_usage_error("crowd", "--redraw needs an integer 0 .. 1000, got '%s'",
+                                            optarg);
+            break;
+        case 'q': verbosity = 0; break;
+        case 'v': verbosity = 2; break;
+        case 'h': usage(stdout); return 0;
+        default:
+            return gpdm_cli_usage_error("crowd", "unknown or incomplete option '%s'",
+                                        argv[optind - 1]);
+        }
+    }
+    if (optind >= argc) return gpdm_cli_usage_error("crowd", "no model file");
+    model_path = argv[optind++];
+    if (optind != argc)
+        return gpdm_cli_usage_error("crowd", "unexpected argument '%s'", argv[optind]);
+    if (!out) return gpdm_cli_usage_error("crowd", "no output folder (-o DIR)");
+    gpdm_err err;
+    gpdm_err_clear(&err);
+    set.sample.chains = set.agents;
+    set.sample.frames = set.frames;
+    if (gpdm_sample_settings_check(&set.sample, &err))
+        return gpdm_cli_usage_error("crowd", "%s",
+                                    err.msg + (strncmp(err.msg, "sample: ", 8) ? 0 : 8));
+
+    const double t0 = now_s();
+    gpdm_model m;
+    gpdm_model_init(&m);
+    gpdm_skel skel;
+    memset(&skel, 0, sizeof skel);
+    gpdm_crowd cr;
+    gpdm_crowd_init(&cr);
+    char skel_used[GPDM_MODEL_PATH_MAX];
+    skel_used[0] = '\0';
+    int rc = gpdm_model_io_load(model_path, &m, &err);
+    if (!rc) rc = gpdm_sample_load_skeleton(&m, model_path, skel_override, &skel, skel_used, &err);
+    if (rc) goto fail;
+    if (verbosity > 0)
+        fprintf(stderr,
+                "gpdm: crowd of %d agents x %d frames from %s (N %d, q %d): sampling (warm-up %d, "
+                "%d iterations x %d leapfrog steps, %s backend) ...\n",
+                set.agents, set.frames, model_path, m.N, m.q, set.sample.warmup, set.sample.iters,
+                set.sample.leapfrog, set.sample.backend == GPDM_SAMPLE_CL ? "cl" : "ref");
+    set.sample.progress = on_progress;
+    set.sample.progress_inst = &verbosity;
+    rc = gpdm_crowd_build(&m, &skel, &set, &cr, &err);
+    if (rc) goto fail;
+    if (cr.drifted > 0) { /* one line, also with -q: these agents may look wrong */
+        char list[512];
+        size_t k = 0;
+        int shown = 0;
+        list[0] = '\0';
+        for (int i = 0; i < cr.n && k + 16 < sizeof list; i++)
+            if (cr.diag[i].drift_ls > set.max_drift) {
+                k += (size_t)snprintf(list + k, sizeof list - k, "%s%d", shown ? ", " : "", i);
+                shown++;
+            }
+        if (shown < cr.drifted) snprintf(list + k, sizeof list - k, ", ...");
+        fprintf(stderr,
+                "gpdm: warning: %d agent(s) drift out of the training region (latents up to "
+                "%.3g length scales from the nearest training latent, limit %g, after %d "
+                "redraw round(s)): %s\n",
+                cr.drifted, cr.variety.drift_ls_max, set.max_drift, cr.rounds, list);
+    }
+    rc = gpdm_crowd_write(out, model_path, skel_used, &m, &set, &cr, &err);
+    if (rc) goto fail;
+    int skipped = 0;
+    double t_prev = 0;
+    if (previews) {
+        const double tp = now_s();
+        if (verbosity > 0) fprintf(stderr, "gpdm: drawing previews ...\n");
+        rc = gpdm_crowd_previews(out, &m, &skel, &cr, videos, &skipped, &err);
+        if (rc) goto fail;
+        char title[256];
+        snprintf(title, sizeof title, "gpdm crowd: %d agents from %s", cr.n, model_path);
+        rc = gpdm_viz_report_write(out, NULL, title, &err);
+        if (rc) goto fail;
+        t_prev = now_s() - tp;
+        if (skipped && verbosity > 0)
+            fprintf(stderr, "gpdm: warning: no ffmpeg: %d animations not written\n", skipped);
+    }
+    if (verbosity > 0) {
+        printf("crowd: %d agents x %d frames (%.1f s at %.0f fps), %s layout, spacing %.3g m"
+               "%s, closest pair %.3f m (minimum %.3g m), %d re-placement(s)\n",
+               cr.n, cr.T, cr.T * cr.frame_time, 1.0 / cr.frame_time,
+               gpdm_crowd_layout_name(set.place.layout), cr.place.spacing,
+               cr.place.grows ? " (grown)" : "", cr.closest, set.place.min_dist, cr.place.replaced);
+        printf("  scene (glTF 2.0):  %s/scene.gltf (+ scene.bin)\n", out);
+        printf("  agents (BVH, m):   %s/agents/agent_000.bvh .. agent_%03d.bvh\n", out, cr.n - 1);
+        printf("  manifest:          %s/crowd.json\n", out);
+        if (previews) {
+            printf("  previews:          %s/previews/\n", out);
+            printf("  report:            %s/index.html\n", out);
+        }
+        printf("  sampling %.1f s (accept %.3f, %ld divergences), placement %.2f s, files %.2f s, "
+               "previews %.1f s, total %.1f s\n",
+               cr.t_sample, cr.res.hmc.mean_accept, cr.res.hmc.total_divergences, cr.t_place,
+               cr.t_build, t_prev, now_s() - t0);
+        printf("  variety: agents differ by %.2f deg on average (joint angles, phase-aligned; the "
+               "most similar pair %d, %d: %.2f deg); nearest training pose %.2f deg mean, %.2f "
+               "max; drift up to %.2f length scales%s\n",
+               cr.variety.spread_mean_deg, cr.variety.min_a, cr.variety.min_b,
+               cr.variety.spread_min_deg, cr.res.nearest_stat.mean, cr.res.nearest_stat.max,
+               cr.variety.drift_ls_max, cr.redrawn ? " (after redrawing)" : "");
+        if (cr.redrawn)
+            printf("  redrawn: %d agent(s) had drifted beyond %g length scales\n", cr.redrawn,
+                   set.max_drift);
+    }
+    gpdm_crowd_free(&cr);
+    gpdm_skel_free(&skel);
+    gpdm_model_free(&m);
+    return 0;
+fail:
+    gpdm_crowd_free(&cr);
+    gpdm_skel_free(&skel);
+    gpdm_model_free(&m);
+    return gpdm_cli_fail(&err);
+}

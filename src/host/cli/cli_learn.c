@@ -1,0 +1,657 @@
+/* cli_learn: `gpdm learn` - learn a GPDM from one or more motions and save the model. */
+#include <getopt.h>
+#include <math.h>
+#include <signal.h>
+#include <sys/stat.h>
+#include <time.h>
+#include <unistd.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "cli/cli.h"
+#include "model/learn.h"
+#include "model/learn_ckpt.h"
+#include "model/model_io.h"
+#include "model/opt.h"
+
+#define MAX_MOTIONS 256
+#define CLI_STR_(x) #x
+#define CLI_STR(x) CLI_STR_(x)
+
+static void usage(FILE *f)
+{
+    fprintf(f,
+            "usage: gpdm learn -a SKEL.asf -m CLIP.amc [-m CLIP2.amc ...] -o MODEL [options]\n"
+            "       gpdm learn -m CLIP.bvh [-m CLIP2.bvh ...] -o MODEL [options]\n"
+            "\n"
+            "Learns a Gaussian process dynamical model (docs/gpdm-spec.md section 2) from the\n"
+            "motions - each one a training sequence; dynamics never cross from one to the\n"
+            "next - by scaled conjugate gradients from a PCA start, and saves it to MODEL\n"
+            "(text, docs/model-format.md; written to a temporary file and renamed).\n"
+            "Progress (iteration, objective L, |gradient|_inf, step) goes to stderr.\n"
+            "\n"
+            "  -a, --skeleton SKEL   ASF skeleton of AMC motions (default: SUBJECT.asf beside\n"
+            "                        SUBJECT_TRIAL.amc); BVH motions carry their own\n"
+            "  -m, --motion FILE     training motion, .amc or .bvh; repeat for more sequences\n"
+            "                        (all on one skeleton)\n"
+            "  -o, --output MODEL    model file to write\n"
+            "  -d, --q-dim N         latent dimension q >= 1 (default 3)\n"
+            "      --dofs SPEC       DOF set: 'default' (the paper's 50 of CMU's 62 channels,\n"
+            "                        no hands/fingers/thumbs/toes), 'all', 'default,-lfemur',\n"
+            "                        'root,lfemur.rx,...' (default: default)\n"
+            "      --subsample K     keep every K-th frame (default 1)\n"
+            "      --lambda L        dynamics weight: 'balanced' = D/q (B-GPDM, default),\n"
+            "                        1 (GPDM), 0 (GP-LVM, a held fixed) or any number >= 0\n"
+            "      --no-w            no per-dimension scales W (the paper's model exactly;\n"
+            "                        default: W learned)\n"
+            "      --w-every K       0: ln W in the gradient (default %d); K > 0: W by the\n"
+            "                        closed-form update every K iterations (Wang's code: 10)\n"
+            "      --fix-a[=LIST]    hold the dynamics hyperparameters a1..a4: at their\n"
+            "                        initial values (0.1,1,0.9,e), or at LIST = A1,A2,A3,A4\n"
+            "                        where an item '-' leaves that one free\n"
+            "      --fix-b[=LIST]    likewise for b1..b3 (initial 1,1,e); with W on, b1 is\n"
+            "                        always held (it is redundant with W)\n"
+            "      --iters N         iteration cap, >= 0 (default %d; 0 saves the PCA start)\n"
+            "      --gtol G          stop when |dL/dtheta|_inf <= G (default %g)\n"
+            "      --ftol F          stop when L decreases by less than F*max(1,|L|) over\n"
+            "                        one step or one W-update interval (default %g)\n"
+            "      --optimizer O     scg (scaled conjugate gradients) or lbfgs (L-BFGS with a\n"
+            "                        strong-Wolfe line search) (default " GPDM_LEARN_OPTIMIZER ")\n"
+            "      --plateau K,TOL   stop when L fell by less than TOL*max(1,|L|) over the\n"
+            "                        last K iterations, e.g. "
+            CLI_STR(GPDM_LEARN_PLATEAU_K_SUGGESTED) "," CLI_STR(GPDM_LEARN_PLATEAU_TOL_SUGGESTED)
+            " (raise --iters so the\n"
+            "                        cap does not stop first); 'off' or 0: none (default off)\n"
+            "      --backend B       objective backend: ref (scalar C) or cl (OpenCL)\n"
+            "                        (default ref)\n"
+            "      --device SPEC     OpenCL device for --backend cl (default: GPDM_DEVICE or\n"
+            "                        the first GPU)\n"
+            "      --seed S          random seed, recorded in the model (default 1; learning\n"
+            "                        itself is deterministic)\n"
+            "      --fps F           frame rate of AMC motions (default 120); given, it\n"
+            "                        overrides a BVH's Frame Time too\n"
+            "      --checkpoint FILE checkpoint file (default MODEL.ckpt): a model file of the\n"
+            "                        best state so far plus what resuming needs; written\n"
+            "                        every --checkpoint-every iterations and on Ctrl-C /\n"
+            "                        SIGTERM, removed when the run ends normally\n"
+            "      --checkpoint-every N  iterations between checkpoints (default %d; 0: only\n"
+            "                        on an interrupt)\n"
+            "      --resume[=FILE]   continue an interrupted run from FILE (default\n"
+            "                        MODEL.ckpt; a finished model works too): the set-up comes\n"
+            "                        from it (only -o, --iters, --gtol, --ftol, --backend,\n"
+            "                        --device and the checkpoint options may be given); the\n"
+            "                        iteration count continues, --iters stays the total; it\n"
+            "                        goes on from the best state so far with a fresh SCG\n"
+            "                        search direction, so it is close to, not bit-identical\n"
+            "                        with, an uninterrupted run\n"
+            "      --info MODEL      print the summary and every term of L of a saved MODEL\n"
+            "                        (as 'gpdm info MODEL'; with --json as JSON) and exit\n"
+            "      --json            with --info: JSON output\n"
+            "  -q, --quiet           print nothing on success\n"
+            "  -v, --verbose         also print the set-up (sizes, backend)\n"
+            "  -h, --help            this help\n"
+            "\n"
+            "Ctrl-C (SIGINT) or SIGTERM stops at the end of the current iteration, saves the\n"
+            "checkpoint, prints where it is and how to resume, and exits 130 (143 for SIGTERM);\n"
+            "a second Ctrl-C kills at once. MODEL is written only when the run ends.\n"
+            "Exit status: 0 ok, 1 bad input or failure (one line 'gpdm: ...'; when learning\n"
+            "itself fails midway, MODEL holds the last good state), 2 usage error.\n",
+            GPDM_LEARN_W_EVERY, GPDM_LEARN_ITERS, GPDM_LEARN_GTOL, GPDM_LEARN_FTOL,
+            GPDM_CKPT_EVERY);
+}
+
+static int parse_int_opt(const char *s, long lo, long hi, int *out)
+{
+    long v;
+    if (!gpdm_parse_int(s, &v) || v < lo || v > hi) return 0;
+    *out = (int)v;
+    return 1;
+}
+
+/* LIST of n items, each a positive number (held at it) or '-' (free). 0 on a bad list. */
+static int parse_fix(const char *arg, int n, double *vals, unsigned *mask)
+{
+    if (!arg) {
+        *mask = (1u << n) - 1u;
+        return 1;
+    }
+    char buf[512];
+    if (strlen(arg) >= sizeof buf) return 0;
+    strcpy(buf, arg);
+    unsigned mk = 0;
+    int i = 0;
+    char *save = NULL;
+    for (char *tok = strtok_r(buf, ",", &save); tok; tok = strtok_r(NULL, ",", &save), i++) {
+        if (i >= n) return 0;
+        if (!strcmp(tok, "-")) continue;
+        double v;
+        if (!gpdm_parse_double(tok, &v) || !(v > 0)) return 0;
+        vals[i] = v;
+        mk |= 1u << i;
+    }
+    if (i != n) return 0;
+    *mask = mk;
+    return 1;
+}
+
+/* SIGINT / SIGTERM: the handler only records the signal; the progress callback sees it at
+ * the end of the iteration and cancels. SA_RESETHAND: a second one acts as usual (kills). */
+static volatile sig_atomic_t g_stop_signal = 0;
+
+static void on_stop_signal(int sig)
+{
+    g_stop_signal = sig;
+}
+
+static void stop_signals(int install)
+{
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = install ? on_stop_signal : SIG_DFL;
+    sigemptyset(&sa.sa_mask);
+    sa.sa_flags = install ? SA_RESETHAND : 0;
+    sigaction(SIGINT, &sa, NULL);
+    sigaction(SIGTERM, &sa, NULL);
+}
+
+static double now_s(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+typedef struct progress_ctx {
+    int verbosity;
+    /* test hook GPDM_TEST_INTERRUPT_AT=K (GPDM_TEST_INTERRUPT_SIG=INT|TERM|KILL): raise the
+     * signal at iteration K, for deterministic interrupt tests */
+    int interrupt_at, interrupt_sig;
+    /* checkpoints */
+    const char *ckpt_path;
+    gpdm_learn_ckpt base; /* counters of earlier runs (resume) */
+    double t0;
+    int ckpt_warned;
+    gpdm_learn_report last; /* the last report (iteration 0: none yet) */
+} progress_ctx;
+
+static int on_progress(void *ctx, const gpdm_learn_report *r)
+{
+    progress_ctx *pc = ctx;
+    pc->last = *r;
+    if (pc->verbosity >= 1) {
+        fprintf(stderr, "iter %5d  L %.10g  |g| %.4g  step %.4g%s", r->iteration, r->f,
+                r->gnorm_inf, r->step_inf, r->accepted ? "" : " (rejected)");
+        if (pc->verbosity > 1) fprintf(stderr, "  W updates %d", r->w_updates);
+        fputc('\n', stderr);
+    }
+    if (pc->interrupt_at > 0 && r->iteration == pc->interrupt_at) raise(pc->interrupt_sig);
+    return g_stop_signal != 0;
+}
+
+/* The checkpoint state of model m (at the best state) after report r of this run. */
+static void ckpt_state(const progress_ctx *pc, const gpdm_learn_report *r, gpdm_learn_ckpt *c)
+{
+    *c = pc->base;
+    c->present = 1;
+    if (r->iteration > 0) {
+        c->n_eval = pc->base.n_eval + r->n_eval;
+        c->n_failed = pc->base.n_failed + r->n_failed;
+        c->w_updates = r->w_updates;
+        c->beta = isfinite(r->beta) && r->beta > 0 ? r->beta : 0;
+    }
+    c->seconds = pc->base.seconds + (now_s() - pc->t0);
+}
+
+static int on_snapshot(void *ctx, const gpdm_model *m, const gpdm_learn_report *r)
+{
+    progress_ctx *pc = ctx;
+    gpdm_learn_ckpt c;
+    ckpt_state(pc, r, &c);
+    gpdm_err e;
+    gpdm_err_clear(&e);
+    if (gpdm_learn_ckpt_save(pc->ckpt_path, m, &c, &e) && !pc->ckpt_warned) {
+        fprintf(stderr, "gpdm: warning: checkpoint not saved (learning goes on): %s\n", e.msg);
+        pc->ckpt_warned = 1;
+    }
+    return 0;
+}
+
+/* 1 when a and b name the same existing file. */
+static int same_file(const char *a, const char *b)
+{
+    if (!strcmp(a, b)) return 1;
+    struct stat sa, sb;
+    return !stat(a, &sa) && !stat(b, &sb) && sa.st_dev == sb.st_dev && sa.st_ino == sb.st_ino;
+}
+
+static void test_hook(progress_ctx *pc)
+{
+    const char *at = getenv("GPDM_TEST_INTERRUPT_AT"), *sg = getenv("GPDM_TEST_INTERRUPT_SIG");
+    long k;
+    if (!at || !gpdm_parse_int(at, &k) || k < 1 || k > 100000000) return;
+    pc->interrupt_at = (int)k;
+    pc->interrupt_sig = SIGINT;
+    if (sg && !strcmp(sg, "TERM")) pc->interrupt_sig = SIGTERM;
+    if (sg && !strcmp(sg, "KILL")) pc->interrupt_sig = SIGKILL;
+}
+
+typedef struct learn_job {
+    const char *skel, *out, *ckpt, *resume_from;
+    const char *const *motions;
+    int nmot, fps_given, verbosity, ckpt_every, resume;
+    const gpdm_learn_settings *set;
+    int iters_given, gtol_given, ftol_given, backend_given, device_given;
+    gpdm_model *rm;      /* resume: the loaded state (run_learning frees it) */
+    gpdm_learn_ckpt rck; /* and its checkpoint block */
+} learn_job;
+
+static int run_learning(const learn_job *job)
+{
+    gpdm_err err;
+    gpdm_err_clear(&err);
+    gpdm_model m;
+    gpdm_model_init(&m);
+    if (job->rm) { /* take over the loaded state */
+        m = *job->rm;
+        gpdm_model_init(job->rm);
+    }
+    gpdm_learn_result res;
+    memset(&res, 0, sizeof res);
+    progress_ctx pc;
+    memset(&pc, 0, sizeof pc);
+    pc.verbosity = job->verbosity;
+    pc.ckpt_path = job->ckpt;
+    gpdm_learn_ckpt_init(&pc.base);
+    test_hook(&pc);
+    const char *out = job->out;
+    snprintf(pc.base.output, sizeof pc.base.output, "%s", out);
+    gpdm_learn_hooks hk;
+    memset(&hk, 0, sizeof hk);
+    hk.snapshot_every = job->ckpt_every;
+    hk.snapshot = on_snapshot;
+    hk.snapshot_ctx = &pc;
+    int start_iter = 0, rc;
+
+    stop_signals(1);
+    if (job->resume) {
+        gpdm_learn_ckpt ck = job->rck;
+        gpdm_learn_settings *st = &m.settings;
+        if (job->iters_given) st->max_iter = job->set->max_iter;
+        if (job->gtol_given) st->gtol = job->set->gtol;
+        if (job->ftol_given) st->ftol = job->set->ftol;
+        if (job->backend_given) memcpy(st->backend, job->set->backend, sizeof st->backend);
+        if (job->device_given) memcpy(st->device, job->set->device, sizeof st->device);
+        rc = gpdm_learn_settings_check(st, &err);
+        if (rc) {
+            gpdm_model_free(&m);
+            stop_signals(0);
+            return gpdm_cli_fail(&err);
+        }
+        pc.base = ck;
+        snprintf(pc.base.output, sizeof pc.base.output, "%s", out);
+        start_iter = m.iterations;
+        hk.resume = 1;
+        hk.beta_init = ck.beta;
+        hk.w_updates = ck.w_updates;
+        if (job->verbosity > 1)
+            fprintf(stderr, "gpdm: resuming %s at iteration %d of %d (L %.10g)%s\n",
+                    job->resume_from, m.iterations, st->max_iter, m.objective,
+                    ck.present ? "" : " (a model file, not a checkpoint)");
+        pc.t0 = now_s();
+        rc = gpdm_learn_run_hooked(&m, &hk, on_progress, &pc, &res, &err);
+    } else {
+        const gpdm_learn_settings *set = job->set;
+        if (job->verbosity > 1)
+            fprintf(stderr,
+                    "gpdm: learning from %d motion(s), q %d, lambda %s, W %s, backend %s\n",
+                    job->nmot, set->q, set->lambda_spec,
+                    set->use_w ? (set->w_every ? "closed-form" : "gradient") : "off",
+                    set->backend);
+        pc.t0 = now_s();
+        rc = gpdm_learn_files_hooked(job->skel, job->motions, job->nmot, set, job->fps_given, &hk,
+                                     on_progress, &pc, &m, &res, &err);
+    }
+    stop_signals(0);
+
+    if (rc == GPDM_ERR_CANCELLED && g_stop_signal) {
+        /* interrupted: the model is at its best state; save the checkpoint, not MODEL */
+        int sig = g_stop_signal;
+        gpdm_learn_ckpt c;
+        ckpt_state(&pc, &pc.last, &c);
+        gpdm_err_clear(&err);
+        int src = gpdm_learn_ckpt_save(job->ckpt, &m, &c, &err);
+        int iter = m.iterations;
+        double f = m.objective;
+        gpdm_model_free(&m);
+        if (src) {
+            fprintf(stderr, "gpdm: interrupted at iteration %d; the checkpoint could not be saved: %s\n",
+                    iter, err.msg);
+            return 1;
+        }
+        fprintf(stderr,
+                "gpdm: interrupted at iteration %d (L %.10g); checkpoint saved to %s; continue "
+                "with: gpdm learn --resume=%s -o %s\n",
+                iter, f, job->ckpt, job->ckpt, out);
+        return 128 + sig;
+    }
+    if (rc) {
+        gpdm_model_free(&m);
+        return gpdm_cli_fail(&err);
+    }
+    rc = gpdm_model_io_save(out, &m, &err);
+    if (rc) {
+        gpdm_model_free(&m);
+        return gpdm_cli_fail(&err);
+    }
+    /* the run ended: its checkpoint is stale (MODEL holds the final state) */
+    if (!same_file(job->ckpt, out)) unlink(job->ckpt);
+    int failed = res.status == GPDM_OPT_EVAL_FAILED;
+    if (failed) {
+        fprintf(stderr,
+                "gpdm: learning stopped at iteration %d: the objective failed at every "
+                "step tried (last: %s); %s holds the last good state (L %.10g)\n",
+                m.iterations, res.last_fail[0] ? res.last_fail : "unknown", out, m.objective);
+    } else if (job->verbosity > 0) {
+        char resumed[64] = "";
+        if (job->resume) snprintf(resumed, sizeof resumed, ", resumed at %d", start_iter);
+        fprintf(
+            stderr,
+            "gpdm: wrote %s (N %d frames in %d sequence(s), D %d, q %d, lambda %.6g; L %.10g -> "
+            "%.10g in %d iterations%s, %s, %.2f s)\n",
+            out, m.N, m.S, m.D, m.q, m.lambda, res.f_init, res.f_final, m.iterations, resumed,
+            m.stop_reason, pc.base.seconds + res.seconds);
+        if (res.jitter_y > 0 || res.jitter_x > 0)
+            fprintf(stderr, "gpdm: note: jitter was needed (largest %.3g on K_Y, %.3g on K_X)\n",
+                    res.jitter_y, res.jitter_x);
+        if (res.n_failed > 0)
+            fprintf(stderr, "gpdm: note: %d evaluation(s) failed and were rejected as steps\n",
+                    res.n_failed);
+    }
+    gpdm_model_free(&m);
+    return failed ? 1 : 0;
+}
+
+int gpdm_cli_learn(int argc, char **argv)
+{
+    enum {
+        O_DOFS = 256,
+        O_SUB,
+        O_LAMBDA,
+        O_NOW,
+        O_WEVERY,
+        O_FIXA,
+        O_FIXB,
+        O_ITERS,
+        O_GTOL,
+        O_FTOL,
+        O_BACKEND,
+        O_DEVICE,
+        O_SEED,
+        O_FPS,
+        O_INFO,
+        O_JSON,
+        O_CKPT,
+        O_CKPT_EVERY,
+        O_RESUME,
+        O_OPTIMIZER,
+        O_PLATEAU
+    };
+    static const struct option opts[] = {{"skeleton", required_argument, 0, 'a'},
+                                         {"motion", required_argument, 0, 'm'},
+                                         {"output", required_argument, 0, 'o'},
+                                         {"q-dim", required_argument, 0, 'd'},
+                                         {"dofs", required_argument, 0, O_DOFS},
+                                         {"subsample", required_argument, 0, O_SUB},
+                                         {"lambda", required_argument, 0, O_LAMBDA},
+                                         {"no-w", no_argument, 0, O_NOW},
+                                         {"w-every", required_argument, 0, O_WEVERY},
+                                         {"fix-a", optional_argument, 0, O_FIXA},
+                                         {"fix-b", optional_argument, 0, O_FIXB},
+                                         {"iters", required_argument, 0, O_ITERS},
+                                         {"gtol", required_argument, 0, O_GTOL},
+                                         {"ftol", required_argument, 0, O_FTOL},
+                                         {"backend", required_argument, 0, O_BACKEND},
+                                         {"device", required_argument, 0, O_DEVICE},
+                                         {"seed", required_argument, 0, O_SEED},
+                                         {"fps", required_argument, 0, O_FPS},
+                                         {"info", required_argument, 0, O_INFO},
+                                         {"json", no_argument, 0, O_JSON},
+                                         {"checkpoint", required_argument, 0, O_CKPT},
+                                         {"checkpoint-every", required_argument, 0, O_CKPT_EVERY},
+                                         {"resume", optional_argument, 0, O_RESUME},
+                                         {"optimizer", required_argument, 0, O_OPTIMIZER},
+                                         {"plateau", required_argument, 0, O_PLATEAU},
+                                         {"quiet", no_argument, 0, 'q'},
+                                         {"verbose", no_argument, 0, 'v'},
+                                         {"help", no_argument, 0, 'h'},
+                                         {0, 0, 0, 0}};
+    const char *skel = NULL, *out = NULL, *info = NULL;
+    int json = 0;
+    const char *motions[MAX_MOTIONS];
+    int nmot = 0, c, fps_given = 0;
+    int verbosity = gpdm_cli_verbosity;
+    const char *ckpt = NULL, *resume_from = NULL;
+    int ckpt_every = GPDM_CKPT_EVERY, resume = 0, refused = 0;
+    int iters_given = 0, gtol_given = 0, ftol_given = 0, backend_given = 0, device_given = 0;
+    gpdm_learn_settings set;
+    gpdm_learn_settings_init(&set);
+    optind = 1;
+    opterr = 0;
+    while ((c = getopt_long(argc, argv, "a:m:o:d:qvh", opts, NULL)) != -1) {
+        double v;
+        /* --resume takes the model's set-up from the checkpoint: note the first other option */
+        int allowed = c == 'o' || c == 'q' || c == 'v' || c == 'h' || c == O_ITERS ||
+                      c == O_GTOL || c == O_FTOL || c == O_BACKEND || c == O_DEVICE ||
+                      c == O_CKPT || c == O_CKPT_EVERY || c == O_RESUME || c == O_INFO ||
+                      c == O_JSON || c == '?' || c == ':';
+        if (!refused && !allowed) refused = c;
+        iters_given |= c == O_ITERS;
+        gtol_given |= c == O_GTOL;
+        ftol_given |= c == O_FTOL;
+        backend_given |= c == O_BACKEND;
+        device_given |= c == O_DEVICE;
+        switch (c) {
+        case 'a': skel = optarg; break;
+        case 'm':
+            if (nmot >= MAX_MOTIONS)
+                return gpdm_cli_usage_error("learn", "at most %d motions", MAX_MOTIONS);
+            motions[nmot++] = optarg;
+            break;
+        case 'o': out = optarg; break;
+        case 'd':
+            if (!parse_int_opt(optarg, 1, 1000000, &set.q))
+                return gpdm_cli_usage_error("learn", "--q-dim needs an integer >= 1, got '%s'",
+                                            optarg);
+            break;
+        case O_DOFS:
+            if (!*optarg || strlen(optarg) >= sizeof set.dofs)
+                return gpdm_cli_usage_error("learn", "--dofs needs a DOF set");
+            snprintf(set.dofs, sizeof set.dofs, "%s", optarg);
+            break;
+        case O_SUB:
+            if (!parse_int_opt(optarg, 1, 1000000, &set.subsample))
+                return gpdm_cli_usage_error("learn", "--subsample needs an integer >= 1, got '%s'",
+                                            optarg);
+            break;
+        case O_LAMBDA:
+            if (strcmp(optarg, "balanced") && (!gpdm_parse_double(optarg, &v) || v < 0))
+                return gpdm_cli_usage_error(
+                    "learn", "--lambda needs 'balanced' or a number >= 0, got '%s'", optarg);
+            snprintf(set.lambda_spec, sizeof set.lambda_spec, "%s", optarg);
+            break;
+        case O_NOW: set.use_w = 0; break;
+        case O_WEVERY:
+            if (!parse_int_opt(optarg, 0, 1000000, &set.w_every))
+                return gpdm_cli_usage_error("learn", "--w-every needs an integer >= 0, got '%s'",
+                                            optarg);
+            break;
+        case O_FIXA:
+            if (!parse_fix(optarg, 4, set.a0, &set.fix_a))
+                return gpdm_cli_usage_error(
+                    "learn", "--fix-a takes A1,A2,A3,A4 (numbers > 0 or '-'), got '%s'", optarg);
+            break;
+        case O_FIXB:
+            if (!parse_fix(optarg, 3, set.b0, &set.fix_b))
+                return gpdm_cli_usage_error(
+                    "learn", "--fix-b takes B1,B2,B3 (numbers > 0 or '-'), got '%s'", optarg);
+            break;
+        case O_ITERS:
+            if (!parse_int_opt(optarg, 0, 100000000, &set.max_iter))
+                return gpdm_cli_usage_error("learn", "--iters needs an integer >= 0, got '%s'",
+                                            optarg);
+            break;
+        case O_GTOL:
+        case O_FTOL:
+            if (!gpdm_parse_double(optarg, &v) || v < 0)
+                return gpdm_cli_usage_error("learn", "--%s needs a number >= 0, got '%s'",
+                                            c == O_GTOL ? "gtol" : "ftol", optarg);
+            if (c == O_GTOL)
+                set.gtol = v;
+            else
+                set.ftol = v;
+            break;
+        case O_BACKEND:
+            if (strcmp(optarg, "ref") && strcmp(optarg, "cl"))
+                return gpdm_cli_usage_error("learn", "--backend must be ref or cl, got '%s'",
+                                            optarg);
+            snprintf(set.backend, sizeof set.backend, "%s", optarg);
+            break;
+        case O_DEVICE:
+            if (strlen(optarg) >= sizeof set.device)
+                return gpdm_cli_usage_error("learn", "--device spec too long");
+            snprintf(set.device, sizeof set.device, "%s", optarg);
+            break;
+        case O_SEED: {
+            char *end;
+            if (!*optarg || *optarg == '-')
+                return gpdm_cli_usage_error("learn", "--seed needs an unsigned integer, got '%s'",
+                                            optarg);
+            unsigned long long s = strtoull(optarg, &end, 0);
+            if (*end)
+                return gpdm_cli_usage_error("learn", "--seed needs an unsigned integer, got '%s'",
+                                            optarg);
+            set.seed = s;
+            break;
+        }
+        case O_FPS:
+            if (!gpdm_parse_double(optarg, &v) || !(v > 0) || v > 1e6)
+                return gpdm_cli_usage_error("learn", "--fps needs a number > 0, got '%s'", optarg);
+            set.fps = v;
+            fps_given = 1;
+            break;
+        case O_INFO: info = optarg; break;
+        case O_JSON: json = 1; break;
+        case O_CKPT:
+            if (!*optarg) return gpdm_cli_usage_error("learn", "--checkpoint needs a FILE");
+            ckpt = optarg;
+            break;
+        case O_CKPT_EVERY:
+            if (!parse_int_opt(optarg, 0, 100000000, &ckpt_every))
+                return gpdm_cli_usage_error(
+                    "learn", "--checkpoint-every needs an integer >= 0, got '%s'", optarg);
+            break;
+        case O_RESUME:
+            resume = 1;
+            if (optarg && !*optarg) return gpdm_cli_usage_error("learn", "--resume= needs a FILE");
+            resume_from = optarg;
+            break;
+        case O_OPTIMIZER:
+            if (strcmp(optarg, "scg") && strcmp(optarg, "lbfgs"))
+                return gpdm_cli_usage_error("learn", "--optimizer must be scg or lbfgs, got '%s'",
+                                            optarg);
+            snprintf(set.optimizer, sizeof set.optimizer, "%s", optarg);
+            break;
+        case O_PLATEAU: {
+            const char *comma = strchr(optarg, ',');
+            char kbuf[32];
+            size_t kl = comma ? (size_t)(comma - optarg) : 0;
+            if (!strcmp(optarg, "off") || !strcmp(optarg, "0")) {
+                set.plateau_k = 0;
+                set.plateau_tol = 0;
+                break;
+            }
+            if (comma && kl > 0 && kl < sizeof kbuf) {
+                memcpy(kbuf, optarg, kl);
+                kbuf[kl] = '\0';
+            } else {
+                kbuf[0] = '\0';
+            }
+            if (!kbuf[0] || !parse_int_opt(kbuf, 1, 100000000, &set.plateau_k) ||
+                !gpdm_parse_double(comma + 1, &v) || !(v > 0))
+                return gpdm_cli_usage_error(
+                    "learn", "--plateau needs K,TOL (integer K >= 1, number TOL > 0) or off, got '%s'",
+                    optarg);
+            set.plateau_tol = v;
+            break;
+        }
+        case 'q': verbosity = 0; break;
+        case 'v': verbosity = 2; break;
+        case 'h': usage(stdout); return 0;
+        default:
+            return gpdm_cli_usage_error("learn", "unknown or incomplete option '%s'",
+                                        argv[optind - 1]);
+        }
+    }
+    /* "--resume FILE": the one word left over is the FILE */
+    if (resume && !resume_from && optind == argc - 1) resume_from = argv[optind++];
+    if (optind != argc)
+        return gpdm_cli_usage_error("learn", "unexpected argument '%s'", argv[optind]);
+    if (info) return gpdm_cli_info_model(info, json);
+    char ckpt_buf[GPDM_MODEL_PATH_MAX + 8], resume_buf[GPDM_MODEL_PATH_MAX];
+    gpdm_learn_ckpt rck;
+    gpdm_learn_ckpt_init(&rck);
+    gpdm_model rm;
+    gpdm_model_init(&rm);
+    if (resume) {
+        if (refused) {
+            const char *name = "?";
+            char sh[3] = {'-', (char)refused, 0};
+            for (int i = 0; opts[i].name; i++)
+                if (opts[i].val == refused) name = opts[i].name;
+            return gpdm_cli_usage_error(
+                "learn", "%s%s cannot be given with --resume (the set-up comes from the checkpoint)",
+                refused < 256 ? sh : "--", refused < 256 ? "" : name);
+        }
+        if (!resume_from) {
+            if (!out)
+                return gpdm_cli_usage_error("learn", "--resume needs a FILE, or -o MODEL to resume "
+                                                     "from MODEL.ckpt");
+            if (!gpdm_learn_ckpt_default_path(out, resume_buf, sizeof resume_buf))
+                return gpdm_cli_usage_error("learn", "output path too long");
+            resume_from = resume_buf;
+        }
+        gpdm_err e;
+        gpdm_err_clear(&e);
+        if (gpdm_learn_ckpt_load(resume_from, &rm, &rck, &e)) return gpdm_cli_fail(&e);
+        if (!out) { /* the output recorded in the checkpoint */
+            if (!rck.output[0]) {
+                gpdm_model_free(&rm);
+                return gpdm_cli_usage_error("learn", "%s names no output model: give -o MODEL",
+                                            resume_from);
+            }
+            out = rck.output;
+        }
+        /* a checkpoint goes on being updated where it is (a plain model never is) */
+        if (!ckpt && rck.present) ckpt = resume_from;
+    } else {
+        if (nmot == 0) return gpdm_cli_usage_error("learn", "no training motion (-m FILE)");
+        if (!out) return gpdm_cli_usage_error("learn", "no output model (-o MODEL)");
+    }
+    if (!ckpt) {
+        if (!gpdm_learn_ckpt_default_path(out, ckpt_buf, sizeof ckpt_buf))
+            return gpdm_cli_usage_error("learn", "output path too long");
+        ckpt = ckpt_buf;
+    }
+    if (same_file(ckpt, out)) {
+        gpdm_model_free(&rm);
+        return gpdm_cli_usage_error("learn", "--checkpoint must not be the output model");
+    }
+    learn_job job = {skel,         out,         ckpt,       resume_from,   motions,
+                     nmot,         fps_given,   verbosity,  ckpt_every,    resume,
+                     &set,         iters_given, gtol_given, ftol_given,    backend_given,
+                     device_given, &rm,         rck};
+    int st = run_learning(&job);
+    gpdm_model_free(&rm);
+    return st;
+}

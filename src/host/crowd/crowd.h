@@ -1,0 +1,304 @@
+/* crowd: a crowd scene from one learned model (`gpdm crowd`). Samples one motion per agent
+ * (sample.h: the generation HMC), places every agent on the floor (layout, heading,
+ * start-time offset) so that no two agents' roots come closer than a minimum distance at
+ * any frame, and writes the scene: one BVH per agent already placed in world space, one
+ * glTF 2.0 scene of all agents (scene_gltf.h), a JSON manifest, and the previews an
+ * animator looks at (crowd_viz.c). Owner: crowd (files crowd.h, crowd.c, crowd_viz.c).
+ *
+ * UNITS AND AXES. The scene is in METRES, y up, the floor is the x-z plane, and the crowd
+ * walks towards +z (glTF's "front" of an asset): the model's file units are converted with
+ * unit_m (gpdm_skel_unit_m: 0.0254 / 0.45 m for CMU ASF; a BVH skeleton carries no units,
+ * then unit_m = 1.7 m / skeleton height unless given). Headings are degrees about +y,
+ * right-handed (gpdm_rot_axis(1, h)): a direction of yaw a (angle from +z towards +x)
+ * becomes yaw a + h.
+ *
+ * PLACEMENT (gpdm_crowd_place), on root paths given relative to their own first frame at
+ * heading 0 (paths->xz, metres). Agent i gets a layout point P_i (its root position at scene
+ * frame 0), a facing yaw F_i, heading h_i = F_i - travel_yaw + jitter_i and a start-time
+ * offset o_i; its root at scene frame t (0 <= t < T) is
+ *     W_i(t) = P_i + R(h_i) (rel_i(o_i + t) - rel_i(o_i)).
+ * Layouts (spacing s between neighbours, the crowd centred on the origin):
+ *   grid    ceil(sqrt(n)) columns side by side along x, rows one behind the other along z
+ *           (row 0 in front), all facing +z - a marching block;
+ *   line    one rank side by side along x, facing +z;
+ *   random  points in a square of side 1.6 s sqrt(n), drawn one by one (200 darts each, the
+ *           first at >= s from all earlier points, else the farthest dart), facing +z;
+ *   circle  on a circle whose chord between neighbours is s, each facing along the circle
+ *           (counter-clockwise seen from above): a procession that opens outwards.
+ * Heading jitter: uniform in [-J, J] degrees. START-TIME OFFSET (phase): the motions are
+ * sampled max_offset frames longer than shown, and agent i shows frames o_i .. o_i + T - 1
+ * of its own motion, o_i uniform in 0..max_offset - as if it had started walking o_i frames
+ * before the scene began. Chosen over "hold the first pose for o_i frames" (agents frozen
+ * in mid-stride, then all starting together) and over a cyclic shift (a jump of the root
+ * where the clip wraps): every agent walks through every frame and no two are in lock-step.
+ *
+ * THE MINIMUM-DISTANCE GUARANTEE. After placing, every pair (i, j) is checked at every scene
+ * frame: |W_i(t) - W_j(t)| on the floor >= min_dist (pairs whose path boxes are further
+ * apart are skipped exactly). Violations are resolved deterministically, in rounds: of each
+ * violating pair (in index order, pairs with an agent already chosen this round skipped)
+ * the agent re-placed fewer times so far (a tie: the higher index) is re-placed (attempt
+ * a = its count of re-placements): a new heading jitter J 0.7^a (2u - 1) (the headings
+ * converge to parallel), its layout point pushed away from the partner (direction at the
+ * pair's closest frame) by the distance missing + 0.02 s, accumulated over its attempts up
+ * to 0.5 s, and nudged by 0.15 s min(1, a / 3) u' in a random direction. After max_rounds rounds
+ * without success the spacing grows by grow and the whole layout starts again; after max_grow
+ * growths it fails with GPDM_ERR_NUMERIC naming the closest pair, its distance and the frame. Every
+ * draw is a Philox uniform keyed by (seed, agent), iteration = attempt, purpose
+ * GPDM_RNG_PLACEMENT (sub-stream 0: k = 0 heading, 1 offset, 2-3 nudge; sub-stream 1: the
+ * random layout's darts, iteration = dart): the same inputs give the same placement.
+ *
+ * VARIETY AND DRIFT (crowd_variety.c). Two agents "move alike but never identically" when
+ * their joint angles differ by a visible amount after the better of their phases is found:
+ * the distance between agents a and b is min over shifts s in [-S, S] (S = max_shift) of
+ * the RMS over the frames t that both have (t and t + s in 0..len-1; S is capped at len/2)
+ * and over the JOINT-ANGLE columns (role GPDM_POSE_ANGLE: not the root orientation, not the
+ * root velocity) of P_a(t) - P_b(t + s), in degrees, on the sampled poses (the whole len
+ * frames, before placement). The crowd's spread is the mean of it over the pairs (all pairs
+ * while n (n - 1) / 2 <= GPDM_CROWD_VARIETY_PAIRS, else each agent against the next
+ * GPDM_CROWD_VARIETY_PAIRS / n indices, cyclically); each agent records its most similar
+ * other agent. Drift of an agent: the largest, over its frames, distance from its latent
+ * point to the nearest training latent, also in units of the dynamics kernel's RBF length
+ * scale l = 1 / sqrt(a2) (k_X = a1 exp(-|x - x'|^2 / (2 l^2)) + ...): beyond a few l the
+ * dynamics only extrapolate linearly and the poses fall back towards the mean pose.
+ * THE TEMPERATURE. At tau = 1 the agents are the model's own posterior samples, and a GPDM
+ * learns very small dynamics noise (1/a4; 07_01 reaches the clamp a4 = 1e6), so they come
+ * out nearly identical (0.04 deg apart, docs/variety.md). Sampling exp(-E/tau) scales the
+ * dynamics noise variance by tau, so the crowd picks tau by the noise it wants: with
+ * settings.tau_auto, tau = max(1, a4 (R s)^2 K0 / K), s = the median distance between
+ * consecutive training latents, K = warm-up + sampling iterations, K0 =
+ * GPDM_CROWD_VARIETY_ITERS (gpdm_crowd_auto_tau): at K = K0 a one-step noise sd of R s, a
+ * fraction R of a typical step along the training trajectory, whatever the model's a4 and
+ * latent scale. The K0 / K: the agents are a short HMC run from one optimised trajectory,
+ * far from mixed, and they spread like a diffusion, spread^2 ~ tau K (measured on 07_01:
+ * spread^2 / (tau K) = 2-5e-5 deg^2 from tau 1 to 16384 and K 50 to 200), so holding tau K
+ * fixed keeps the variety, and the closeness to the clip, when the run is made longer.
+ * THE DRIFT GUARD (settings.max_drift = G > 0): after sampling, every agent with drift > G l
+ * is redrawn: round r = 1 .. settings.redraw samples the k agents still beyond G as chains
+ * 0..k-1 of one run with seed s + r * 0x9E3779B97F4A7C15 (mod 2^64; s = the crowd's seed,
+ * the same settings otherwise); agent i takes the new motion when its drift is smaller than
+ * the one it has. A round that brings no agent within G ends the redrawing (the drift is
+ * then the model's - its mean dynamics leave the training region - not the draw's; 07_02
+ * at 60 fps drifts so at every seed, docs/variety.md). Agents still beyond G after the last round
+ * are counted in gpdm_crowd.drifted (the CLI names them in a warning). The warm-up traces stay
+ * those of the first run; the manifest records each agent's seed, chain and redraws.
+ *
+ * OWNERSHIP. gpdm_crowd_placement and gpdm_crowd own their arrays (their _free functions are
+ * idempotent and accept zeroed structs). The model and skeleton are borrowed. */
+#ifndef GPDM_CROWD_H
+#define GPDM_CROWD_H
+
+#include <stdint.h>
+
+#include "model/gpdm_model.h"
+#include "core/gpdm_status.h"
+#include "mocap/mocap_skel.h"
+#include "gen/sample.h"
+
+typedef enum gpdm_crowd_layout {
+    GPDM_CROWD_GRID = 0,
+    GPDM_CROWD_RANDOM,
+    GPDM_CROWD_LINE,
+    GPDM_CROWD_CIRCLE
+} gpdm_crowd_layout;
+
+/* Defaults. */
+#define GPDM_CROWD_AGENTS      16
+#define GPDM_CROWD_SPACING_M   1.5
+#define GPDM_CROWD_MIN_DIST_M  0.75
+#define GPDM_CROWD_HEADING_DEG 8.0
+#define GPDM_CROWD_ROUNDS      64
+#define GPDM_CROWD_GROWS       12
+#define GPDM_CROWD_GROW        1.15
+
+/* "grid", "random", "line", "circle": returns 1 if known. */
+int gpdm_crowd_layout_parse(const char *s, gpdm_crowd_layout *out);
+const char *gpdm_crowd_layout_name(gpdm_crowd_layout l);
+
+/* ---- placement ------------------------------------------------------------------------- */
+typedef struct gpdm_crowd_paths {
+    int n;            /* agents >= 1 */
+    int T;            /* scene frames >= 1 */
+    int len;          /* frames per path, >= T + max_offset */
+    const double *xz; /* n x len x 2: xz[(i*len + f)*2 + {0 x, 1 z}], metres, heading 0
+                       * (borrowed) */
+} gpdm_crowd_paths;
+
+typedef struct gpdm_crowd_place_opts {
+    gpdm_crowd_layout layout; /* default grid */
+    double spacing;           /* > 0 (default GPDM_CROWD_SPACING_M) */
+    double min_dist;          /* >= 0 (default GPDM_CROWD_MIN_DIST_M; 0: no check) */
+    double heading_jitter;    /* degrees in [0, 180] (default GPDM_CROWD_HEADING_DEG) */
+    double travel_yaw;        /* yaw of the motions' travel at heading 0 (default 0) */
+    int max_offset;           /* start-time offsets 0..max_offset frames (default 0) */
+    uint64_t seed;            /* default 1 */
+    int max_rounds, max_grow; /* defaults GPDM_CROWD_ROUNDS, GPDM_CROWD_GROWS */
+    double grow;              /* > 1 (default GPDM_CROWD_GROW) */
+} gpdm_crowd_place_opts;
+void gpdm_crowd_place_opts_init(gpdm_crowd_place_opts *o /* OUT */);
+
+typedef struct gpdm_crowd_agent {
+    double x, z;        /* root at scene frame 0, metres */
+    double heading_deg; /* h_i */
+    int offset;         /* o_i, frames */
+    int replaced;       /* re-placements this agent needed (in the final layout) */
+} gpdm_crowd_agent;
+
+typedef struct gpdm_crowd_placement {
+    int n;
+    gpdm_crowd_agent *agent; /* n (owned) */
+    double spacing;          /* spacing of the final layout (>= the requested one) */
+    int rounds, grows;       /* rounds in the final layout, spacing growths */
+    int replaced;            /* re-placements in the final layout, all agents */
+    double closest;          /* smallest root distance over all pairs and frames (INF: n 1) */
+    int closest_a, closest_b, closest_frame; /* -1 when n == 1 */
+} gpdm_crowd_placement;
+void gpdm_crowd_placement_free(gpdm_crowd_placement *p);
+
+/* Places n agents (see PLACEMENT); out is freed first (zeroed or valid). GPDM_ERR_INVALID
+ * for bad options or paths (non-finite), GPDM_ERR_NUMERIC when impossible. */
+int gpdm_crowd_place(const gpdm_crowd_paths *p, const gpdm_crowd_place_opts *o,
+                     gpdm_crowd_placement *out /* OUT */, gpdm_err *err);
+/* W_i(t) of agent i (formula above). */
+void gpdm_crowd_world(const gpdm_crowd_paths *p, const gpdm_crowd_agent *a, int i, int t,
+                      double *x /* OUT */, double *z /* OUT */);
+/* Smallest floor distance over all pairs of n paths at every frame: xz is n x T x 2 (world
+ * positions, frame-major per agent). *a, *b, *frame (may be NULL) get the pair (a < b) and
+ * frame; INFINITY (and -1) when n < 2. */
+double gpdm_crowd_min_distance(const double *xz, int n, int T, int *a, int *b, int *frame);
+
+/* ---- variety and drift (crowd_variety.c; see VARIETY AND DRIFT) ------------------------ */
+#define GPDM_CROWD_VARIETY_PAIRS 20000 /* pairs evaluated at most */
+#define GPDM_CROWD_ALIGN_S       0.5   /* max_shift of the crowd's measure: half a second */
+#define GPDM_CROWD_MAX_DRIFT     0.5   /* default drift guard, in l (docs/variety.md) */
+#define GPDM_CROWD_VARIETY       0.2   /* default R of THE TEMPERATURE (docs/variety.md) */
+#define GPDM_CROWD_VARIETY_ITERS 50    /* K0 of THE TEMPERATURE */
+#define GPDM_CROWD_REDRAW        3     /* default redraw rounds */
+
+typedef struct gpdm_crowd_diag {
+    int similar;        /* the most similar other agent (-1 when there is none) */
+    double similar_deg; /* the aligned RMS joint-angle distance to it, degrees (NaN: none) */
+    int similar_shift;  /* the alignment: frame t of this agent ~ frame t + shift of it */
+    double drift;       /* largest distance to the nearest training latent (latent units) */
+    double drift_ls;    /* drift / l (dynamics length scale) */
+    double sigma2_max;  /* largest sigma_Y^2 over its frames */
+    double nearest_mean, nearest_max; /* distance to the nearest training pose, degrees */
+} gpdm_crowd_diag;
+
+typedef struct gpdm_crowd_variety {
+    double spread_mean_deg; /* mean aligned distance over the evaluated pairs (NaN: none) */
+    double spread_min_deg;  /* the most similar pair's (NaN: none) */
+    int min_a, min_b;       /* that pair (-1: none) */
+    int pairs;              /* pairs evaluated */
+    int max_shift;          /* S, frames */
+    int columns;            /* joint-angle columns compared */
+    double ls_dyn;          /* l = 1 / sqrt(a2) */
+    double drift_ls_max;    /* largest drift over the agents, in l */
+} gpdm_crowd_variety;
+
+/* Aligned distance of two motions a, b (T frames of na values each, frame-major:
+ * a[t * na + k]) as in VARIETY AND DRIFT; *shift (may be NULL) gets the best s. */
+double gpdm_crowd_pose_distance(const double *a, const double *b, int T, int na, int max_shift,
+                                int *shift /* OUT */);
+/* Drift of a latent trajectory x (T x q frame-major) from the model's training latents. */
+double gpdm_crowd_latent_drift(const gpdm_model *m, const double *x, int T);
+/* l = 1 / sqrt(a2) of the model's dynamics kernel. */
+double gpdm_crowd_dyn_length_scale(const gpdm_model *m);
+/* THE TEMPERATURE: tau for variety R (>= 0) and K = iterations (warm-up + sampling; <= 0:
+ * K = GPDM_CROWD_VARIETY_ITERS); *step (OUT, may be NULL): s. */
+double gpdm_crowd_auto_tau(const gpdm_model *m, double R, int iterations, double *step /* OUT */);
+/* Variety and drift of the res->M sampled motions (draws_out = 1: motion i = agent i):
+ * v (OUT) and d (OUT, res->M records). */
+int gpdm_crowd_variety_compute(const gpdm_model *m, const gpdm_sample_result *res, int max_shift,
+                               gpdm_crowd_variety *v /* OUT */, gpdm_crowd_diag *d /* OUT */,
+                               gpdm_err *err);
+
+/* ---- the whole scene ------------------------------------------------------------------- */
+typedef struct gpdm_crowd_settings {
+    int agents;                  /* >= 1 (default GPDM_CROWD_AGENTS) */
+    int frames;                  /* scene frames T >= 3 (default GPDM_SAMPLE_FRAMES) */
+    gpdm_crowd_place_opts place; /* seed: sample.seed is used */
+    int phase_jitter;            /* 1: start-time offsets (default 0) */
+    int phase_max;               /* max offset in frames; 0 (default): 1 s of motion */
+    double max_drift;            /* drift guard, in dynamics length scales l (VARIETY AND
+                                  * DRIFT): agents whose latents come farther than this from
+                                  * every training latent are redrawn; 0: off (default
+                                  * GPDM_CROWD_MAX_DRIFT) */
+    int redraw;                  /* redraw rounds (default GPDM_CROWD_REDRAW); 0: only
+                                  * flag them (gpdm_crowd.drifted) */
+    int tau_auto;                /* 1 (default): the sampling temperature from variety (THE
+                                  * TEMPERATURE); 0: sample.tau as given */
+    double variety;              /* R >= 0 of THE TEMPERATURE (default GPDM_CROWD_VARIETY) */
+    double unit_m;               /* metres per file unit; 0 (default): see UNITS */
+    gpdm_sample_settings sample; /* seed, tau, warm-up, iterations, leapfrog, backend, ...;
+                                  * chains, frames and placement are set by the crowd */
+} gpdm_crowd_settings;
+void gpdm_crowd_settings_init(gpdm_crowd_settings *s /* OUT */);
+
+typedef struct gpdm_crowd {
+    int n, T, len;     /* agents, scene frames, sampled frames (T + max offset) */
+    double tau;        /* the sampling temperature used (THE TEMPERATURE) */
+    double step;       /* s of THE TEMPERATURE (0 when tau was given) */
+    double unit_m;     /* metres per model file unit */
+    double frame_time; /* seconds per scene frame */
+    double travel_yaw; /* of the sampled motions at heading 0 */
+    int max_offset;
+    gpdm_crowd_layout layout; /* as asked */
+    double min_dist;          /* as asked, metres */
+    gpdm_sample_result res;   /* the sampling run (chain c = agent c) */
+    gpdm_crowd_placement place;
+    double *rel;         /* n x len x 2: root paths at heading 0, metres (owned) */
+    gpdm_skel skel;      /* the scene skeleton: BVH kind, metres (owned) */
+    gpdm_motion *motion; /* n placed motions on skel, T frames, metres (owned) */
+    double closest;      /* re-measured on the final motions (FK roots) */
+    int closest_a, closest_b, closest_frame;
+    /* warm-up traces of the HMC, per chain: agent i's acceptance statistic and step size at
+     * warm-up iteration k at [i * nwarm + k] (NULL when there was no warm-up) */
+    int nwarm;
+    double *warm_accept, *warm_eps;
+    gpdm_crowd_variety variety; /* how alike the agents move, how far they drift */
+    gpdm_crowd_diag *diag;      /* n (owned) */
+    /* where agent i's motion comes from (n each, owned): the run seed and chain i, or, after
+     * a redraw (settings.max_drift), the redraw run's seed and chain */
+    uint64_t *src_seed;
+    int *src_chain, *src_redraws;
+    int redrawn; /* agents redrawn at least once */
+    int rounds;  /* redraw rounds run (<= settings.redraw) */
+    int drifted; /* agents still beyond max_drift after the last round (0 when off) */
+    double t_sample, t_place, t_build; /* seconds */
+} gpdm_crowd;
+void gpdm_crowd_init(gpdm_crowd *c);
+void gpdm_crowd_free(gpdm_crowd *c);
+
+/* Samples, places and builds the n agent motions (c OUT: freed first). skel: the model's
+ * skeleton (gpdm_sample_load_skeleton). s->sample.progress is called as by the sampler. */
+int gpdm_crowd_build(const gpdm_model *m, const gpdm_skel *skel, const gpdm_crowd_settings *s,
+                     gpdm_crowd *c /* OUT */, gpdm_err *err);
+
+/* Writes into dir (created if missing): agents/agent_NNN.bvh (metres), scene.gltf +
+ * scene.bin (glTF 2.0), crowd.json (the manifest). Every file atomically. model_path and
+ * skel_path are recorded (may be NULL). */
+int gpdm_crowd_write(const char *dir, const char *model_path, const char *skel_path,
+                     const gpdm_model *m, const gpdm_crowd_settings *s, const gpdm_crowd *c,
+                     gpdm_err *err);
+/* Palette colour index of agent i in every picture and in the glTF materials:
+ * (i + 3 (i / 10)) mod 10, so that neighbours in a row (i, i+1) and in a file of a 10-wide
+ * grid (i, i+10) never share a colour. */
+int gpdm_crowd_color(int i);
+/* File name of agent i relative to dir ("agents/agent_007.bvh"). */
+void gpdm_crowd_agent_file(int i, char *buf, size_t n);
+
+/* Previews into dir/previews (crowd_viz.c): latent_init_learned.{png,svg} (figure 2: PCA
+ * start and learned trajectory), latent_samples.{png,svg} (figure 3: up to 10 sampled
+ * trajectories over the training one), motions.png (filmstrip: training clip and 3 sampled
+ * motions, one row each), motions.mp4, crowd_top.png, crowd_three_quarter.png (the last
+ * frame, with trails and ground grid), crowd_top.mp4, crowd_three_quarter.mp4,
+ * hmc_warmup.png (acceptance and step size through warm-up across the chains: median,
+ * 10-90 % band, three agents' own traces), sigma2.png (sigma_Y^2 per
+ * frame, 6 agents), learning_curve.{png,svg} (the model's learning curve: L, L - min L
+ * and the reconstruction RMS per iteration; only when the model file holds a curve, see
+ * gpdm_model.h). videos = 0 skips the MP4s; without ffmpeg they are skipped with a note
+ * in *skipped (may be NULL, set to the number skipped). */
+int gpdm_crowd_previews(const char *dir, const gpdm_model *m, const gpdm_skel *model_skel,
+                        const gpdm_crowd *c, int videos, int *skipped /* OUT */, gpdm_err *err);
+
+#endif

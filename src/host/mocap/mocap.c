@@ -1,0 +1,107 @@
+/* mocap: format dispatch and motion summaries. */
+#include "mocap/mocap.h"
+
+#include <ctype.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <strings.h>
+#include <sys/stat.h>
+
+#include "mocap/mocap_amc.h"
+#include "mocap/mocap_asf.h"
+#include "mocap/mocap_bvh.h"
+
+gpdm_mocap_format gpdm_mocap_format_of(const char *path)
+{
+    const char *dot = strrchr(path, '.');
+    const char *slash = strrchr(path, '/');
+    if (!dot || (slash && dot < slash)) return GPDM_FMT_UNKNOWN;
+    if (!strcasecmp(dot, ".asf")) return GPDM_FMT_ASF;
+    if (!strcasecmp(dot, ".amc")) return GPDM_FMT_AMC;
+    if (!strcasecmp(dot, ".bvh")) return GPDM_FMT_BVH;
+    return GPDM_FMT_UNKNOWN;
+}
+
+int gpdm_mocap_guess_asf(const char *amc_path, char *buf, size_t bufsz)
+{
+    const char *slash = strrchr(amc_path, '/');
+    const char *base = slash ? slash + 1 : amc_path;
+    size_t dirlen = (size_t)(base - amc_path);
+    size_t n = 0;
+    while (base[n] && base[n] != '_' && base[n] != '.') n++;
+    if (n == 0 || base[n] != '_') {
+        if (bufsz) buf[0] = '\0';
+        return 0;
+    }
+    int w = snprintf(buf, bufsz, "%.*s%.*s.asf", (int)dirlen, amc_path, (int)n, base);
+    if (w < 0 || (size_t)w >= bufsz) return 0;
+    struct stat st;
+    return stat(buf, &st) == 0 && S_ISREG(st.st_mode);
+}
+
+int gpdm_mocap_load(const char *skel_path, const char *motion_path, gpdm_skel *skel,
+                    gpdm_motion *m, gpdm_err *err)
+{
+    memset(skel, 0, sizeof *skel);
+    memset(m, 0, sizeof *m);
+    gpdm_mocap_format f = gpdm_mocap_format_of(motion_path);
+    if (f == GPDM_FMT_BVH) return gpdm_bvh_read(motion_path, skel, m, err);
+    if (f != GPDM_FMT_AMC)
+        return gpdm_err_set(err, GPDM_ERR_INVALID,
+                            "%s: not a motion file (expected .amc with an .asf, or .bvh)",
+                            motion_path);
+    char guess[4096];
+    if (!skel_path) {
+        if (!gpdm_mocap_guess_asf(motion_path, guess, sizeof guess))
+            return gpdm_err_set(err, GPDM_ERR_INVALID,
+                                "%s: no skeleton given (-a SKEL.asf) and %s not found",
+                                motion_path, guess[0] ? guess : "no SUBJECT.asf");
+        skel_path = guess;
+    } else if (gpdm_mocap_format_of(skel_path) != GPDM_FMT_ASF) {
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "%s: not an .asf skeleton file", skel_path);
+    }
+    int rc = gpdm_asf_read(skel_path, skel, err);
+    if (rc) return rc;
+    rc = gpdm_amc_read(motion_path, skel, m, err);
+    if (rc) gpdm_skel_free(skel);
+    return rc;
+}
+
+double gpdm_skel_unit_m(const gpdm_skel *s)
+{
+    if (s->kind == GPDM_SKEL_ASF && s->length_unit > 0) return 0.0254 / s->length_unit;
+    return 0.0;
+}
+
+int gpdm_motion_summarise(const gpdm_skel *s, const gpdm_motion *m, gpdm_motion_summary *out,
+                          gpdm_err *err)
+{
+    memset(out, 0, sizeof *out);
+    if (m->nchan != s->nchan)
+        return gpdm_err_set(err, GPDM_ERR_MISMATCH, "motion has %d channels, skeleton %d",
+                            m->nchan, s->nchan);
+    out->nframes = m->nframes;
+    out->fps = m->frame_time > 0 ? 1.0 / m->frame_time : 0.0;
+    out->duration_s = m->nframes * m->frame_time;
+    out->height = gpdm_skel_height(s);
+    if (m->nframes == 0 || s->njoints == 0) return GPDM_OK;
+    double *pos = malloc((size_t)s->njoints * 3 * sizeof(double));
+    if (!pos) return gpdm_err_set(err, GPDM_ERR_NOMEM, "out of memory");
+    double prev[3] = {0, 0, 0};
+    out->lowest_y = INFINITY;
+    for (int f = 0; f < m->nframes; f++) {
+        gpdm_skel_fk(s, m->data + (size_t)f * m->nchan, pos, NULL);
+        for (int j = 0; j < s->njoints; j++)
+            if (pos[3 * j + 1] < out->lowest_y) out->lowest_y = pos[3 * j + 1];
+        if (f == 0) memcpy(out->root_start, pos, sizeof out->root_start);
+        else out->root_path_len += hypot(pos[0] - prev[0], pos[2] - prev[2]);
+        memcpy(prev, pos, sizeof prev);
+    }
+    memcpy(out->root_end, prev, sizeof out->root_end);
+    out->root_travel = hypot(out->root_end[0] - out->root_start[0],
+                             out->root_end[2] - out->root_start[2]);
+    free(pos);
+    return GPDM_OK;
+}

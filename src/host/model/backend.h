@@ -1,0 +1,38 @@
+/* backend: the one interface over the two ways of evaluating the GPDM objective L and its
+ * gradient - the scalar reference ("ref": plain C over LAPACKE, the ground truth) and the
+ * OpenCL path ("cl": kernel-matrix builds, products, G assembly and contractions as
+ * kernels; Cholesky factorisations on the host through LAPACKE). Tests and benchmarks swap
+ * them by name; the learning driver does not know which one it has.
+ *
+ * The backend borrows the problem (and the arrays it points to) for its whole life.
+ * Ownership: gpdm_obj_backend_create allocates *out; gpdm_obj_backend_free releases it and
+ * NULLs the caller's pointer (idempotent). */
+#ifndef GPDM_BACKEND_H
+#define GPDM_BACKEND_H
+
+#include "model/gpdm_objective.h"
+
+typedef struct gpdm_obj_backend gpdm_obj_backend;
+
+typedef struct gpdm_backend_opts {
+    const char *device;  /* OpenCL device spec (cl_util syntax) or NULL: GPDM_DEVICE / default */
+    int verbose;         /* 1: the backend may log set-up facts (device, build) to stderr */
+} gpdm_backend_opts;
+
+/* name: "ref" or "cl". Everything the evaluation needs (workspaces, device buffers,
+ * compiled kernels) is set up here, once; eval allocates nothing. */
+int gpdm_obj_backend_create(const char *name, const gpdm_obj_problem *p,
+                            const gpdm_backend_opts *opts /* may be NULL */,
+                            gpdm_obj_backend **out /* OUT */, gpdm_err *err);
+/* L and (unless grad is NULL) dL/dtheta at theta, theta laid out as gpdm_obj_layout_get
+ * says. Same statuses as gpdm_obj_eval. */
+int gpdm_obj_backend_eval(gpdm_obj_backend *b, const double *theta, double *f /* OUT */,
+                          double *grad /* OUT, may be NULL */, gpdm_err *err);
+/* "ref" or "cl"; and a one-line description (the device for cl). */
+const char *gpdm_obj_backend_name(const gpdm_obj_backend *b);
+const char *gpdm_obj_backend_describe(const gpdm_obj_backend *b);
+/* Jitter added to K_Y and K_X in the last evaluation (0 when none was needed). */
+void gpdm_obj_backend_jitter(const gpdm_obj_backend *b, double *jy, double *jx);
+void gpdm_obj_backend_free(gpdm_obj_backend **b);
+
+#endif

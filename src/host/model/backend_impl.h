@@ -1,0 +1,27 @@
+/* backend_impl: internal vtable behind gpdm_obj_backend (backend.h). Each backend file
+ * (backend_ref.c, backend_cl.c) defines a create function that fills the vtable and its
+ * private state. Not part of the public API. */
+#ifndef GPDM_BACKEND_IMPL_H
+#define GPDM_BACKEND_IMPL_H
+
+#include "model/backend.h"
+
+typedef struct gpdm_obj_backend_i {
+    const char *name;
+    int (*eval)(gpdm_obj_backend *b, const double *theta, double *f, double *grad, gpdm_err *err);
+    void (*free_state)(gpdm_obj_backend *b);
+} gpdm_obj_backend_i;
+
+struct gpdm_obj_backend {
+    const gpdm_obj_backend_i *iface;
+    const gpdm_obj_problem *p;  /* borrowed */
+    char describe[256];
+    double jitter_y, jitter_x;  /* of the last evaluation */
+    void *state;                /* backend-private, released by free_state */
+};
+
+/* Fill b->iface, b->state, b->describe. b->p is set before the call. */
+int gpdm_obj_backend_ref_create(gpdm_obj_backend *b, const gpdm_backend_opts *opts, gpdm_err *err);
+int gpdm_obj_backend_cl_create(gpdm_obj_backend *b, const gpdm_backend_opts *opts, gpdm_err *err);
+
+#endif

@@ -1,0 +1,625 @@
+/* gpdm_objective: reference GPDM negative log posterior and gradient (see the header and
+ * docs/gpdm-spec.md section 2).
+ *
+ * Cost per evaluation with gradient: two Cholesky factorisations and inverses (N^3/3 +
+ * 2N^3/3, N_d likewise), one dpotrs with D right-hand sides (2 N^2 D), one dsyrk (N^2 D),
+ * then O(N^2 q) contraction loops over the lower triangles. No allocation. */
+#include "model/gpdm_objective.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <cblas.h>
+
+#include "core/gpdm_linalg.h"
+
+#define IDX(i, j, ld) ((size_t)(i) + (size_t)(j) * (size_t)(ld))
+
+static const double LN_2PI = 1.8378770664093454835606594728112;
+
+void gpdm_obj_problem_defaults(gpdm_obj_problem *p)
+{
+    memset(p, 0, sizeof *p);
+    p->lambda = 1.0;
+    p->w_mode = GPDM_OBJ_W_LEARN;
+    p->b[0] = 1.0;
+    p->b[1] = 1.0;
+    p->b[2] = exp(1.0);
+    p->a[0] = 0.1;
+    p->a[1] = 1.0;
+    p->a[2] = 0.9;
+    p->a[3] = exp(1.0);
+    p->kappa2 = GPDM_OBJ_KAPPA2_DEFAULT;
+}
+
+static unsigned eff_fix_b(const gpdm_obj_problem *p)
+{
+    return p->fix_b | (p->w_mode == GPDM_OBJ_W_LEARN ? 1u : 0u);
+}
+
+static double eff_kappa2(const gpdm_obj_problem *p)
+{
+    return p->kappa2 > 0.0 ? p->kappa2 : GPDM_OBJ_KAPPA2_DEFAULT;
+}
+
+static int good_pos(double v)
+{
+    return isfinite(v) && v > 0.0;
+}
+
+int gpdm_obj_problem_check(const gpdm_obj_problem *p, gpdm_err *err)
+{
+    if (!p) return gpdm_err_set(err, GPDM_ERR_INVALID, "objective: no problem given");
+    if (p->N < 2 || p->D < 1 || p->q < 1 || p->N > 1000000 || p->D > 1000000 || p->q > 1000)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "objective: bad sizes N=%d D=%d q=%d",
+                            p->N, p->D, p->q);
+    if (!p->Y || p->ldy < p->N)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "objective: Y missing or ldy %d < N %d",
+                            p->ldy, p->N);
+    if (p->S < 1 || !p->starts)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "objective: no sequences");
+    if (p->starts[0] != 0)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "objective: first sequence starts at %d, "
+                            "not 0", p->starts[0]);
+    for (int s = 0; s < p->S; s++) {
+        long end = s + 1 < p->S ? p->starts[s + 1] : p->N;
+        if (end - p->starts[s] < 2)
+            return gpdm_err_set(err, GPDM_ERR_INVALID,
+                                "objective: sequence %d (frames %d..%ld) has fewer than 2 "
+                                "frames",
+                                s + 1, p->starts[s], end - 1);
+    }
+    if (!isfinite(p->lambda) || p->lambda < 0.0)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "objective: lambda %g is not >= 0",
+                            p->lambda);
+    if (p->w_mode != GPDM_OBJ_W_OFF && p->w_mode != GPDM_OBJ_W_FIXED &&
+        p->w_mode != GPDM_OBJ_W_LEARN)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "objective: bad W mode %d", (int)p->w_mode);
+    if ((p->fix_a & ~0xFu) || (p->fix_b & ~0x7u))
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "objective: bad fixed-hyperparameter mask");
+    for (int j = 0; j < 4; j++)
+        if ((p->fix_a >> j & 1u) && !good_pos(p->a[j]))
+            return gpdm_err_set(err, GPDM_ERR_INVALID, "objective: held a%d = %g is not > 0",
+                                j + 1, p->a[j]);
+    unsigned fb = eff_fix_b(p);
+    for (int j = 0; j < 3; j++)
+        if ((fb >> j & 1u) && !good_pos(p->b[j]))
+            return gpdm_err_set(err, GPDM_ERR_INVALID, "objective: held b%d = %g is not > 0",
+                                j + 1, p->b[j]);
+    if (p->w_mode == GPDM_OBJ_W_FIXED && p->w)
+        for (int k = 0; k < p->D; k++)
+            if (!good_pos(p->w[k]))
+                return gpdm_err_set(err, GPDM_ERR_INVALID, "objective: w%d = %g is not > 0",
+                                    k + 1, p->w[k]);
+    if (isnan(p->kappa2) || isinf(p->kappa2))
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "objective: kappa^2 %g", p->kappa2);
+    return GPDM_OK;
+}
+
+void gpdm_obj_layout_get(const gpdm_obj_problem *p, gpdm_obj_layout *lay)
+{
+    size_t k = (size_t)p->N * (size_t)p->q;
+    lay->nx = k;
+    for (int j = 0; j < 4; j++) lay->ia[j] = (p->fix_a >> j & 1u) ? -1 : (int)k++;
+    unsigned fb = eff_fix_b(p);
+    for (int j = 0; j < 3; j++) lay->ib[j] = (fb >> j & 1u) ? -1 : (int)k++;
+    if (p->w_mode == GPDM_OBJ_W_LEARN) {
+        lay->iw = (long)k;
+        k += (size_t)p->D;
+    } else {
+        lay->iw = -1;
+    }
+    lay->n = k;
+}
+
+size_t gpdm_obj_nparams(const gpdm_obj_problem *p)
+{
+    gpdm_obj_layout lay;
+    gpdm_obj_layout_get(p, &lay);
+    return lay.n;
+}
+
+int gpdm_obj_pack(const gpdm_obj_problem *p, const double *X, int ldx, const double a[4],
+                  const double b[3], const double *w, double *theta, gpdm_err *err)
+{
+    if (!p || !X || !theta || ldx < p->N || p->N < 1 || p->q < 1)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "gpdm_obj_pack: bad arguments");
+    gpdm_obj_layout lay;
+    gpdm_obj_layout_get(p, &lay);
+    for (int d = 0; d < p->q; d++)
+        for (int i = 0; i < p->N; i++) theta[IDX(i, d, p->N)] = X[IDX(i, d, ldx)];
+    for (int j = 0; j < 4; j++) {
+        if (lay.ia[j] < 0) continue;
+        if (!a || !good_pos(a[j]))
+            return gpdm_err_set(err, GPDM_ERR_INVALID, "gpdm_obj_pack: a%d not > 0", j + 1);
+        theta[lay.ia[j]] = log(a[j]);
+    }
+    for (int j = 0; j < 3; j++) {
+        if (lay.ib[j] < 0) continue;
+        if (!b || !good_pos(b[j]))
+            return gpdm_err_set(err, GPDM_ERR_INVALID, "gpdm_obj_pack: b%d not > 0", j + 1);
+        theta[lay.ib[j]] = log(b[j]);
+    }
+    if (lay.iw >= 0)
+        for (int k = 0; k < p->D; k++) {
+            double v = w ? w[k] : 1.0;
+            if (!good_pos(v))
+                return gpdm_err_set(err, GPDM_ERR_INVALID, "gpdm_obj_pack: w%d not > 0", k + 1);
+            theta[lay.iw + k] = log(v);
+        }
+    return GPDM_OK;
+}
+
+/* exp(l) clamped to [HYP_MIN, HYP_MAX]; *active = 1 when not clamped. */
+static double hyp_from_log(double l, double *active)
+{
+    double h = exp(l);
+    if (h < GPDM_OBJ_HYP_MIN) {
+        *active = 0.0;
+        return GPDM_OBJ_HYP_MIN;
+    }
+    if (h > GPDM_OBJ_HYP_MAX) {
+        *active = 0.0;
+        return GPDM_OBJ_HYP_MAX;
+    }
+    *active = 1.0;
+    return h;
+}
+
+static double hyp_clamp(double h)
+{
+    return h < GPDM_OBJ_HYP_MIN ? GPDM_OBJ_HYP_MIN : h > GPDM_OBJ_HYP_MAX ? GPDM_OBJ_HYP_MAX : h;
+}
+
+/* Resolved hyperparameters: values in use, and whether d/d ln h is live (in theta and not
+ * clamped). */
+typedef struct hyp {
+    double a[4], b[3];
+    double act_a[4], act_b[3];
+} hyp;
+
+static void resolve_ab(const gpdm_obj_problem *p, const gpdm_obj_layout *lay,
+                       const double *theta, hyp *h)
+{
+    for (int j = 0; j < 4; j++) {
+        if (lay->ia[j] >= 0) {
+            h->a[j] = hyp_from_log(theta[lay->ia[j]], &h->act_a[j]);
+        } else {
+            h->a[j] = hyp_clamp(p->a[j]);
+            h->act_a[j] = 0.0;
+        }
+    }
+    for (int j = 0; j < 3; j++) {
+        if (lay->ib[j] >= 0) {
+            h->b[j] = hyp_from_log(theta[lay->ib[j]], &h->act_b[j]);
+        } else {
+            h->b[j] = hyp_clamp(p->b[j]);
+            h->act_b[j] = 0.0;
+        }
+    }
+}
+
+static void resolve_w(const gpdm_obj_problem *p, const gpdm_obj_layout *lay,
+                      const double *theta, double *wv, double *wact)
+{
+    for (int k = 0; k < p->D; k++) {
+        if (p->w_mode == GPDM_OBJ_W_LEARN) {
+            wv[k] = hyp_from_log(theta[lay->iw + k], &wact[k]);
+        } else {
+            wv[k] = (p->w_mode == GPDM_OBJ_W_FIXED && p->w) ? hyp_clamp(p->w[k]) : 1.0;
+            wact[k] = 0.0;
+        }
+    }
+}
+
+void gpdm_obj_unpack(const gpdm_obj_problem *p, const double *theta, double *X, double a[4],
+                     double b[3], double *w)
+{
+    gpdm_obj_layout lay;
+    gpdm_obj_layout_get(p, &lay);
+    if (X) memcpy(X, theta, lay.nx * sizeof *X);
+    hyp h;
+    resolve_ab(p, &lay, theta, &h);
+    if (a) memcpy(a, h.a, sizeof h.a);
+    if (b) memcpy(b, h.b, sizeof h.b);
+    if (w) {
+        for (int k = 0; k < p->D; k++) {
+            double act;
+            if (p->w_mode == GPDM_OBJ_W_LEARN)
+                w[k] = hyp_from_log(theta[lay.iw + k], &act);
+            else
+                w[k] = (p->w_mode == GPDM_OBJ_W_FIXED && p->w) ? hyp_clamp(p->w[k]) : 1.0;
+        }
+    }
+}
+
+/* ---- workspace ------------------------------------------------------------------------ */
+
+static size_t work_doubles(size_t N, size_t D, size_t q, size_t Nd)
+{
+    return 3 * N * N + 2 * N * D + 3 * D + 3 * Nd * Nd + 2 * q * Nd * 2 + 2 * q * Nd +
+           (N > Nd ? N : Nd);
+}
+
+size_t gpdm_obj_work_size(const gpdm_obj_problem *p)
+{
+    if (p->S < 1 || (long)p->N < 2L * p->S || p->D < 1 || p->q < 1) return 0;
+    size_t Nd = (size_t)(p->N - 2 * p->S);
+    return work_doubles((size_t)p->N, (size_t)p->D, (size_t)p->q, Nd);
+}
+
+void gpdm_obj_work_free(gpdm_obj_work *w)
+{
+    if (!w) return;
+    free(w->mem);
+    free(w->pair_t);
+    memset(w, 0, sizeof *w);
+}
+
+int gpdm_obj_work_init(gpdm_obj_work *w, const gpdm_obj_problem *p, gpdm_err *err)
+{
+    memset(w, 0, sizeof *w);
+    int st = gpdm_obj_problem_check(p, err);
+    if (st) return st;
+    size_t N = (size_t)p->N, D = (size_t)p->D, q = (size_t)p->q;
+    size_t Nd = (size_t)(p->N - 2 * p->S);
+    w->mem = malloc(work_doubles(N, D, q, Nd) * sizeof(double));
+    w->pair_t = malloc((Nd ? Nd : 1) * sizeof(int));
+    if (!w->mem || !w->pair_t) {
+        gpdm_obj_work_free(w);
+        return gpdm_err_set(err, GPDM_ERR_NOMEM, "objective: out of memory (N=%zu)", N);
+    }
+    double *m = w->mem;
+    w->Ky = m; m += N * N;
+    w->Gy = m; m += N * N;
+    w->Ry = m; m += N * N;
+    w->By = m; m += N * D;
+    w->BWy = m; m += N * D;
+    w->cy = m; m += D;
+    w->wv = m; m += D;
+    w->wact = m; m += D;
+    w->Kx = m; m += Nd * Nd;
+    w->Gx = m; m += Nd * Nd;
+    w->Rx = m; m += Nd * Nd;
+    w->U = m; m += 2 * q * Nd;
+    w->dU = m; m += 2 * q * Nd;
+    w->Xo = m; m += q * Nd;
+    w->Bx = m; m += q * Nd;
+    w->scratch = m;
+    w->N = p->N;
+    w->D = p->D;
+    w->q = p->q;
+    w->S = p->S;
+    w->Nd = (int)Nd;
+    return GPDM_OK;
+}
+
+static int work_matches(const gpdm_obj_problem *p, const gpdm_obj_work *w, gpdm_err *err)
+{
+    if (!w || !w->mem || w->N != p->N || w->D != p->D || w->q != p->q || w->S != p->S)
+        return gpdm_err_set(err, GPDM_ERR_INVALID,
+                            "objective: workspace was not built for this problem's sizes");
+    return GPDM_OK;
+}
+
+/* ---- the pieces ----------------------------------------------------------------------- */
+
+/* Re-records the linalg message as "objective: WHAT: message". */
+static int prefix_err(gpdm_err *err, int st, const char *what)
+{
+    if (!err) return st;
+    char tmp[512];
+    size_t n = strnlen(err->msg, sizeof tmp - 1);
+    memcpy(tmp, err->msg, n);
+    tmp[n] = '\0';
+    return gpdm_err_reset(err, st, "objective: %s: %s", what, tmp);
+}
+
+/* K_Y from X and b; factor, K_Y^-1 Y, diag(Y^T K_Y^-1 Y). *ldet = ln|K_Y|. */
+static int build_ky(const gpdm_obj_problem *p, const double *X, const double b[3],
+                    gpdm_obj_work *w, double *ldet, gpdm_err *err)
+{
+    const int N = p->N, D = p->D, q = p->q;
+    const double b1 = b[0], hb2 = 0.5 * b[1], noise = 1.0 / b[2];
+    double *K = w->Ky, *R = w->Ry;
+    for (int j = 0; j < N; j++) {
+        R[IDX(j, j, N)] = b1;
+        K[IDX(j, j, N)] = b1 + noise;
+        for (int i = j + 1; i < N; i++) {
+            double r2 = 0.0;
+            for (int d = 0; d < q; d++) {
+                double df = X[IDX(i, d, N)] - X[IDX(j, d, N)];
+                r2 += df * df;
+            }
+            double k = b1 * exp(-hb2 * r2);
+            R[IDX(i, j, N)] = R[IDX(j, i, N)] = k;
+            K[IDX(i, j, N)] = K[IDX(j, i, N)] = k;
+        }
+    }
+    int st = gpdm_linalg_chol(N, K, N, GPDM_LINALG_JITTER_MAX_REL, w->scratch, &w->jitter_y,
+                              err);
+    if (st) return prefix_err(err, st, "K_Y");
+    *ldet = gpdm_linalg_chol_logdet(N, K, N);
+    for (int k = 0; k < D; k++) memcpy(w->By + IDX(0, k, N), p->Y + IDX(0, k, p->ldy),
+                                       (size_t)N * sizeof(double));
+    st = gpdm_linalg_chol_solve(N, D, K, N, w->By, N, err);
+    if (st) return st;
+    for (int k = 0; k < D; k++) {
+        const double *y = p->Y + IDX(0, k, p->ldy), *bk = w->By + IDX(0, k, N);
+        double s = 0.0;
+        for (int i = 0; i < N; i++) s += y[i] * bk[i];
+        w->cy[k] = s;
+    }
+    return GPDM_OK;
+}
+
+static int all_finite(const double *v, size_t n)
+{
+    for (size_t i = 0; i < n; i++)
+        if (!isfinite(v[i])) return 0;
+    return 1;
+}
+
+static int compute(const gpdm_obj_problem *p, const double *theta, double *grad,
+                   gpdm_obj_terms *t, gpdm_obj_work *w, gpdm_err *err)
+{
+    int st = gpdm_obj_problem_check(p, err);
+    if (st) return st;
+    if ((st = work_matches(p, w, err))) return st;
+    if (!theta) return gpdm_err_set(err, GPDM_ERR_INVALID, "objective: no parameter vector");
+    gpdm_obj_layout lay;
+    gpdm_obj_layout_get(p, &lay);
+    if (!all_finite(theta, lay.n))
+        return gpdm_err_set(err, GPDM_ERR_NUMERIC, "objective: non-finite parameter");
+
+    const int N = p->N, D = p->D, q = p->q, S = p->S, Nd = w->Nd, q2 = 2 * q;
+    const double lambda = p->lambda, kappa2 = eff_kappa2(p);
+    const double *X = theta;
+    hyp h;
+    resolve_ab(p, &lay, theta, &h);
+    resolve_w(p, &lay, theta, w->wv, w->wact);
+    memset(t, 0, sizeof *t);
+    t->Nd = Nd;
+    w->jitter_x = 0.0;
+    if (grad) memset(grad, 0, lay.n * sizeof *grad);
+    double *gX = grad;
+
+    /* ---- reconstruction: K_Y ---- */
+    double ldet;
+    if ((st = build_ky(p, X, h.b, w, &ldet, err))) return st;
+    t->y_logdet = 0.5 * D * ldet;
+    double tr = 0.0;
+    for (int k = 0; k < D; k++) tr += w->wv[k] * w->wv[k] * w->cy[k];
+    t->y_trace = 0.5 * tr;
+
+    if (grad) {
+        double *G = w->Gy, *R = w->Ry;
+        if ((st = gpdm_linalg_chol_inverse(N, w->Ky, N, G, N, err))) return st;
+        for (int k = 0; k < D; k++) {
+            double wk = w->wv[k];
+            const double *bk = w->By + IDX(0, k, N);
+            double *o = w->BWy + IDX(0, k, N);
+            for (int i = 0; i < N; i++) o[i] = bk[i] * wk;
+        }
+        /* G_Y = D/2 K^-1 - 1/2 (K^-1 Y W)(K^-1 Y W)^T, lower triangle */
+        cblas_dsyrk(CblasColMajor, CblasLower, CblasNoTrans, N, D, -0.5, w->BWy, N, 0.5 * D, G,
+                    N);
+        const double b2 = h.b[1];
+        double sumM = 0.0, sumMr = 0.0, trG = 0.0;
+        for (int j = 0; j < N; j++) {
+            double gjj = G[IDX(j, j, N)];
+            trG += gjj;
+            sumM += gjj * R[IDX(j, j, N)];
+            for (int i = j + 1; i < N; i++) {
+                double m = G[IDX(i, j, N)] * R[IDX(i, j, N)];
+                double r2 = 0.0;
+                for (int d = 0; d < q; d++) {
+                    double df = X[IDX(i, d, N)] - X[IDX(j, d, N)];
+                    r2 += df * df;
+                }
+                sumM += 2.0 * m;
+                sumMr += 2.0 * m * r2;
+                double c = -2.0 * b2 * m;
+                for (int d = 0; d < q; d++) {
+                    double df = c * (X[IDX(i, d, N)] - X[IDX(j, d, N)]);
+                    gX[IDX(i, d, N)] += df;
+                    gX[IDX(j, d, N)] -= df;
+                }
+            }
+        }
+        double gb[3] = {sumM + 1.0, -0.5 * b2 * sumMr + 1.0, -trG / h.b[2] + 1.0};
+        for (int j = 0; j < 3; j++)
+            if (lay.ib[j] >= 0) grad[lay.ib[j]] = h.act_b[j] * gb[j];
+    }
+
+    /* ---- dynamics: K_X over u_t = [x_{t-1}; x_{t-2}] ---- */
+    if (lambda > 0.0) {
+        int np = 0;
+        for (int s = 0; s < S; s++) {
+            int end = s + 1 < S ? p->starts[s + 1] : N;
+            for (int tt = p->starts[s] + 2; tt < end; tt++) w->pair_t[np++] = tt;
+        }
+        /* np == Nd by the sequence rule */
+        double *U = w->U, *Xo = w->Xo;
+        for (int pi = 0; pi < Nd; pi++) {
+            int tt = w->pair_t[pi];
+            for (int d = 0; d < q; d++) {
+                U[IDX(pi, d, Nd)] = X[IDX(tt - 1, d, N)];
+                U[IDX(pi, q + d, Nd)] = X[IDX(tt - 2, d, N)];
+                Xo[IDX(pi, d, Nd)] = X[IDX(tt, d, N)];
+            }
+        }
+        const double a1 = h.a[0], a2 = h.a[1], a3 = h.a[2], a4 = h.a[3];
+        double *K = w->Kx, *R = w->Rx;
+        for (int j = 0; j < Nd; j++) {
+            for (int i = j; i < Nd; i++) {
+                double r2 = 0.0, dot = 0.0;
+                for (int d = 0; d < q2; d++) {
+                    double ui = U[IDX(i, d, Nd)], uj = U[IDX(j, d, Nd)];
+                    r2 += (ui - uj) * (ui - uj);
+                    dot += ui * uj;
+                }
+                double k = a1 * exp(-0.5 * a2 * r2);
+                R[IDX(i, j, Nd)] = R[IDX(j, i, Nd)] = k;
+                K[IDX(i, j, Nd)] = K[IDX(j, i, Nd)] = k + a3 * dot + (i == j ? 1.0 / a4 : 0.0);
+            }
+        }
+        double ldx = 0.0, trx = 0.0;
+        if (Nd > 0) {
+            st = gpdm_linalg_chol(Nd, K, Nd, GPDM_LINALG_JITTER_MAX_REL, w->scratch,
+                                  &w->jitter_x, err);
+            if (st) return prefix_err(err, st, "K_X");
+            ldx = gpdm_linalg_chol_logdet(Nd, K, Nd);
+            memcpy(w->Bx, Xo, (size_t)Nd * (size_t)q * sizeof(double));
+            if ((st = gpdm_linalg_chol_solve(Nd, q, K, Nd, w->Bx, Nd, err))) return st;
+            for (size_t i = 0; i < (size_t)Nd * (size_t)q; i++) trx += Xo[i] * w->Bx[i];
+        }
+        t->x_logdet = lambda * 0.5 * q * ldx;
+        t->x_trace = lambda * 0.5 * trx;
+
+        double ga[4] = {1.0, 1.0, 1.0, 1.0};
+        if (grad && Nd > 0) {
+            double *G = w->Gx, *dU = w->dU;
+            if ((st = gpdm_linalg_chol_inverse(Nd, K, Nd, G, Nd, err))) return st;
+            /* G_X = lambda (q/2 K^-1 - 1/2 B B^T), lower triangle */
+            cblas_dsyrk(CblasColMajor, CblasLower, CblasNoTrans, Nd, q, -0.5 * lambda, w->Bx,
+                        Nd, 0.5 * q * lambda, G, Nd);
+            memset(dU, 0, (size_t)Nd * (size_t)q2 * sizeof(double));
+            double sumM = 0.0, sumMr = 0.0, sumGL = 0.0, trG = 0.0;
+            for (int j = 0; j < Nd; j++) {
+                double gjj = G[IDX(j, j, Nd)], dj = 0.0;
+                for (int d = 0; d < q2; d++) {
+                    double uj = U[IDX(j, d, Nd)];
+                    dj += uj * uj;
+                    dU[IDX(j, d, Nd)] += 2.0 * gjj * a3 * uj;
+                }
+                trG += gjj;
+                sumM += gjj * R[IDX(j, j, Nd)];
+                sumGL += gjj * dj;
+                for (int i = j + 1; i < Nd; i++) {
+                    double g = G[IDX(i, j, Nd)];
+                    double m = g * R[IDX(i, j, Nd)];
+                    double r2 = 0.0, dot = 0.0;
+                    double cr = -2.0 * a2 * m, cl = 2.0 * a3 * g;
+                    for (int d = 0; d < q2; d++) {
+                        double ui = U[IDX(i, d, Nd)], uj = U[IDX(j, d, Nd)];
+                        double df = ui - uj;
+                        r2 += df * df;
+                        dot += ui * uj;
+                        dU[IDX(i, d, Nd)] += cr * df + cl * uj;
+                        dU[IDX(j, d, Nd)] += -cr * df + cl * ui;
+                    }
+                    sumM += 2.0 * m;
+                    sumMr += 2.0 * m * r2;
+                    sumGL += 2.0 * g * dot;
+                }
+            }
+            ga[0] = sumM + 1.0;
+            ga[1] = -0.5 * a2 * sumMr + 1.0;
+            ga[2] = a3 * sumGL + 1.0;
+            ga[3] = -trG / a4 + 1.0;
+            for (int pi = 0; pi < Nd; pi++) {
+                int tt = w->pair_t[pi];
+                for (int d = 0; d < q; d++) {
+                    gX[IDX(tt - 1, d, N)] += dU[IDX(pi, d, Nd)];
+                    gX[IDX(tt - 2, d, N)] += dU[IDX(pi, q + d, Nd)];
+                    gX[IDX(tt, d, N)] += lambda * w->Bx[IDX(pi, d, Nd)];
+                }
+            }
+        }
+        if (grad)
+            for (int j = 0; j < 4; j++)
+                if (lay.ia[j] >= 0) grad[lay.ia[j]] = h.act_a[j] * ga[j];
+
+        /* start priors: 1/2 |x_1|^2 + 1/2 |x_2 - x_1|^2 per sequence */
+        double sp = 0.0;
+        for (int s = 0; s < S; s++) {
+            int t0 = p->starts[s];
+            for (int d = 0; d < q; d++) {
+                double x1 = X[IDX(t0, d, N)], x2 = X[IDX(t0 + 1, d, N)], dx = x2 - x1;
+                sp += 0.5 * (x1 * x1 + dx * dx);
+                if (grad) {
+                    gX[IDX(t0, d, N)] += lambda * (x1 - dx);
+                    gX[IDX(t0 + 1, d, N)] += lambda * dx;
+                }
+            }
+        }
+        t->x_start = lambda * sp;
+    } else if (grad) {
+        for (int j = 0; j < 4; j++)
+            if (lay.ia[j] >= 0) grad[lay.ia[j]] = h.act_a[j];
+    }
+
+    /* ---- W terms, hyperpriors, constants ---- */
+    t->constant = (0.5 * N * D + lambda * (0.5 * Nd * q + (double)S * q)) * LN_2PI;
+    if (p->w_mode != GPDM_OBJ_W_OFF) {
+        double sl = 0.0, s2 = 0.0;
+        for (int k = 0; k < D; k++) {
+            double wk = w->wv[k];
+            sl += log(wk);
+            s2 += wk * wk;
+            if (grad && lay.iw >= 0)
+                grad[lay.iw + k] =
+                    w->wact[k] * (wk * wk * w->cy[k] - (double)N + wk * wk / kappa2);
+        }
+        t->w_logdet = -(double)N * sl;
+        t->w_prior = s2 / (2.0 * kappa2);
+        t->constant += -D * log(2.0) + 0.5 * D * (LN_2PI + log(kappa2));
+    }
+    for (int j = 0; j < 4; j++) t->hyp_a += log(h.a[j]);
+    for (int j = 0; j < 3; j++) t->hyp_b += log(h.b[j]);
+    t->jitter_y = w->jitter_y;
+    t->jitter_x = w->jitter_x;
+    t->total = t->y_logdet + t->y_trace + t->w_logdet + t->w_prior + t->x_logdet + t->x_trace +
+               t->x_start + t->hyp_a + t->hyp_b + t->constant;
+    if (!isfinite(t->total))
+        return gpdm_err_set(err, GPDM_ERR_NUMERIC, "objective: L is not finite");
+    if (grad && !all_finite(grad, lay.n))
+        return gpdm_err_set(err, GPDM_ERR_NUMERIC, "objective: gradient is not finite");
+    return GPDM_OK;
+}
+
+int gpdm_obj_eval(const gpdm_obj_problem *p, const double *theta, double *f, double *grad,
+                  gpdm_obj_work *work, gpdm_err *err)
+{
+    gpdm_obj_terms t;
+    int st = compute(p, theta, grad, &t, work, err);
+    if (st) return st;
+    if (f) *f = t.total;
+    return GPDM_OK;
+}
+
+int gpdm_obj_terms_eval(const gpdm_obj_problem *p, const double *theta, gpdm_obj_terms *t,
+                        gpdm_obj_work *work, gpdm_err *err)
+{
+    if (!t) return gpdm_err_set(err, GPDM_ERR_INVALID, "objective: no terms record");
+    return compute(p, theta, NULL, t, work, err);
+}
+
+int gpdm_obj_w_update(const gpdm_obj_problem *p, const double *theta, double *w_out,
+                      gpdm_obj_work *work, gpdm_err *err)
+{
+    int st = gpdm_obj_problem_check(p, err);
+    if (st) return st;
+    if ((st = work_matches(p, work, err))) return st;
+    if (!theta || !w_out)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "gpdm_obj_w_update: NULL argument");
+    gpdm_obj_layout lay;
+    gpdm_obj_layout_get(p, &lay);
+    if (!all_finite(theta, lay.n))
+        return gpdm_err_set(err, GPDM_ERR_NUMERIC, "objective: non-finite parameter");
+    hyp h;
+    resolve_ab(p, &lay, theta, &h);
+    double ldet;
+    if ((st = build_ky(p, theta, h.b, work, &ldet, err))) return st;
+    double ik = 1.0 / eff_kappa2(p);
+    for (int k = 0; k < p->D; k++) {
+        double den = work->cy[k] + ik;
+        if (!(den > 0.0) || !isfinite(den))
+            return gpdm_err_set(err, GPDM_ERR_NUMERIC, "gpdm_obj_w_update: bad (Y^T K^-1 Y)_kk");
+        w_out[k] = sqrt((double)p->N / den);
+    }
+    return GPDM_OK;
+}

@@ -1,0 +1,717 @@
+/* learn: motions -> pose data -> PCA -> SCG over a backend, with the closed-form W update. */
+#define _XOPEN_SOURCE 700 /* realpath */
+#include "model/learn.h"
+
+#include <limits.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "model/backend.h"
+#include "mocap/mocap.h"
+#include "mocap/mocap_amc.h"
+#include "mocap/mocap_asf.h"
+#include "mocap/mocap_bvh.h"
+#include "model/opt.h"
+#include "model/pca.h"
+
+/* ---- loading --------------------------------------------------------------------------- */
+
+void gpdm_learn_motions_free(gpdm_motion **motions, int n)
+{
+    if (!motions || !*motions) return;
+    for (int i = 0; i < n; i++)
+        gpdm_motion_free(&(*motions)[i]);
+    free(*motions);
+    *motions = NULL;
+}
+
+/* 0 when a and b are the same skeleton; else writes what differs into why. */
+static int skel_differs(const gpdm_skel *a, const gpdm_skel *b, char *why, size_t n)
+{
+    if (a->njoints != b->njoints || a->nchan != b->nchan) {
+        snprintf(why, n, "%d joints / %d channels vs %d / %d", b->njoints, b->nchan, a->njoints,
+                 a->nchan);
+        return 1;
+    }
+    for (int j = 0; j < a->njoints; j++) {
+        const gpdm_joint *x = &a->joints[j], *y = &b->joints[j];
+        if (strcmp(x->name, y->name) || x->parent != y->parent || x->nchan != y->nchan ||
+            x->is_end != y->is_end) {
+            snprintf(why, n, "joint %d is '%s', expected '%s'", j + 1, y->name, x->name);
+            return 1;
+        }
+        for (int k = 0; k < x->nchan; k++)
+            if (x->chan[k] != y->chan[k]) {
+                snprintf(why, n, "joint '%s' has other channels", x->name);
+                return 1;
+            }
+        for (int k = 0; k < 3; k++)
+            if (fabs(x->offset[k] - y->offset[k]) > 1e-6 * (1.0 + fabs(x->offset[k]))) {
+                snprintf(why, n, "joint '%s' has another offset (bone length)", x->name);
+                return 1;
+            }
+    }
+    return 0;
+}
+
+int gpdm_learn_load(const char *skel_path, const char *const *paths, int n, double fps,
+                    int fps_bvh_too, gpdm_skel *skel, gpdm_motion **out, gpdm_err *err)
+{
+    memset(skel, 0, sizeof *skel);
+    *out = NULL;
+    if (n < 1 || !paths) return gpdm_err_set(err, GPDM_ERR_INVALID, "no training motion given");
+    if (fps != 0 && (!(fps > 0) || !isfinite(fps) || fps > 1e6))
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "frame rate %g (must be > 0)", fps);
+    gpdm_mocap_format f0 = gpdm_mocap_format_of(paths[0]);
+    for (int i = 0; i < n; i++) {
+        gpdm_mocap_format f = gpdm_mocap_format_of(paths[i]);
+        if (f != GPDM_FMT_AMC && f != GPDM_FMT_BVH)
+            return gpdm_err_set(err, GPDM_ERR_INVALID,
+                                "%s: not a motion file (expected .amc with an .asf, or .bvh)",
+                                paths[i]);
+        if (f != f0)
+            return gpdm_err_set(err, GPDM_ERR_MISMATCH,
+                                "%s: cannot mix AMC and BVH motions in one model", paths[i]);
+    }
+    gpdm_motion *ms = calloc((size_t)n, sizeof *ms);
+    if (!ms) return gpdm_err_set(err, GPDM_ERR_NOMEM, "out of memory");
+    int rc = GPDM_OK;
+    if (f0 == GPDM_FMT_AMC) {
+        char guess[4096];
+        if (!skel_path) {
+            if (!gpdm_mocap_guess_asf(paths[0], guess, sizeof guess)) {
+                rc = gpdm_err_set(err, GPDM_ERR_INVALID,
+                                  "%s: no skeleton given (-a SKEL.asf) and %s not found", paths[0],
+                                  guess[0] ? guess : "no SUBJECT.asf");
+                goto fail;
+            }
+            skel_path = guess;
+        } else if (gpdm_mocap_format_of(skel_path) != GPDM_FMT_ASF) {
+            rc = gpdm_err_set(err, GPDM_ERR_INVALID, "%s: not an .asf skeleton file", skel_path);
+            goto fail;
+        }
+        rc = gpdm_asf_read(skel_path, skel, err);
+        if (rc) goto fail;
+        for (int i = 0; i < n && !rc; i++) {
+            rc = gpdm_amc_read(paths[i], skel, &ms[i], err);
+            if (!rc && fps > 0) ms[i].frame_time = 1.0 / fps;
+        }
+        if (rc) goto fail;
+    } else {
+        for (int i = 0; i < n; i++) {
+            gpdm_skel si = {0};
+            rc = gpdm_bvh_read(paths[i], i == 0 ? skel : &si, &ms[i], err);
+            if (rc) goto fail;
+            if (fps > 0 && fps_bvh_too) ms[i].frame_time = 1.0 / fps;
+            if (i > 0) {
+                char why[256];
+                int d = skel_differs(skel, &si, why, sizeof why);
+                gpdm_skel_free(&si);
+                if (d) {
+                    rc = gpdm_err_set(err, GPDM_ERR_MISMATCH,
+                                      "%s: not the skeleton of %s (%s); all motions of one model "
+                                      "must share a skeleton",
+                                      paths[i], paths[0], why);
+                    goto fail;
+                }
+            }
+        }
+    }
+    *out = ms;
+    return GPDM_OK;
+fail:
+    gpdm_learn_motions_free(&ms, n);
+    gpdm_skel_free(skel);
+    return rc;
+}
+
+/* ---- settings -------------------------------------------------------------------------- */
+
+int gpdm_learn_lambda_parse(const char *spec, int D, int q, double *lambda, gpdm_err *err)
+{
+    if (!spec || !*spec || !strcmp(spec, "balanced")) {
+        if (D < 1 || q < 1) return gpdm_err_set(err, GPDM_ERR_INVALID, "lambda: bad sizes");
+        *lambda = (double)D / (double)q;
+        return GPDM_OK;
+    }
+    double v;
+    if (!gpdm_parse_double(spec, &v) || v < 0)
+        return gpdm_err_set(err, GPDM_ERR_INVALID,
+                            "lambda '%s': expected 'balanced' or a finite number >= 0", spec);
+    *lambda = v;
+    return GPDM_OK;
+}
+
+int gpdm_learn_settings_check(const gpdm_learn_settings *s, gpdm_err *err)
+{
+    double lam;
+    if (s->q < 1)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "latent dimension q = %d (must be >= 1)", s->q);
+    if (s->subsample < 1)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "subsampling %d (must be >= 1)", s->subsample);
+    if (s->max_iter < 0)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "iterations %d (must be >= 0)", s->max_iter);
+    if (s->w_every < 0)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "W update interval %d (must be >= 0)",
+                            s->w_every);
+    if (!(s->gtol >= 0) || !isfinite(s->gtol))
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "gradient tolerance %g (must be >= 0)", s->gtol);
+    if (!(s->ftol >= 0) || !isfinite(s->ftol))
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "objective tolerance %g (must be >= 0)",
+                            s->ftol);
+    if (!(s->fps > 0) || !isfinite(s->fps))
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "frame rate %g (must be > 0)", s->fps);
+    for (int j = 0; j < 4; j++)
+        if (!(s->a0[j] > 0) || !isfinite(s->a0[j]))
+            return gpdm_err_set(err, GPDM_ERR_INVALID, "a%d = %g (must be > 0)", j + 1, s->a0[j]);
+    for (int j = 0; j < 3; j++)
+        if (!(s->b0[j] > 0) || !isfinite(s->b0[j]))
+            return gpdm_err_set(err, GPDM_ERR_INVALID, "b%d = %g (must be > 0)", j + 1, s->b0[j]);
+    /* outside the clamps L is flat in ln h (gradient 0): a start there could never move */
+    for (int j = 0; j < 7; j++) {
+        double v = j < 4 ? s->a0[j] : s->b0[j - 4];
+        if (v < GPDM_OBJ_HYP_MIN || v > GPDM_OBJ_HYP_MAX)
+            return gpdm_err_set(err, GPDM_ERR_INVALID,
+                                "%c%d = %g is outside [%g, %g], the range the objective clamps "
+                                "hyperparameters to",
+                                j < 4 ? 'a' : 'b', j < 4 ? j + 1 : j - 3, v, GPDM_OBJ_HYP_MIN,
+                                GPDM_OBJ_HYP_MAX);
+    }
+    if (s->fix_a > 0xF || s->fix_b > 0x7)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "bad fixed-hyperparameter mask");
+    if (strcmp(s->backend, "ref") && strcmp(s->backend, "cl"))
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "backend '%s' (ref or cl)", s->backend);
+    if (strcmp(s->optimizer, "scg") && strcmp(s->optimizer, "lbfgs"))
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "optimizer '%s' (scg or lbfgs)", s->optimizer);
+    if (s->plateau_k < 0 || !(s->plateau_tol >= 0) || !isfinite(s->plateau_tol) ||
+        (s->plateau_k > 0 && !(s->plateau_tol > 0)))
+        return gpdm_err_set(err, GPDM_ERR_INVALID,
+                            "plateau rule %d,%g (K >= 1 and TOL > 0, or K = 0 for off)",
+                            s->plateau_k, s->plateau_tol);
+    return gpdm_learn_lambda_parse(s->lambda_spec, 1, 1, &lam, err);
+}
+
+/* ---- init ------------------------------------------------------------------------------ */
+
+int gpdm_learn_init(gpdm_model *m, const gpdm_skel *s, const gpdm_motion *const *motions, int n,
+                    const gpdm_learn_settings *set, gpdm_err *err)
+{
+    gpdm_model_free(m);
+    gpdm_model_init(m);
+    int rc = gpdm_learn_settings_check(set, err);
+    if (rc) return rc;
+    m->settings = *set;
+
+    gpdm_pose_dofset ds;
+    gpdm_pose_dofset_init(&ds);
+    gpdm_pose_data pd;
+    gpdm_pose_data_init(&pd);
+    double *var = NULL;
+    rc = gpdm_pose_dofset_parse(s, set->dofs[0] ? set->dofs : "default", &ds, err);
+    if (rc) goto done;
+    gpdm_pose_config cfg;
+    gpdm_pose_config_init(&cfg);
+    cfg.dofset = &ds;
+    cfg.step = set->subsample;
+    rc = gpdm_pose_encode(s, motions, n, &cfg, &m->codec, &pd, err);
+    if (rc) goto done;
+    for (int i = 0; i < pd.nseq; i++)
+        if (pd.starts[i + 1] - pd.starts[i] < 2) {
+            rc = gpdm_err_set(err, GPDM_ERR_INVALID,
+                              "motion %d has %d frame(s) after subsampling by %d; a sequence "
+                              "needs at least 2",
+                              i + 1, pd.starts[i + 1] - pd.starts[i], set->subsample);
+            goto done;
+        }
+    if (set->q > pd.D) {
+        rc = gpdm_err_set(err, GPDM_ERR_INVALID,
+                          "latent dimension q = %d is larger than the pose dimension D = %d",
+                          set->q, pd.D);
+        goto done;
+    }
+    {
+        gpdm_pose_codec keep = m->codec; /* gpdm_model_alloc does not touch the codec */
+        rc = gpdm_model_alloc(m, pd.N, pd.D, set->q, pd.nseq, n, err);
+        m->codec = keep;
+    }
+    if (rc) goto done;
+    memcpy(m->Y, pd.Y, (size_t)pd.N * (size_t)pd.D * sizeof *m->Y);
+    memcpy(m->starts, pd.starts, ((size_t)pd.nseq + 1) * sizeof *m->starts);
+    rc = gpdm_learn_lambda_parse(set->lambda_spec, pd.D, set->q, &m->lambda, err);
+    if (rc) goto done;
+    m->w_mode = !set->use_w        ? GPDM_OBJ_W_OFF
+                : set->w_every > 0 ? GPDM_OBJ_W_FIXED
+                                   : GPDM_OBJ_W_LEARN;
+    m->fix_a = set->fix_a;
+    m->fix_b = set->fix_b;
+    if (m->lambda == 0) m->fix_a = 0xF;
+    if (m->w_mode != GPDM_OBJ_W_OFF) m->fix_b |= 1u;
+    m->kappa2 = GPDM_OBJ_KAPPA2_DEFAULT;
+    memcpy(m->a, set->a0, sizeof m->a);
+    memcpy(m->b, set->b0, sizeof m->b);
+    var = malloc((size_t)set->q * sizeof *var);
+    if (!var) {
+        rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "out of memory");
+        goto done;
+    }
+    rc = gpdm_pca_init(m->Y, m->N, m->D, m->N, m->q, m->X, var, err);
+    if (rc) goto done;
+    gpdm_obj_terms t;
+    rc = gpdm_model_terms(m, &t, err);
+    if (rc) goto done;
+    m->objective_init = m->objective = t.total;
+    m->jitter_y = t.jitter_y;
+    m->jitter_x = t.jitter_x;
+    snprintf(m->stop_reason, sizeof m->stop_reason, "not-run");
+done:
+    free(var);
+    gpdm_pose_data_free(&pd);
+    gpdm_pose_dofset_free(&ds);
+    if (rc) gpdm_model_free(m);
+    return rc;
+}
+
+/* ---- run ------------------------------------------------------------------------------- */
+
+typedef struct run_ctx {
+    gpdm_obj_backend *be;
+    gpdm_err last_fail; /* message of the last failed evaluation */
+    double jy, jx;      /* largest jitter of a successful evaluation */
+    int offset;         /* iterations of earlier chunks */
+    int w_updates;
+    gpdm_learn_progress progress;
+    void *ctx;
+    /* hooks (learn.h, gpdm_learn_run_hooked) */
+    const gpdm_learn_hooks *hk;
+    gpdm_model *m;
+    const gpdm_obj_problem *p;
+    const double *theta;    /* SCG's x: the best point of the current chunk */
+    double best_f, best_g;  /* its f and |g|_inf (SCG's keep_best rule, mirrored) */
+    int eval0, fail0;       /* evaluations of earlier chunks */
+    double beta;            /* SCG scale parameter of the last report */
+    /* plateau rule (settings.plateau_k, plateau_tol): L at the last k + 1 iterations */
+    int plateau_k;
+    double plateau_tol;
+    double *plateau_f;      /* ring of k + 1 values, by cumulative iteration */
+    int plateau_n;          /* iterations recorded since the run (or resume) began */
+    int plateau_hit;        /* the rule asked the optimiser to stop */
+    int user_stop;          /* progress or snapshot asked to stop */
+    /* learning curve (gpdm_model.h LEARNING CURVE): a row per iteration into m->curve */
+    double *rms_work;       /* gpdm_model_recon_rms workspace */
+    double rms, rms_f;      /* the last RMS and the best f it was computed at */
+    int curve_off;          /* recording failed (out of memory): no curve is kept */
+} run_ctx;
+
+/* Reconstruction RMS at theta (the optimiser's best point), recomputed only when the best f
+ * changed since the last time (a rejected step leaves the point as it was). -1: failed. */
+static double curve_rms(run_ctx *c, const double *theta, double f)
+{
+    if (c->rms_f == f && c->rms != -2) return c->rms;
+    gpdm_model_set_theta(c->m, c->p, theta);
+    double r;
+    c->rms = gpdm_model_recon_rms(c->m, c->rms_work, &r, NULL) == GPDM_OK ? r : -1;
+    c->rms_f = f;
+    return c->rms;
+}
+
+/* Appends (or, replace = 1, overwrites the last row with) a curve row. */
+static void curve_row(run_ctx *c, int iteration, double f, double gnorm, double rms, int replace)
+{
+    gpdm_model *m = c->m;
+    if (c->curve_off) return;
+    if (replace && m->curve_n > 0 &&
+        m->curve[(size_t)(m->curve_n - 1) * GPDM_MODEL_CURVE_COLS] == iteration) {
+        double *r = m->curve + (size_t)(m->curve_n - 1) * GPDM_MODEL_CURVE_COLS;
+        r[1] = f;
+        r[2] = gnorm;
+        r[3] = rms;
+        return;
+    }
+    if (gpdm_model_curve_push(m, iteration, f, gnorm, rms, NULL)) {
+        c->curve_off = 1;
+        gpdm_model_curve_clear(m);
+    }
+}
+
+/* Records L after the next iteration; 1 when L fell by less than tol * max(1, |L|) over
+ * the last k iterations (needs k + 1 values). */
+static int plateau_step(run_ctx *c, double f)
+{
+    if (c->plateau_k <= 0 || !c->plateau_f) return 0;
+    int k = c->plateau_k;
+    c->plateau_f[c->plateau_n % (k + 1)] = f;
+    c->plateau_n++;
+    if (c->plateau_n < k + 1) return 0;
+    double f_then = c->plateau_f[c->plateau_n % (k + 1)]; /* k iterations ago */
+    if (f_then - f < c->plateau_tol * fmax(1.0, fabs(f))) c->plateau_hit = 1;
+    return c->plateau_hit;
+}
+
+static int run_eval(void *inst, const double *x, double *f, double *g, int n)
+{
+    run_ctx *c = inst;
+    gpdm_err e;
+    gpdm_err_clear(&e);
+    int rc = gpdm_obj_backend_eval(c->be, x, f, g, &e);
+    if (c->hk && c->hk->eval_filter) rc = c->hk->eval_filter(c->hk->filter_ctx, x, n, f, g, rc);
+    if (rc) {
+        if (!e.msg[0]) gpdm_err_set(&e, rc, "evaluation failed (%s)", gpdm_strerror(rc));
+        c->last_fail = e;
+        return rc;
+    }
+    int finite = isfinite(*f);
+    double gn = 0;
+    for (int i = 0; i < n && finite; i++) {
+        if (!isfinite(g[i])) finite = 0;
+        if (fabs(g[i]) > gn) gn = fabs(g[i]);
+    }
+    if (!finite) { /* SCG rejects it too; say why */
+        gpdm_err_set(&c->last_fail, GPDM_ERR_NUMERIC, "non-finite objective or gradient");
+        return GPDM_ERR_NUMERIC;
+    }
+    double jy, jx;
+    gpdm_obj_backend_jitter(c->be, &jy, &jx);
+    if (jy > c->jy) c->jy = jy;
+    if (jx > c->jx) c->jx = jx;
+    if (*f < c->best_f || (*f == c->best_f && gn < c->best_g)) {
+        c->best_f = *f;
+        c->best_g = gn;
+    }
+    return 0;
+}
+
+static int run_progress(void *inst, const gpdm_opt_report *r)
+{
+    run_ctx *c = inst;
+    c->beta = r->beta;
+    curve_row(c, c->offset + r->iteration, r->f, r->gnorm_inf, curve_rms(c, c->theta, c->best_f),
+              0);
+    int plat = plateau_step(c, r->f);
+    int every = c->hk ? c->hk->snapshot_every : 0;
+    if (!c->progress && !(every > 0 && c->hk->snapshot)) return plat;
+    gpdm_learn_report lr;
+    lr.iteration = c->offset + r->iteration;
+    lr.f = r->f;
+    lr.gnorm_inf = r->gnorm_inf;
+    lr.step_inf = r->step_inf;
+    lr.accepted = r->accepted;
+    lr.w_updates = c->w_updates;
+    lr.jitter_y = c->jy;
+    lr.jitter_x = c->jx;
+    lr.beta = r->beta;
+    lr.n_eval = c->eval0 + r->n_eval;
+    lr.n_failed = c->fail0 + r->n_failed;
+    int stop = c->progress ? c->progress(c->ctx, &lr) : 0;
+    if (every > 0 && c->hk->snapshot && lr.iteration % every == 0) {
+        gpdm_model *m = c->m;
+        gpdm_model_set_theta(m, c->p, c->theta);
+        m->objective = c->best_f;
+        m->gnorm_inf = c->best_g;
+        m->iterations = lr.iteration;
+        m->jitter_y = c->jy;
+        m->jitter_x = c->jx;
+        snprintf(m->stop_reason, sizeof m->stop_reason, "%s",
+                 gpdm_opt_strstatus(GPDM_OPT_RUNNING));
+        if (c->hk->snapshot(c->hk->snapshot_ctx, m, &lr)) stop = 1;
+    }
+    if (stop) c->user_stop = 1;
+    return stop || plat;
+}
+
+static double now_s(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* 1 when all N latent points are equal (to 1e-12 relative): the objective's X-gradient is
+ * then exactly 0 at X = 0 (a saddle learning never leaves) and K_X, K_Y are rank one. */
+static int x_degenerate(const gpdm_model *m)
+{
+    double spread = 0, mag = 0;
+    for (int d = 0; d < m->q; d++) {
+        const double *x = m->X + (size_t)d * (size_t)m->N;
+        mag = fmax(mag, fabs(x[0]));
+        for (int i = 1; i < m->N; i++)
+            spread = fmax(spread, fabs(x[i] - x[0]));
+    }
+    return spread <= 1e-12 * fmax(1.0, mag);
+}
+
+static double inf_norm(const double *v, size_t n)
+{
+    double m = 0;
+    for (size_t i = 0; i < n; i++)
+        if (fabs(v[i]) > m) m = fabs(v[i]);
+    return m;
+}
+
+int gpdm_learn_run(gpdm_model *m, gpdm_learn_progress progress, void *ctx, gpdm_learn_result *res,
+                   gpdm_err *err)
+{
+    return gpdm_learn_run_hooked(m, NULL, progress, ctx, res, err);
+}
+
+int gpdm_learn_run_hooked(gpdm_model *m, const gpdm_learn_hooks *hooks, gpdm_learn_progress progress,
+                          void *ctx, gpdm_learn_result *res, gpdm_err *err)
+{
+    gpdm_learn_result r;
+    memset(&r, 0, sizeof r);
+    int rc = gpdm_model_check(m, err);
+    if (rc) return rc;
+    int resume = hooks && hooks->resume;
+    if (resume && (m->iterations < 0 || hooks->w_updates < 0))
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "learn: resume from iteration %d, %d W updates",
+                            m->iterations, hooks->w_updates);
+    const gpdm_learn_settings *set = &m->settings;
+    gpdm_obj_problem p;
+    gpdm_model_problem(m, &p);
+    rc = gpdm_obj_problem_check(&p, err);
+    if (rc) return rc;
+    if (m->N > 1 && x_degenerate(m)) { /* recover: start again from PCA of Y */
+        double *var = malloc((size_t)m->q * sizeof *var);
+        if (!var) return gpdm_err_set(err, GPDM_ERR_NOMEM, "out of memory");
+        rc = gpdm_pca_init(m->Y, m->N, m->D, m->N, m->q, m->X, var, err);
+        free(var);
+        if (rc) return rc;
+        if (x_degenerate(m))
+            return gpdm_err_set(err, GPDM_ERR_NUMERIC,
+                                "learn: the latent trajectory is degenerate (all %d points "
+                                "equal) and PCA of the poses cannot spread it",
+                                m->N);
+        r.x_reinit = 1;
+    }
+    size_t np = gpdm_obj_nparams(&p);
+    if (np > (size_t)INT_MAX / 8)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "model too large (%zu parameters)", np);
+    int n = (int)np;
+    double t0 = now_s();
+
+    run_ctx c;
+    memset(&c, 0, sizeof c);
+    c.progress = progress;
+    c.ctx = ctx;
+    c.hk = hooks;
+    c.m = m;
+    c.p = &p;
+    c.best_f = c.best_g = HUGE_VAL;
+    c.rms = -2; /* none computed yet */
+    if (resume) c.w_updates = r.w_updates = hooks->w_updates;
+    gpdm_obj_work ww; /* reference workspace for the W update */
+    memset(&ww, 0, sizeof ww);
+    double *theta = malloc(np * sizeof *theta);
+    double *g = malloc(np * sizeof *g);
+    double *wsave = malloc((size_t)m->D * sizeof *wsave);
+    int use_lbfgs = !strcmp(set->optimizer, "lbfgs");
+    size_t nwork = use_lbfgs ? gpdm_opt_lbfgs_work_size(n, NULL) : gpdm_opt_scg_work_size(n);
+    double *scg = malloc(nwork * sizeof *scg); /* the optimiser's workspace */
+    c.plateau_k = set->plateau_k;
+    c.plateau_tol = set->plateau_tol;
+    if (c.plateau_k > 0) c.plateau_f = malloc(((size_t)c.plateau_k + 1) * sizeof *c.plateau_f);
+    c.rms_work = malloc(gpdm_model_recon_rms_work_size(m) * sizeof *c.rms_work);
+    if (!theta || !g || !wsave || !scg || (c.plateau_k > 0 && !c.plateau_f) || !c.rms_work) {
+        rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "learn: out of memory (%d parameters)", n);
+        goto done;
+    }
+    gpdm_backend_opts bo = {set->device[0] ? set->device : NULL, 0};
+    rc = gpdm_obj_backend_create(set->backend, &p, &bo, &c.be, err);
+    if (rc) goto done;
+    if (m->w_mode == GPDM_OBJ_W_FIXED) {
+        rc = gpdm_obj_work_init(&ww, &p, err);
+        if (rc) goto done;
+    }
+    rc = gpdm_model_theta(m, &p, theta, err);
+    if (rc) goto done;
+    c.theta = theta;
+    double f;
+    rc = run_eval(&c, theta, &f, g, n);
+    if (rc) {
+        rc = gpdm_err_set(err, GPDM_ERR_NUMERIC,
+                          "learn: the objective cannot be evaluated at the "
+                          "start point: %s",
+                          c.last_fail.msg[0] ? c.last_fail.msg : gpdm_strerror(rc));
+        goto done;
+    }
+    r.f_init = f;
+    r.gnorm_inf = inf_norm(g, np);
+    /* the curve: a fresh run starts it at iteration 0 (this point); a resumed one goes on
+     * from the loaded curve, whose rows past the saved state (none normally) are dropped */
+    {
+        const int it0 = resume ? m->iterations : 0;
+        if (!resume || r.x_reinit) gpdm_model_curve_clear(m);
+        while (m->curve_n > 0 && m->curve[(size_t)(m->curve_n - 1) * GPDM_MODEL_CURVE_COLS] > it0)
+            m->curve_n--;
+        int have = m->curve_n > 0 &&
+                   m->curve[(size_t)(m->curve_n - 1) * GPDM_MODEL_CURVE_COLS] == it0;
+        if (!have) curve_row(&c, it0, f, r.gnorm_inf, curve_rms(&c, theta, f), 0);
+    }
+    r.status = GPDM_OPT_MAX_ITER;
+    if (set->max_iter > 0 && r.gnorm_inf <= set->gtol) r.status = GPDM_OPT_CONVERGED_GRAD;
+
+    int chunk = (m->w_mode == GPDM_OBJ_W_FIXED) ? set->w_every : set->max_iter;
+    int done_iter = resume ? m->iterations : 0;
+    int first = 1;
+    while (done_iter < set->max_iter && r.status != GPDM_OPT_CONVERGED_GRAD) {
+        gpdm_opt_params op;
+        gpdm_opt_params_init(&op);
+        op.max_iter = set->max_iter - done_iter < chunk ? set->max_iter - done_iter : chunk;
+        op.gtol = set->gtol;
+        op.ftol = set->ftol;
+        if (first && !use_lbfgs && hooks && hooks->beta_init > 0 && hooks->beta_init <= 1e100)
+            op.beta_init = hooks->beta_init;
+        first = 0;
+        gpdm_opt_result or ;
+        double f_before = f;
+        c.offset = done_iter;
+        c.eval0 = r.n_eval;
+        c.fail0 = r.n_failed;
+        c.best_f = c.best_g = HUGE_VAL; /* SCG's best point starts again with each call */
+        int orc = use_lbfgs
+                      ? gpdm_opt_lbfgs_work(n, theta, &f, run_eval, run_progress, &c, &op, &or, scg)
+                      : gpdm_opt_scg_work(n, theta, &f, run_eval, run_progress, &c, &op, &or, scg);
+        if (orc == GPDM_ERR_CANCELLED && c.plateau_hit && !c.user_stop) {
+            orc = GPDM_OK; /* the plateau rule stopped it, not the caller */
+            or.status = GPDM_OPT_CONVERGED_PLATEAU;
+        }
+        done_iter += or.iterations;
+        r.n_eval += or.n_eval;
+        r.n_failed += or.n_failed;
+        if (orc == GPDM_ERR_INVALID || orc == GPDM_ERR_NOMEM) {
+            rc = gpdm_err_set(err, orc, "learn: optimiser refused (%s)",
+                              gpdm_opt_strstatus(or.status));
+            goto done;
+        }
+        if (or.status == GPDM_OPT_START_FAILED) { /* cannot happen after our own check */
+            rc = gpdm_err_set(err, GPDM_ERR_NUMERIC, "learn: evaluation failed: %s",
+                              c.last_fail.msg);
+            goto done;
+        }
+        r.gnorm_inf = or.gnorm_inf;
+        r.status = or.status;
+        gpdm_model_set_theta(m, &p, theta);
+        if (orc == GPDM_ERR_CANCELLED || or.status == GPDM_OPT_EVAL_FAILED ||
+            or.status == GPDM_OPT_CONVERGED_PLATEAU)
+            break;
+        if (or.iterations == 0) break;
+        if (m->w_mode != GPDM_OBJ_W_FIXED) break; /* one SCG run does it all */
+        /* closed-form W update, kept only when L does not rise */
+        gpdm_err e;
+        gpdm_err_clear(&e);
+        memcpy(wsave, m->w, (size_t)m->D * sizeof *wsave);
+        double f2 = f;
+        int wrc = gpdm_obj_w_update(&p, theta, m->w, &ww, &e);
+        if (!wrc) wrc = run_eval(&c, theta, &f2, g, n);
+        if (!wrc && f2 <= f) {
+            c.w_updates = ++r.w_updates;
+            f = f2;
+            r.gnorm_inf = inf_norm(g, np);
+            /* the curve's row of this iteration: L with the new W */
+            c.rms = -2;
+            curve_row(&c, done_iter, f, r.gnorm_inf, curve_rms(&c, theta, f), 1);
+        } else {
+            memcpy(m->w, wsave, (size_t)m->D * sizeof *wsave);
+        }
+        /* stopping rule over the chunk, W update included */
+        if (r.gnorm_inf <= set->gtol) {
+            r.status = GPDM_OPT_CONVERGED_GRAD;
+            break;
+        }
+        if (f_before - f <= set->ftol * fmax(1.0, fabs(f))) {
+            r.status = GPDM_OPT_CONVERGED_F;
+            break;
+        }
+        r.status = GPDM_OPT_MAX_ITER; /* unless another chunk stops it */
+    }
+    if (r.status == GPDM_OPT_RUNNING) r.status = GPDM_OPT_MAX_ITER;
+    r.iterations = done_iter;
+    r.f_final = f;
+    r.w_updates = c.w_updates;
+    r.jitter_y = c.jy;
+    r.jitter_x = c.jx;
+    r.beta = c.beta;
+    m->objective = f;
+    m->gnorm_inf = r.gnorm_inf;
+    m->iterations = done_iter;
+    /* the last row is the saved state (the optimiser keeps its best point, which can lie a
+     * hair below its last report when a curvature probe was the best) */
+    if (m->curve_n > 0 &&
+        m->curve[(size_t)(m->curve_n - 1) * GPDM_MODEL_CURVE_COLS] == done_iter) {
+        c.rms = -2;
+        curve_row(&c, done_iter, f, r.gnorm_inf, curve_rms(&c, theta, f), 1);
+    }
+    m->jitter_y = c.jy;
+    m->jitter_x = c.jx;
+    snprintf(m->stop_reason, sizeof m->stop_reason, "%s", gpdm_opt_strstatus(r.status));
+    rc = r.status == GPDM_OPT_CANCELLED ? gpdm_err_set(err, GPDM_ERR_CANCELLED,
+                                                       "learning cancelled "
+                                                       "after %d iterations",
+                                                       done_iter)
+                                        : GPDM_OK;
+done:
+    r.seconds = now_s() - t0;
+    {
+        size_t len = strnlen(c.last_fail.msg, sizeof r.last_fail - 1); /* cut: msg is longer */
+        memcpy(r.last_fail, c.last_fail.msg, len);
+        r.last_fail[len] = '\0';
+    }
+    if (res) *res = r;
+    gpdm_obj_backend_free(&c.be);
+    gpdm_obj_work_free(&ww);
+    free(theta);
+    free(g);
+    free(wsave);
+    free(scg);
+    free(c.plateau_f);
+    free(c.rms_work);
+    return rc;
+}
+
+/* ---- everything ------------------------------------------------------------------------ */
+
+int gpdm_learn_files(const char *skel_path, const char *const *paths, int n,
+                     const gpdm_learn_settings *set, int fps_given, gpdm_learn_progress progress,
+                     void *ctx, gpdm_model *m, gpdm_learn_result *res, gpdm_err *err)
+{
+    return gpdm_learn_files_hooked(skel_path, paths, n, set, fps_given, NULL, progress, ctx, m,
+                                   res, err);
+}
+
+int gpdm_learn_files_hooked(const char *skel_path, const char *const *paths, int n,
+                            const gpdm_learn_settings *set, int fps_given,
+                            const gpdm_learn_hooks *hooks, gpdm_learn_progress progress,
+                            void *ctx, gpdm_model *m, gpdm_learn_result *res, gpdm_err *err)
+{
+    gpdm_model_free(m);
+    int rc = gpdm_learn_settings_check(set, err);
+    if (rc) return rc;
+    gpdm_skel s;
+    gpdm_motion *ms = NULL;
+    rc = gpdm_learn_load(skel_path, paths, n, set->fps, fps_given, &s, &ms, err);
+    if (rc) return rc;
+    const gpdm_motion **mp = malloc((size_t)n * sizeof *mp);
+    if (!mp) {
+        rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "out of memory");
+        goto done;
+    }
+    for (int i = 0; i < n; i++)
+        mp[i] = &ms[i];
+    rc = gpdm_learn_init(m, &s, mp, n, set, err);
+    if (rc) goto done;
+    const char *sp = s.kind != GPDM_SKEL_ASF ? paths[0] : skel_path ? skel_path : s.source;
+    snprintf(m->skel_path, sizeof m->skel_path, "%s", sp);
+    char *abs = realpath(sp, NULL);
+    snprintf(m->skel_abspath, sizeof m->skel_abspath, "%s", abs ? abs : sp);
+    free(abs);
+    for (int i = 0; i < n; i++)
+        snprintf(m->motion_path[i], sizeof m->motion_path[i], "%s", paths[i]);
+    rc = gpdm_learn_run_hooked(m, hooks, progress, ctx, res, err);
+    if (rc && rc != GPDM_ERR_CANCELLED) gpdm_model_free(m);
+done:
+    free(mp);
+    gpdm_learn_motions_free(&ms, n);
+    gpdm_skel_free(&s);
+    return rc;
+}
