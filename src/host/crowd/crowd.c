@@ -565,11 +565,8 @@ static int redraw_drifted(const gpdm_model *m, const gpdm_crowd_settings *s,
     return rc;
 }
 
-int gpdm_crowd_build(const gpdm_model *m, const gpdm_skel *skel, const gpdm_crowd_settings *s,
-                     gpdm_crowd *c, gpdm_err *err)
+static int crowd_settings_check(const gpdm_crowd_settings *s, gpdm_err *err)
 {
-    gpdm_crowd_free(c);
-    if (!m || !skel || !s || !c) return gpdm_err_set(err, GPDM_ERR_INVALID, "crowd: bad arguments");
     if (s->agents < 1) return gpdm_err_set(err, GPDM_ERR_INVALID, "crowd: agents must be >= 1");
     if (s->frames < 3) return gpdm_err_set(err, GPDM_ERR_INVALID, "crowd: frames must be >= 3");
     if (s->phase_max < 0 || s->phase_max > 1000000)
@@ -583,7 +580,15 @@ int gpdm_crowd_build(const gpdm_model *m, const gpdm_skel *skel, const gpdm_crow
         return gpdm_err_set(err, GPDM_ERR_INVALID,
                             "crowd: drift guard %g length scales, %d rounds (>= 0, 0..1000)",
                             s->max_drift, s->redraw);
-    const double t0 = now_s();
+    return GPDM_OK;
+}
+
+/* The scene's sizes (agents, frames, unit, frame time, phase offsets) into c, and the
+ * sampler's settings for it into *ss: one chain per agent, c->len frames each (the phase
+ * offsets' lead-in included), at the crowd's temperature, progress through pw. */
+static void crowd_setup(const gpdm_model *m, const gpdm_skel *skel, const gpdm_crowd_settings *s,
+                        prog_wrap *pw, gpdm_crowd *c, gpdm_sample_settings *ss /* OUT */)
+{
     const int n = s->agents, T = s->frames;
     c->n = n;
     c->T = T;
@@ -597,69 +602,74 @@ int gpdm_crowd_build(const gpdm_model *m, const gpdm_skel *skel, const gpdm_crow
         c->max_offset = s->phase_max > 0 ? s->phase_max : (int)lround(1.0 / c->frame_time);
     c->len = T + c->max_offset;
 
-    gpdm_sample_settings ss = s->sample;
+    *ss = s->sample;
     c->step = 0;
-    if (s->tau_auto) ss.tau = gpdm_crowd_auto_tau(m, s->variety, ss.warmup + ss.iters, &c->step);
-    c->tau = ss.tau;
-    ss.chains = n;
-    ss.frames = c->len;
-    ss.placement = NULL;
-    ss.place = GPDM_SAMPLE_PLACE_SAME;
-    ss.draws_out = 1;
-    prog_wrap pw = {s->sample.progress, s->sample.progress_inst, c};
-    ss.progress = on_progress;
-    ss.progress_inst = &pw;
-    int rc = GPDM_OK;
-    gpdm_motion mot;
-    memset(&mot, 0, sizeof mot);
-    double *W = NULL;
-    if (ss.warmup > 0) {
-        c->nwarm = ss.warmup;
-        const size_t nw = (size_t)ss.warmup * (size_t)n;
+    if (s->tau_auto) ss->tau = gpdm_crowd_auto_tau(m, s->variety, ss->warmup + ss->iters, &c->step);
+    c->tau = ss->tau;
+    ss->chains = n;
+    ss->frames = c->len;
+    ss->placement = NULL;
+    ss->place = GPDM_SAMPLE_PLACE_SAME;
+    ss->draws_out = 1;
+    ss->progress = on_progress;
+    ss->progress_inst = pw;
+}
+
+/* The agents' latent trajectories and poses (c->res, one chain each), the warm-up traces
+ * (filled by on_progress), each agent's source seed and chain, its variety and drift
+ * diagnostics, and the drift guard's redraws. */
+static int crowd_sample(const gpdm_model *m, const gpdm_crowd_settings *s,
+                        const gpdm_sample_settings *ss, gpdm_crowd *c, gpdm_err *err)
+{
+    const int n = c->n;
+    if (ss->warmup > 0) {
+        c->nwarm = ss->warmup;
+        const size_t nw = (size_t)ss->warmup * (size_t)n;
         c->warm_accept = malloc(sizeof(double) * nw);
         c->warm_eps = malloc(sizeof(double) * nw);
-        if (!c->warm_accept || !c->warm_eps) {
-            rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
-            goto fail;
-        }
+        if (!c->warm_accept || !c->warm_eps)
+            return gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
         for (size_t i = 0; i < nw; i++)
             c->warm_accept[i] = c->warm_eps[i] = NAN;
     }
-    rc = gpdm_sample_run(m, &ss, &c->res, err);
-    if (rc) goto fail;
+    int rc = gpdm_sample_run(m, ss, &c->res, err);
+    if (rc) return rc;
     c->diag = malloc(sizeof *c->diag * (size_t)n);
     c->src_seed = malloc(sizeof *c->src_seed * (size_t)n);
     c->src_chain = malloc(sizeof *c->src_chain * (size_t)n);
     c->src_redraws = calloc((size_t)n, sizeof *c->src_redraws);
-    if (!c->diag || !c->src_seed || !c->src_chain || !c->src_redraws) {
-        rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
-        goto fail;
-    }
+    if (!c->diag || !c->src_seed || !c->src_chain || !c->src_redraws)
+        return gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
     for (int i = 0; i < n; i++) {
-        c->src_seed[i] = ss.seed;
+        c->src_seed[i] = ss->seed;
         c->src_chain[i] = i;
     }
-    {
-        const int max_shift = (int)lround(GPDM_CROWD_ALIGN_S / c->frame_time);
-        rc = gpdm_crowd_variety_compute(m, &c->res, max_shift, &c->variety, c->diag, err);
-        if (!rc && s->max_drift > 0) rc = redraw_drifted(m, s, &ss, c, max_shift, err);
-        if (rc) goto fail;
-    }
-    c->t_sample = now_s() - t0;
+    const int max_shift = (int)lround(GPDM_CROWD_ALIGN_S / c->frame_time);
+    rc = gpdm_crowd_variety_compute(m, &c->res, max_shift, &c->variety, c->diag, err);
+    if (!rc && s->max_drift > 0) rc = redraw_drifted(m, s, ss, c, max_shift, err);
+    return rc;
+}
 
-    /* root paths at heading 0, relative to each path's first frame, metres */
-    const double t1 = now_s();
+/* Each agent's root path at heading 0 relative to its first frame, metres, into c->rel
+ * (n x len x 2: x, z), and the travel direction: the mean displacement over the agents
+ * (walking in place: 0). */
+static int crowd_root_paths(const gpdm_model *m, const gpdm_skel *skel, gpdm_crowd *c,
+                            gpdm_err *err)
+{
+    const int n = c->n;
     c->rel = malloc(sizeof(double) * 2 * (size_t)n * (size_t)c->len);
-    if (!c->rel) {
-        rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
-        goto fail;
-    }
+    if (!c->rel) return gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
     double sx = 0, sz = 0;
+    gpdm_motion mot;
+    memset(&mot, 0, sizeof mot);
     for (int i = 0; i < n; i++) {
         c->res.motion[i].start_x = c->res.motion[i].start_z = 0;
         c->res.motion[i].heading_deg = 0;
-        rc = gpdm_sample_decode(m, skel, &c->res, i, &mot, err);
-        if (rc) goto fail;
+        int rc = gpdm_sample_decode(m, skel, &c->res, i, &mot, err);
+        if (rc) {
+            gpdm_motion_free(&mot);
+            return rc;
+        }
         double p0[3], p[3];
         gpdm_pose_root_position(skel, mot.data, p0);
         for (int f = 0; f < c->len; f++) {
@@ -671,58 +681,53 @@ int gpdm_crowd_build(const gpdm_model *m, const gpdm_skel *skel, const gpdm_crow
         sz += c->rel[((size_t)i * c->len + c->len - 1) * 2 + 1];
         gpdm_motion_free(&mot);
     }
-    /* travel direction: mean displacement over the agents (walking in place: 0) */
     c->travel_yaw = hypot(sx, sz) > 1e-3 * n ? atan2(sx, sz) * (180.0 / M_PI) : 0;
+    return GPDM_OK;
+}
 
-    gpdm_crowd_place_opts po = s->place;
-    po.seed = s->sample.seed;
-    po.travel_yaw = c->travel_yaw;
-    po.max_offset = c->max_offset;
-    gpdm_crowd_paths paths = {n, T, c->len, c->rel};
-    rc = gpdm_crowd_place(&paths, &po, &c->place, err);
-    if (rc) goto fail;
-    c->t_place = now_s() - t1;
-
-    /* the placed motions: decoded at their start and heading, trimmed, in metres */
-    const double t2 = now_s();
-    c->motion = calloc((size_t)n, sizeof *c->motion);
-    if (!c->motion) {
-        rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
-        goto fail;
-    }
-    for (int i = 0; i < n; i++) {
-        const gpdm_crowd_agent *a = &c->place.agent[i];
-        const double *r0 = c->rel + ((size_t)i * c->len + a->offset) * 2;
-        double dx, dz;
-        rot_y(a->heading_deg, r0[0], r0[1], &dx, &dz);
-        /* own frame 0 such that frame `offset` lands on the layout point */
-        c->res.motion[i].start_x = (a->x - dx) / c->unit_m;
-        c->res.motion[i].start_z = (a->z - dz) / c->unit_m;
-        c->res.motion[i].heading_deg = a->heading_deg;
-        rc = gpdm_sample_decode(m, skel, &c->res, i, &mot, err);
-        if (rc) goto fail;
-        gpdm_motion trim;
-        memset(&trim, 0, sizeof trim);
-        rc = gpdm_motion_alloc(&trim, T, mot.nchan, mot.frame_time, err);
-        if (rc) goto fail;
-        memcpy(trim.data, mot.data + (size_t)a->offset * mot.nchan,
-               sizeof(double) * (size_t)T * mot.nchan);
+/* Agent i decoded at its placed start and heading, trimmed to its T frames from its phase
+ * offset, as a BVH motion in metres (c->motion[i]; agent 0's BVH skeleton kept in c->skel). */
+static int crowd_decode_placed(const gpdm_model *m, const gpdm_skel *skel, int i, gpdm_crowd *c,
+                               gpdm_err *err)
+{
+    const gpdm_crowd_agent *a = &c->place.agent[i];
+    const double *r0 = c->rel + ((size_t)i * c->len + a->offset) * 2;
+    double dx, dz;
+    rot_y(a->heading_deg, r0[0], r0[1], &dx, &dz);
+    /* own frame 0 such that frame `offset` lands on the layout point */
+    c->res.motion[i].start_x = (a->x - dx) / c->unit_m;
+    c->res.motion[i].start_z = (a->z - dz) / c->unit_m;
+    c->res.motion[i].heading_deg = a->heading_deg;
+    gpdm_motion mot, trim;
+    memset(&mot, 0, sizeof mot);
+    memset(&trim, 0, sizeof trim);
+    int rc = gpdm_sample_decode(m, skel, &c->res, i, &mot, err);
+    if (!rc) rc = gpdm_motion_alloc(&trim, c->T, mot.nchan, mot.frame_time, err);
+    if (rc) {
         gpdm_motion_free(&mot);
-        gpdm_skel bs;
-        rc = gpdm_convert_to_bvh(skel, &trim, c->unit_m, &bs, &c->motion[i], err);
-        gpdm_motion_free(&trim);
-        if (rc) goto fail;
-        if (i == 0)
-            c->skel = bs;
-        else
-            gpdm_skel_free(&bs);
+        return rc;
     }
-    /* the guarantee, re-measured on what will be written: FK roots of the final motions */
-    W = calloc(2 * (size_t)n * (size_t)T, sizeof(double));
-    if (!W) {
-        rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
-        goto fail;
-    }
+    memcpy(trim.data, mot.data + (size_t)a->offset * mot.nchan,
+           sizeof(double) * (size_t)c->T * mot.nchan);
+    gpdm_motion_free(&mot);
+    gpdm_skel bs;
+    rc = gpdm_convert_to_bvh(skel, &trim, c->unit_m, &bs, &c->motion[i], err);
+    gpdm_motion_free(&trim);
+    if (rc) return rc;
+    if (i == 0)
+        c->skel = bs;
+    else
+        gpdm_skel_free(&bs);
+    return GPDM_OK;
+}
+
+/* The placement's guarantee, re-measured on what will be written (FK roots of the final
+ * motions): the closest pair into c->closest*, an error if it is nearer than min_dist. */
+static int crowd_check_spacing(const gpdm_crowd_settings *s, gpdm_crowd *c, gpdm_err *err)
+{
+    const int n = c->n, T = c->T;
+    double *W = calloc(2 * (size_t)n * (size_t)T, sizeof(double));
+    if (!W) return gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
     for (int i = 0; i < n; i++)
         for (int t = 0; t < T; t++) {
             double p[3];
@@ -732,20 +737,58 @@ int gpdm_crowd_build(const gpdm_model *m, const gpdm_skel *skel, const gpdm_crow
             W[((size_t)i * T + t) * 2 + 1] = p[2];
         }
     c->closest = gpdm_crowd_min_distance(W, n, T, &c->closest_a, &c->closest_b, &c->closest_frame);
-    if (n > 1 && s->place.min_dist > 0 && !(c->closest >= s->place.min_dist * (1 - 1e-9))) {
-        rc = gpdm_err_set(err, GPDM_ERR_NUMERIC,
-                          "crowd: internal error: agents %d and %d are %.6g m apart at frame %d "
-                          "in the decoded motions (placement promised >= %g m)",
-                          c->closest_a, c->closest_b, c->closest, c->closest_frame,
-                          s->place.min_dist);
+    free(W);
+    if (n > 1 && s->place.min_dist > 0 && !(c->closest >= s->place.min_dist * (1 - 1e-9)))
+        return gpdm_err_set(err, GPDM_ERR_NUMERIC,
+                            "crowd: internal error: agents %d and %d are %.6g m apart at frame %d "
+                            "in the decoded motions (placement promised >= %g m)",
+                            c->closest_a, c->closest_b, c->closest, c->closest_frame,
+                            s->place.min_dist);
+    return GPDM_OK;
+}
+
+/* The stages: sample the agents, their root paths, the placement, the placed motions and
+ * the spacing check; the timings of the three phases. */
+int gpdm_crowd_build(const gpdm_model *m, const gpdm_skel *skel, const gpdm_crowd_settings *s,
+                     gpdm_crowd *c, gpdm_err *err)
+{
+    gpdm_crowd_free(c);
+    if (!m || !skel || !s || !c) return gpdm_err_set(err, GPDM_ERR_INVALID, "crowd: bad arguments");
+    int rc = crowd_settings_check(s, err);
+    if (rc) return rc;
+    const double t0 = now_s();
+    prog_wrap pw = {s->sample.progress, s->sample.progress_inst, c};
+    gpdm_sample_settings ss;
+    crowd_setup(m, skel, s, &pw, c, &ss);
+    rc = crowd_sample(m, s, &ss, c, err);
+    if (rc) goto fail;
+    c->t_sample = now_s() - t0;
+
+    const double t1 = now_s();
+    rc = crowd_root_paths(m, skel, c, err);
+    if (rc) goto fail;
+    gpdm_crowd_place_opts po = s->place;
+    po.seed = s->sample.seed;
+    po.travel_yaw = c->travel_yaw;
+    po.max_offset = c->max_offset;
+    gpdm_crowd_paths paths = {c->n, c->T, c->len, c->rel};
+    rc = gpdm_crowd_place(&paths, &po, &c->place, err);
+    if (rc) goto fail;
+    c->t_place = now_s() - t1;
+
+    const double t2 = now_s();
+    c->motion = calloc((size_t)c->n, sizeof *c->motion);
+    if (!c->motion) {
+        rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
         goto fail;
     }
+    for (int i = 0; i < c->n && !rc; i++)
+        rc = crowd_decode_placed(m, skel, i, c, err);
+    if (!rc) rc = crowd_check_spacing(s, c, err);
+    if (rc) goto fail;
     c->t_build = now_s() - t2;
-    free(W);
     return GPDM_OK;
 fail:
-    gpdm_motion_free(&mot);
-    free(W);
     gpdm_crowd_free(c);
     return rc;
 }
@@ -784,6 +827,157 @@ static int mkdir_p(const char *dir, gpdm_err *err)
     return GPDM_OK;
 }
 
+/* manifest sections (write_manifest) */
+static void manifest_placement(gpdm_json *j, const gpdm_crowd_settings *s, const gpdm_crowd *c)
+{
+    gpdm_json_obj_begin(j, "placement");
+    gpdm_json_str(j, "layout", gpdm_crowd_layout_name(s->place.layout));
+    gpdm_json_num(j, "spacing_m", s->place.spacing);
+    gpdm_json_num(j, "spacing_used_m", c->place.spacing);
+    gpdm_json_num(j, "min_distance_m", s->place.min_dist);
+    gpdm_json_num(j, "heading_jitter_deg", s->place.heading_jitter);
+    gpdm_json_num(j, "travel_yaw_deg", c->travel_yaw);
+    gpdm_json_bool(j, "phase_jitter", s->phase_jitter);
+    gpdm_json_int(j, "max_offset_frames", c->max_offset);
+    gpdm_json_str(j, "offset_rule", "agent shows frames offset .. offset+frames-1 of its motion");
+    gpdm_json_int(j, "sampled_frames", c->len);
+    gpdm_json_int(j, "spacing_growths", c->place.grows);
+    gpdm_json_int(j, "rounds", c->place.rounds);
+    gpdm_json_int(j, "replacements", c->place.replaced);
+    gpdm_json_num(j, "closest_m", c->closest);
+    gpdm_json_arr_begin(j, "closest_pair");
+    gpdm_json_int(j, NULL, c->closest_a);
+    gpdm_json_int(j, NULL, c->closest_b);
+    gpdm_json_arr_end(j);
+    gpdm_json_int(j, "closest_frame", c->closest_frame);
+    gpdm_json_obj_end(j);
+}
+
+static void manifest_sampling(gpdm_json *j, const gpdm_model *m, const gpdm_crowd_settings *s,
+                              const gpdm_crowd *c, const char *seed)
+{
+    gpdm_json_obj_begin(j, "sampling");
+    gpdm_json_str(j, "seed", seed);
+    gpdm_json_num(j, "tau", c->tau);
+    if (s->tau_auto) {
+        gpdm_json_str(j, "tau_rule",
+                      "max(1, a4 (variety * step)^2 * 50 / (warmup + iters)) (crowd.h THE "
+                      "TEMPERATURE)");
+        gpdm_json_num(j, "variety", s->variety);
+        gpdm_json_num(j, "step", c->step);
+        gpdm_json_num(j, "noise_sd", sqrt(c->tau / m->a[3])); /* one-step, at this tau */
+    } else {
+        gpdm_json_str(j, "tau_rule", "given");
+    }
+    if (s->sample.start_frame == GPDM_SAMPLE_START_RANDOM)
+        gpdm_json_str(j, "start_frame", "random");
+    else
+        gpdm_json_int(j, "start_frame", s->sample.start_frame);
+    gpdm_json_int(j, "warmup", s->sample.warmup);
+    gpdm_json_int(j, "iters", s->sample.iters);
+    gpdm_json_int(j, "leapfrog", s->sample.leapfrog);
+    gpdm_json_str(j, "mode", s->sample.mode == GPDM_DYN_MARKOV ? "markov" : "joint");
+    gpdm_json_str(j, "backend", c->res.backend_desc);
+    gpdm_json_num(j, "mean_accept", c->res.hmc.mean_accept);
+    gpdm_json_int(j, "divergences", c->res.hmc.total_divergences);
+    gpdm_json_num(j, "rhat_logp", c->res.rhat_logp);
+    gpdm_json_num(j, "ess_bulk_logp", c->res.ess_bulk_logp);
+    gpdm_json_num(j, "sigma2_mean", c->res.sigma2_stat.mean);
+    gpdm_json_num(j, "nearest_training_pose_deg", c->res.nearest_stat.mean);
+    gpdm_json_int(j, "fallbacks", c->res.fallbacks);
+    gpdm_json_obj_begin(j, "model_sizes");
+    gpdm_json_int(j, "N", m->N);
+    gpdm_json_int(j, "D", m->D);
+    gpdm_json_int(j, "q", m->q);
+    gpdm_json_obj_end(j);
+    gpdm_json_obj_end(j);
+}
+
+/* agent i: file, node, placement, source seed/chain, chain diagnostics, variety */
+static void manifest_agent(gpdm_json *j, const gpdm_crowd_settings *s, const gpdm_crowd *c, int i)
+{
+    const gpdm_crowd_agent *a = &c->place.agent[i];
+    const gpdm_sample_chain *ch = &c->res.chain[i];
+    const gpdm_sample_motion *mo = &c->res.motion[i];
+    char file[64], node[32];
+    gpdm_crowd_agent_file(i, file, sizeof file);
+    snprintf(node, sizeof node, "agent_%03d", i);
+    gpdm_json_obj_begin(j, NULL);
+    gpdm_json_int(j, "id", i);
+    gpdm_json_str(j, "file", file);
+    gpdm_json_str(j, "node", node);
+    gpdm_json_arr_begin(j, "position_m");
+    gpdm_json_num(j, NULL, a->x);
+    gpdm_json_num(j, NULL, a->z);
+    gpdm_json_arr_end(j);
+    gpdm_json_num(j, "heading_deg", a->heading_deg);
+    gpdm_json_int(j, "offset_frames", a->offset);
+    char aseed[32];
+    snprintf(aseed, sizeof aseed, "%llu",
+             (unsigned long long)(c->src_seed ? c->src_seed[i] : s->sample.seed));
+    gpdm_json_str(j, "seed", aseed);
+    gpdm_json_int(j, "chain", c->src_chain ? c->src_chain[i] : i);
+    gpdm_json_int(j, "redraws", c->src_redraws ? c->src_redraws[i] : 0);
+    gpdm_json_int(j, "replacements", a->replaced);
+    gpdm_json_obj_begin(j, "chain_diagnostics");
+    gpdm_json_int(j, "start_frame", ch->start_frame);
+    gpdm_json_num(j, "accept_rate", ch->accept_rate);
+    gpdm_json_num(j, "accept_stat", ch->accept_stat);
+    gpdm_json_num(j, "eps", ch->eps);
+    gpdm_json_int(j, "divergences", ch->divergences);
+    gpdm_json_int(j, "warmup_divergences", ch->warmup_divergences);
+    gpdm_json_num(j, "E", mo->E);
+    gpdm_json_num(j, "sigma2_mean", mo->sigma2_mean);
+    gpdm_json_num(j, "sigma2_max", mo->sigma2_max);
+    gpdm_json_num(j, "nearest_mean_deg", mo->nearest_mean);
+    gpdm_json_num(j, "nearest_max_deg", mo->nearest_max);
+    gpdm_json_str(j, "fallback",
+                  mo->fallback == 0 ? "none"
+                                    : (mo->fallback == 1 ? "earlier-draw" : "optimised-start"));
+    gpdm_json_obj_end(j);
+    if (c->diag) {
+        const gpdm_crowd_diag *dg = &c->diag[i];
+        gpdm_json_obj_begin(j, "variety");
+        gpdm_json_int(j, "most_similar_agent", dg->similar);
+        gpdm_json_num(j, "most_similar_deg", dg->similar_deg);
+        gpdm_json_int(j, "most_similar_shift_frames", dg->similar_shift);
+        gpdm_json_num(j, "latent_drift", dg->drift);
+        gpdm_json_num(j, "latent_drift_ls", dg->drift_ls);
+        gpdm_json_num(j, "sigma2_max", dg->sigma2_max);
+        gpdm_json_num(j, "nearest_max_deg", dg->nearest_max);
+        gpdm_json_obj_end(j);
+    }
+    gpdm_json_obj_end(j);
+}
+
+static void manifest_variety(gpdm_json *j, const gpdm_crowd_settings *s, const gpdm_crowd *c)
+{
+    const gpdm_crowd_variety *v = &c->variety;
+    gpdm_json_obj_begin(j, "variety");
+    gpdm_json_str(j, "measure",
+                  "aligned RMS joint-angle distance between two agents, degrees "
+                  "(best time shift within +-max_shift frames; crowd.h VARIETY AND DRIFT)");
+    gpdm_json_num(j, "spread_mean_deg", v->spread_mean_deg);
+    gpdm_json_num(j, "spread_min_deg", v->spread_min_deg);
+    gpdm_json_arr_begin(j, "most_similar_pair");
+    gpdm_json_int(j, NULL, v->min_a);
+    gpdm_json_int(j, NULL, v->min_b);
+    gpdm_json_arr_end(j);
+    gpdm_json_int(j, "pairs", v->pairs);
+    gpdm_json_int(j, "max_shift_frames", v->max_shift);
+    gpdm_json_int(j, "angle_columns", v->columns);
+    gpdm_json_num(j, "dyn_length_scale", v->ls_dyn);
+    gpdm_json_num(j, "latent_drift_ls_max", v->drift_ls_max);
+    gpdm_json_num(j, "max_drift_ls", s->max_drift);
+    gpdm_json_int(j, "redraw_rounds", s->redraw);
+    gpdm_json_int(j, "redraw_rounds_run", c->rounds);
+    gpdm_json_int(j, "agents_redrawn", c->redrawn);
+    gpdm_json_int(j, "agents_drifted", c->drifted);
+    gpdm_json_num(j, "nearest_max_deg", c->res.nearest_stat.max);
+    gpdm_json_num(j, "sigma2_max", c->res.sigma2_stat.max);
+    gpdm_json_obj_end(j);
+}
+
 static int write_manifest(const char *path, const char *model_path, const char *skel_path,
                           const gpdm_model *m, const gpdm_crowd_settings *s, const gpdm_crowd *c,
                           double t_write, gpdm_err *err)
@@ -810,144 +1004,13 @@ static int write_manifest(const char *path, const char *model_path, const char *
     gpdm_json_int(&j, "frames", c->T);
     gpdm_json_num(&j, "frame_time", c->frame_time);
     gpdm_json_num(&j, "fps", 1.0 / c->frame_time);
-    gpdm_json_obj_begin(&j, "placement");
-    gpdm_json_str(&j, "layout", gpdm_crowd_layout_name(s->place.layout));
-    gpdm_json_num(&j, "spacing_m", s->place.spacing);
-    gpdm_json_num(&j, "spacing_used_m", c->place.spacing);
-    gpdm_json_num(&j, "min_distance_m", s->place.min_dist);
-    gpdm_json_num(&j, "heading_jitter_deg", s->place.heading_jitter);
-    gpdm_json_num(&j, "travel_yaw_deg", c->travel_yaw);
-    gpdm_json_bool(&j, "phase_jitter", s->phase_jitter);
-    gpdm_json_int(&j, "max_offset_frames", c->max_offset);
-    gpdm_json_str(&j, "offset_rule", "agent shows frames offset .. offset+frames-1 of its motion");
-    gpdm_json_int(&j, "sampled_frames", c->len);
-    gpdm_json_int(&j, "spacing_growths", c->place.grows);
-    gpdm_json_int(&j, "rounds", c->place.rounds);
-    gpdm_json_int(&j, "replacements", c->place.replaced);
-    gpdm_json_num(&j, "closest_m", c->closest);
-    gpdm_json_arr_begin(&j, "closest_pair");
-    gpdm_json_int(&j, NULL, c->closest_a);
-    gpdm_json_int(&j, NULL, c->closest_b);
-    gpdm_json_arr_end(&j);
-    gpdm_json_int(&j, "closest_frame", c->closest_frame);
-    gpdm_json_obj_end(&j);
-    gpdm_json_obj_begin(&j, "sampling");
-    gpdm_json_str(&j, "seed", seed);
-    gpdm_json_num(&j, "tau", c->tau);
-    if (s->tau_auto) {
-        gpdm_json_str(&j, "tau_rule",
-                      "max(1, a4 (variety * step)^2 * 50 / (warmup + iters)) (crowd.h THE "
-                      "TEMPERATURE)");
-        gpdm_json_num(&j, "variety", s->variety);
-        gpdm_json_num(&j, "step", c->step);
-        gpdm_json_num(&j, "noise_sd", sqrt(c->tau / m->a[3])); /* one-step, at this tau */
-    } else {
-        gpdm_json_str(&j, "tau_rule", "given");
-    }
-    if (s->sample.start_frame == GPDM_SAMPLE_START_RANDOM)
-        gpdm_json_str(&j, "start_frame", "random");
-    else
-        gpdm_json_int(&j, "start_frame", s->sample.start_frame);
-    gpdm_json_int(&j, "warmup", s->sample.warmup);
-    gpdm_json_int(&j, "iters", s->sample.iters);
-    gpdm_json_int(&j, "leapfrog", s->sample.leapfrog);
-    gpdm_json_str(&j, "mode", s->sample.mode == GPDM_DYN_MARKOV ? "markov" : "joint");
-    gpdm_json_str(&j, "backend", c->res.backend_desc);
-    gpdm_json_num(&j, "mean_accept", c->res.hmc.mean_accept);
-    gpdm_json_int(&j, "divergences", c->res.hmc.total_divergences);
-    gpdm_json_num(&j, "rhat_logp", c->res.rhat_logp);
-    gpdm_json_num(&j, "ess_bulk_logp", c->res.ess_bulk_logp);
-    gpdm_json_num(&j, "sigma2_mean", c->res.sigma2_stat.mean);
-    gpdm_json_num(&j, "nearest_training_pose_deg", c->res.nearest_stat.mean);
-    gpdm_json_int(&j, "fallbacks", c->res.fallbacks);
-    gpdm_json_obj_begin(&j, "model_sizes");
-    gpdm_json_int(&j, "N", m->N);
-    gpdm_json_int(&j, "D", m->D);
-    gpdm_json_int(&j, "q", m->q);
-    gpdm_json_obj_end(&j);
-    gpdm_json_obj_end(&j);
+    manifest_placement(&j, s, c);
+    manifest_sampling(&j, m, s, c, seed);
     gpdm_json_arr_begin(&j, "agents");
-    for (int i = 0; i < c->n; i++) {
-        const gpdm_crowd_agent *a = &c->place.agent[i];
-        const gpdm_sample_chain *ch = &c->res.chain[i];
-        const gpdm_sample_motion *mo = &c->res.motion[i];
-        char file[64], node[32];
-        gpdm_crowd_agent_file(i, file, sizeof file);
-        snprintf(node, sizeof node, "agent_%03d", i);
-        gpdm_json_obj_begin(&j, NULL);
-        gpdm_json_int(&j, "id", i);
-        gpdm_json_str(&j, "file", file);
-        gpdm_json_str(&j, "node", node);
-        gpdm_json_arr_begin(&j, "position_m");
-        gpdm_json_num(&j, NULL, a->x);
-        gpdm_json_num(&j, NULL, a->z);
-        gpdm_json_arr_end(&j);
-        gpdm_json_num(&j, "heading_deg", a->heading_deg);
-        gpdm_json_int(&j, "offset_frames", a->offset);
-        char aseed[32];
-        snprintf(aseed, sizeof aseed, "%llu",
-                 (unsigned long long)(c->src_seed ? c->src_seed[i] : s->sample.seed));
-        gpdm_json_str(&j, "seed", aseed);
-        gpdm_json_int(&j, "chain", c->src_chain ? c->src_chain[i] : i);
-        gpdm_json_int(&j, "redraws", c->src_redraws ? c->src_redraws[i] : 0);
-        gpdm_json_int(&j, "replacements", a->replaced);
-        gpdm_json_obj_begin(&j, "chain_diagnostics");
-        gpdm_json_int(&j, "start_frame", ch->start_frame);
-        gpdm_json_num(&j, "accept_rate", ch->accept_rate);
-        gpdm_json_num(&j, "accept_stat", ch->accept_stat);
-        gpdm_json_num(&j, "eps", ch->eps);
-        gpdm_json_int(&j, "divergences", ch->divergences);
-        gpdm_json_int(&j, "warmup_divergences", ch->warmup_divergences);
-        gpdm_json_num(&j, "E", mo->E);
-        gpdm_json_num(&j, "sigma2_mean", mo->sigma2_mean);
-        gpdm_json_num(&j, "sigma2_max", mo->sigma2_max);
-        gpdm_json_num(&j, "nearest_mean_deg", mo->nearest_mean);
-        gpdm_json_num(&j, "nearest_max_deg", mo->nearest_max);
-        gpdm_json_str(&j, "fallback",
-                      mo->fallback == 0 ? "none"
-                                        : (mo->fallback == 1 ? "earlier-draw" : "optimised-start"));
-        gpdm_json_obj_end(&j);
-        if (c->diag) {
-            const gpdm_crowd_diag *dg = &c->diag[i];
-            gpdm_json_obj_begin(&j, "variety");
-            gpdm_json_int(&j, "most_similar_agent", dg->similar);
-            gpdm_json_num(&j, "most_similar_deg", dg->similar_deg);
-            gpdm_json_int(&j, "most_similar_shift_frames", dg->similar_shift);
-            gpdm_json_num(&j, "latent_drift", dg->drift);
-            gpdm_json_num(&j, "latent_drift_ls", dg->drift_ls);
-            gpdm_json_num(&j, "sigma2_max", dg->sigma2_max);
-            gpdm_json_num(&j, "nearest_max_deg", dg->nearest_max);
-            gpdm_json_obj_end(&j);
-        }
-        gpdm_json_obj_end(&j);
-    }
+    for (int i = 0; i < c->n; i++)
+        manifest_agent(&j, s, c, i);
     gpdm_json_arr_end(&j);
-    if (c->diag) {
-        const gpdm_crowd_variety *v = &c->variety;
-        gpdm_json_obj_begin(&j, "variety");
-        gpdm_json_str(&j, "measure",
-                      "aligned RMS joint-angle distance between two agents, degrees "
-                      "(best time shift within +-max_shift frames; crowd.h VARIETY AND DRIFT)");
-        gpdm_json_num(&j, "spread_mean_deg", v->spread_mean_deg);
-        gpdm_json_num(&j, "spread_min_deg", v->spread_min_deg);
-        gpdm_json_arr_begin(&j, "most_similar_pair");
-        gpdm_json_int(&j, NULL, v->min_a);
-        gpdm_json_int(&j, NULL, v->min_b);
-        gpdm_json_arr_end(&j);
-        gpdm_json_int(&j, "pairs", v->pairs);
-        gpdm_json_int(&j, "max_shift_frames", v->max_shift);
-        gpdm_json_int(&j, "angle_columns", v->columns);
-        gpdm_json_num(&j, "dyn_length_scale", v->ls_dyn);
-        gpdm_json_num(&j, "latent_drift_ls_max", v->drift_ls_max);
-        gpdm_json_num(&j, "max_drift_ls", s->max_drift);
-        gpdm_json_int(&j, "redraw_rounds", s->redraw);
-        gpdm_json_int(&j, "redraw_rounds_run", c->rounds);
-        gpdm_json_int(&j, "agents_redrawn", c->redrawn);
-        gpdm_json_int(&j, "agents_drifted", c->drifted);
-        gpdm_json_num(&j, "nearest_max_deg", c->res.nearest_stat.max);
-        gpdm_json_num(&j, "sigma2_max", c->res.sigma2_stat.max);
-        gpdm_json_obj_end(&j);
-    }
+    if (c->diag) manifest_variety(&j, s, c);
     gpdm_json_obj_begin(&j, "timings");
     gpdm_json_num(&j, "sample_s", c->t_sample);
     gpdm_json_num(&j, "place_s", c->t_place);
