@@ -123,33 +123,188 @@ static double now_s(void)
     return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
 }
 
-int gpdm_cli_crowd(int argc, char **argv)
+/* What the option parsers return besides an exit status: GO_ON (the option was taken, or
+ * parsing is done and the command runs), NOT_MINE (c is not one of this parser's options). */
+enum { GO_ON = -1, NOT_MINE = -2 };
+
+enum {
+    O_LAYOUT = 256,
+    O_SPACING,
+    O_MIND,
+    O_HJIT,
+    O_PHASE,
+    O_PHMAX,
+    O_UNIT,
+    O_TAU,
+    O_SEED,
+    O_START,
+    O_WARMUP,
+    O_ITERS,
+    O_LEAP,
+    O_MODE,
+    O_BACKEND,
+    O_DEVICE,
+    O_THREADS,
+    O_SKEL,
+    O_NOPREV,
+    O_NOVID,
+    O_MAXDRIFT,
+    O_REDRAW,
+    O_VARIETY
+};
+
+/* The command line of `gpdm crowd`, parsed. */
+typedef struct crowd_cli {
+    const char *out, *skel_override, *model_path;
+    int verbosity, previews, videos;
+    gpdm_crowd_settings set;
+} crowd_cli;
+
+/* --seed: an unsigned integer (no sign, no leading blank). 0 when s is not one. */
+static int parse_seed(const char *s, uint64_t *out)
 {
-    enum {
-        O_LAYOUT = 256,
-        O_SPACING,
-        O_MIND,
-        O_HJIT,
-        O_PHASE,
-        O_PHMAX,
-        O_UNIT,
-        O_TAU,
-        O_SEED,
-        O_START,
-        O_WARMUP,
-        O_ITERS,
-        O_LEAP,
-        O_MODE,
-        O_BACKEND,
-        O_DEVICE,
-        O_THREADS,
-        O_SKEL,
-        O_NOPREV,
-        O_NOVID,
-        O_MAXDRIFT,
-        O_REDRAW,
-        O_VARIETY
-    };
+    char *end;
+    if (!*s || *s == '-' || *s == '+' || *s == ' ') return 0;
+    unsigned long long sv = strtoull(s, &end, 0);
+    if (*end) return 0;
+    *out = sv;
+    return 1;
+}
+
+/* The scene's options (agents, frames, placement, variety, drift guard) into s. */
+static int parse_scene_option(int c, const char *arg, gpdm_crowd_settings *s)
+{
+    double v;
+    switch (c) {
+    case 'n':
+        if (!parse_int_opt(arg, 1, 100000, &s->agents))
+            return gpdm_cli_usage_error("crowd", "-n needs an integer 1 .. 100000, got '%s'", arg);
+        return GO_ON;
+    case 'T':
+        if (!parse_int_opt(arg, 3, 1000000, &s->frames))
+            return gpdm_cli_usage_error("crowd", "-T needs an integer 3 .. 1000000, got '%s'", arg);
+        return GO_ON;
+    case O_LAYOUT:
+        if (!gpdm_crowd_layout_parse(arg, &s->place.layout))
+            return gpdm_cli_usage_error(
+                "crowd", "--layout must be grid, random, line or circle, got '%s'", arg);
+        return GO_ON;
+    case O_SPACING:
+        if (!gpdm_parse_double(arg, &v) || !(v > 0) || v > 1e6)
+            return gpdm_cli_usage_error("crowd", "--spacing needs metres > 0, got '%s'", arg);
+        s->place.spacing = v;
+        return GO_ON;
+    case O_MIND:
+        if (!gpdm_parse_double(arg, &v) || v < 0 || v > 1e6)
+            return gpdm_cli_usage_error("crowd", "--min-distance needs metres >= 0, got '%s'", arg);
+        s->place.min_dist = v;
+        return GO_ON;
+    case O_HJIT:
+        if (!gpdm_parse_double(arg, &v) || v < 0 || v > 180)
+            return gpdm_cli_usage_error("crowd",
+                                        "--heading-jitter needs degrees 0 .. 180, got '%s'", arg);
+        s->place.heading_jitter = v;
+        return GO_ON;
+    case O_PHASE: s->phase_jitter = 1; return GO_ON;
+    case O_PHMAX:
+        if (!parse_int_opt(arg, 1, 1000000, &s->phase_max))
+            return gpdm_cli_usage_error("crowd", "--phase-max needs frames >= 1, got '%s'", arg);
+        s->phase_jitter = 1;
+        return GO_ON;
+    case O_UNIT:
+        if (!gpdm_parse_double(arg, &v) || !(v > 0) || v > 1e6)
+            return gpdm_cli_usage_error("crowd", "--unit-m needs metres > 0, got '%s'", arg);
+        s->unit_m = v;
+        return GO_ON;
+    case O_TAU:
+        if (!gpdm_parse_double(arg, &v) || !(v > 0))
+            return gpdm_cli_usage_error("crowd", "--tau needs a number > 0, got '%s'", arg);
+        s->sample.tau = v;
+        s->tau_auto = 0;
+        return GO_ON;
+    case O_VARIETY:
+        if (!gpdm_parse_double(arg, &v) || v < 0 || v > 100)
+            return gpdm_cli_usage_error("crowd", "--variety needs a number 0 .. 100, got '%s'",
+                                        arg);
+        s->variety = v;
+        s->tau_auto = 1;
+        return GO_ON;
+    case O_MAXDRIFT:
+        if (!gpdm_parse_double(arg, &v) || v < 0 || v > 1e6)
+            return gpdm_cli_usage_error(
+                "crowd", "--max-drift needs length scales >= 0 (0: off), got '%s'", arg);
+        s->max_drift = v;
+        return GO_ON;
+    case O_REDRAW:
+        if (!parse_int_opt(arg, 0, 1000, &s->redraw))
+            return gpdm_cli_usage_error("crowd", "--redraw needs an integer 0 .. 1000, got '%s'",
+                                        arg);
+        return GO_ON;
+    default: return NOT_MINE;
+    }
+}
+
+/* The sampler's options (as `gpdm sample`'s) into s. */
+static int parse_sample_option(int c, const char *arg, gpdm_sample_settings *s)
+{
+    switch (c) {
+    case O_SEED:
+        if (!parse_seed(arg, &s->seed))
+            return gpdm_cli_usage_error("crowd", "--seed needs an unsigned integer, got '%s'", arg);
+        return GO_ON;
+    case O_START:
+        if (!strcmp(arg, "random"))
+            s->start_frame = GPDM_SAMPLE_START_RANDOM;
+        else if (!parse_int_opt(arg, 0, 100000000, &s->start_frame))
+            return gpdm_cli_usage_error(
+                "crowd", "--start-frame needs a frame number >= 0 or 'random', got '%s'", arg);
+        return GO_ON;
+    case O_WARMUP:
+        if (!parse_int_opt(arg, 0, 100000000, &s->warmup))
+            return gpdm_cli_usage_error("crowd", "--warmup needs an integer >= 0, got '%s'", arg);
+        return GO_ON;
+    case O_ITERS:
+        if (!parse_int_opt(arg, 1, 100000000, &s->iters))
+            return gpdm_cli_usage_error("crowd", "--iters needs an integer >= 1, got '%s'", arg);
+        return GO_ON;
+    case O_LEAP:
+        if (!parse_int_opt(arg, 1, 1000000, &s->leapfrog))
+            return gpdm_cli_usage_error("crowd", "--leapfrog needs an integer >= 1, got '%s'", arg);
+        return GO_ON;
+    case O_MODE:
+        if (!strcmp(arg, "joint"))
+            s->mode = GPDM_DYN_JOINT;
+        else if (!strcmp(arg, "markov"))
+            s->mode = GPDM_DYN_MARKOV;
+        else
+            return gpdm_cli_usage_error("crowd", "--mode must be joint or markov, got '%s'", arg);
+        return GO_ON;
+    case O_BACKEND:
+        if (!strcmp(arg, "ref"))
+            s->backend = GPDM_SAMPLE_REF;
+        else if (!strcmp(arg, "cl"))
+            s->backend = GPDM_SAMPLE_CL;
+        else
+            return gpdm_cli_usage_error("crowd", "--backend must be ref or cl, got '%s'", arg);
+        return GO_ON;
+    case O_DEVICE:
+        if (strlen(arg) >= sizeof s->device)
+            return gpdm_cli_usage_error("crowd", "--device spec too long");
+        snprintf(s->device, sizeof s->device, "%s", arg);
+        return GO_ON;
+    case O_THREADS:
+        if (!parse_int_opt(arg, 0, 16, &s->threads))
+            return gpdm_cli_usage_error("crowd", "--threads needs an integer 0 .. 16, got '%s'",
+                                        arg);
+        return GO_ON;
+    default: return NOT_MINE;
+    }
+}
+
+/* argv into o (defaults first). GO_ON: run the command; else the exit status (0 after
+ * --help, 2 after a usage error). */
+static int parse_args(int argc, char **argv, crowd_cli *o)
+{
     static const struct option opts[] = {{"output", required_argument, 0, 'o'},
                                          {"agents", required_argument, 0, 'n'},
                                          {"frames", required_argument, 0, 'T'},
@@ -180,153 +335,28 @@ int gpdm_cli_crowd(int argc, char **argv)
                                          {"verbose", no_argument, 0, 'v'},
                                          {"help", no_argument, 0, 'h'},
                                          {0, 0, 0, 0}};
-    const char *out = NULL, *skel_override = NULL, *model_path = NULL;
-    int verbosity = gpdm_cli_verbosity, previews = 1, videos = 1, c;
-    gpdm_crowd_settings set;
-    gpdm_crowd_settings_init(&set);
+    memset(o, 0, sizeof *o);
+    o->verbosity = gpdm_cli_verbosity;
+    o->previews = 1;
+    o->videos = 1;
+    gpdm_crowd_settings_init(&o->set);
     optind = 1;
     opterr = 0;
+    int c;
     while ((c = getopt_long(argc, argv, "o:n:T:qvh", opts, NULL)) != -1) {
-        double v;
-        switch (c) {
-        case 'o': out = optarg; break;
-        case 'n':
-            if (!parse_int_opt(optarg, 1, 100000, &set.agents))
-                return gpdm_cli_usage_error("crowd", "-n needs an integer 1 .. 100000, got '%s'",
-                                            optarg);
-            break;
-        case 'T':
-            if (!parse_int_opt(optarg, 3, 1000000, &set.frames))
-                return gpdm_cli_usage_error("crowd", "-T needs an integer 3 .. 1000000, got '%s'",
-                                            optarg);
-            break;
-        case O_LAYOUT:
-            if (!gpdm_crowd_layout_parse(optarg, &set.place.layout))
-                return gpdm_cli_usage_error(
-                    "crowd", "--layout must be grid, random, line or circle, got '%s'", optarg);
-            break;
-        case O_SPACING:
-            if (!gpdm_parse_double(optarg, &v) || !(v > 0) || v > 1e6)
-                return gpdm_cli_usage_error("crowd", "--spacing needs metres > 0, got '%s'",
-                                            optarg);
-            set.place.spacing = v;
-            break;
-        case O_MIND:
-            if (!gpdm_parse_double(optarg, &v) || v < 0 || v > 1e6)
-                return gpdm_cli_usage_error("crowd", "--min-distance needs metres >= 0, got '%s'",
-                                            optarg);
-            set.place.min_dist = v;
-            break;
-        case O_HJIT:
-            if (!gpdm_parse_double(optarg, &v) || v < 0 || v > 180)
-                return gpdm_cli_usage_error(
-                    "crowd", "--heading-jitter needs degrees 0 .. 180, got '%s'", optarg);
-            set.place.heading_jitter = v;
-            break;
-        case O_PHASE: set.phase_jitter = 1; break;
-        case O_PHMAX:
-            if (!parse_int_opt(optarg, 1, 1000000, &set.phase_max))
-                return gpdm_cli_usage_error("crowd", "--phase-max needs frames >= 1, got '%s'",
-                                            optarg);
-            set.phase_jitter = 1;
-            break;
-        case O_UNIT:
-            if (!gpdm_parse_double(optarg, &v) || !(v > 0) || v > 1e6)
-                return gpdm_cli_usage_error("crowd", "--unit-m needs metres > 0, got '%s'", optarg);
-            set.unit_m = v;
-            break;
-        case O_TAU:
-            if (!gpdm_parse_double(optarg, &v) || !(v > 0))
-                return gpdm_cli_usage_error("crowd", "--tau needs a number > 0, got '%s'", optarg);
-            set.sample.tau = v;
-            set.tau_auto = 0;
-            break;
-        case O_VARIETY:
-            if (!gpdm_parse_double(optarg, &v) || v < 0 || v > 100)
-                return gpdm_cli_usage_error("crowd", "--variety needs a number 0 .. 100, got '%s'",
-                                            optarg);
-            set.variety = v;
-            set.tau_auto = 1;
-            break;
-        case O_SEED: {
-            char *end;
-            if (!*optarg || *optarg == '-' || *optarg == '+' || *optarg == ' ')
-                return gpdm_cli_usage_error("crowd", "--seed needs an unsigned integer, got '%s'",
-                                            optarg);
-            unsigned long long sv = strtoull(optarg, &end, 0);
-            if (*end)
-                return gpdm_cli_usage_error("crowd", "--seed needs an unsigned integer, got '%s'",
-                                            optarg);
-            set.sample.seed = sv;
-            break;
+        int st = parse_scene_option(c, optarg, &o->set);
+        if (st == NOT_MINE) st = parse_sample_option(c, optarg, &o->set.sample);
+        if (st != NOT_MINE) {
+            if (st != GO_ON) return st;
+            continue;
         }
-        case O_START:
-            if (!strcmp(optarg, "random"))
-                set.sample.start_frame = GPDM_SAMPLE_START_RANDOM;
-            else if (!parse_int_opt(optarg, 0, 100000000, &set.sample.start_frame))
-                return gpdm_cli_usage_error(
-                    "crowd", "--start-frame needs a frame number >= 0 or 'random', got '%s'",
-                    optarg);
-            break;
-        case O_WARMUP:
-            if (!parse_int_opt(optarg, 0, 100000000, &set.sample.warmup))
-                return gpdm_cli_usage_error("crowd", "--warmup needs an integer >= 0, got '%s'",
-                                            optarg);
-            break;
-        case O_ITERS:
-            if (!parse_int_opt(optarg, 1, 100000000, &set.sample.iters))
-                return gpdm_cli_usage_error("crowd", "--iters needs an integer >= 1, got '%s'",
-                                            optarg);
-            break;
-        case O_LEAP:
-            if (!parse_int_opt(optarg, 1, 1000000, &set.sample.leapfrog))
-                return gpdm_cli_usage_error("crowd", "--leapfrog needs an integer >= 1, got '%s'",
-                                            optarg);
-            break;
-        case O_MODE:
-            if (!strcmp(optarg, "joint"))
-                set.sample.mode = GPDM_DYN_JOINT;
-            else if (!strcmp(optarg, "markov"))
-                set.sample.mode = GPDM_DYN_MARKOV;
-            else
-                return gpdm_cli_usage_error("crowd", "--mode must be joint or markov, got '%s'",
-                                            optarg);
-            break;
-        case O_BACKEND:
-            if (!strcmp(optarg, "ref"))
-                set.sample.backend = GPDM_SAMPLE_REF;
-            else if (!strcmp(optarg, "cl"))
-                set.sample.backend = GPDM_SAMPLE_CL;
-            else
-                return gpdm_cli_usage_error("crowd", "--backend must be ref or cl, got '%s'",
-                                            optarg);
-            break;
-        case O_DEVICE:
-            if (strlen(optarg) >= sizeof set.sample.device)
-                return gpdm_cli_usage_error("crowd", "--device spec too long");
-            snprintf(set.sample.device, sizeof set.sample.device, "%s", optarg);
-            break;
-        case O_THREADS:
-            if (!parse_int_opt(optarg, 0, 16, &set.sample.threads))
-                return gpdm_cli_usage_error("crowd", "--threads needs an integer 0 .. 16, got '%s'",
-                                            optarg);
-            break;
-        case O_SKEL: skel_override = optarg; break;
-        case O_NOPREV: previews = 0; break;
-        case O_NOVID: videos = 0; break;
-        case O_MAXDRIFT:
-            if (!gpdm_parse_double(optarg, &v) || v < 0 || v > 1e6)
-                return gpdm_cli_usage_error(
-                    "crowd", "--max-drift needs length scales >= 0 (0: off), got '%s'", optarg);
-            set.max_drift = v;
-            break;
-        case O_REDRAW:
-            if (!parse_int_opt(optarg, 0, 1000, &set.redraw))
-                return gpdm_cli_usage_error("crowd", "--redraw needs an integer 0 .. 1000, got '%s'",
-                                            optarg);
-            break;
-        case 'q': verbosity = 0; break;
-        case 'v': verbosity = 2; break;
+        switch (c) {
+        case 'o': o->out = optarg; break;
+        case O_SKEL: o->skel_override = optarg; break;
+        case O_NOPREV: o->previews = 0; break;
+        case O_NOVID: o->videos = 0; break;
+        case 'q': o->verbosity = 0; break;
+        case 'v': o->verbosity = 2; break;
         case 'h': usage(stdout); return 0;
         default:
             return gpdm_cli_usage_error("crowd", "unknown or incomplete option '%s'",
@@ -334,18 +364,121 @@ int gpdm_cli_crowd(int argc, char **argv)
         }
     }
     if (optind >= argc) return gpdm_cli_usage_error("crowd", "no model file");
-    model_path = argv[optind++];
+    o->model_path = argv[optind++];
     if (optind != argc)
         return gpdm_cli_usage_error("crowd", "unexpected argument '%s'", argv[optind]);
-    if (!out) return gpdm_cli_usage_error("crowd", "no output folder (-o DIR)");
-    gpdm_err err;
-    gpdm_err_clear(&err);
-    set.sample.chains = set.agents;
-    set.sample.frames = set.frames;
-    if (gpdm_sample_settings_check(&set.sample, &err))
-        return gpdm_cli_usage_error("crowd", "%s",
-                                    err.msg + (strncmp(err.msg, "sample: ", 8) ? 0 : 8));
+    if (!o->out) return gpdm_cli_usage_error("crowd", "no output folder (-o DIR)");
+    return GO_ON;
+}
 
+/* The sampler's chains and frames from the scene's; checks the sampler settings. GO_ON, or
+ * 2 after a usage error (the library's message without its "sample: "). */
+static int check_settings(gpdm_crowd_settings *set, gpdm_err *err)
+{
+    set->sample.chains = set->agents;
+    set->sample.frames = set->frames;
+    if (gpdm_sample_settings_check(&set->sample, err))
+        return gpdm_cli_usage_error("crowd", "%s",
+                                    err->msg + (strncmp(err->msg, "sample: ", 8) ? 0 : 8));
+    return GO_ON;
+}
+
+/* One line on stderr, also with -q (these agents may look wrong): the agents of cr that
+ * are still beyond max_drift after the redraw rounds. */
+static void warn_drifted(const gpdm_crowd *cr, double max_drift)
+{
+    char list[512];
+    size_t k = 0;
+    int shown = 0;
+    list[0] = '\0';
+    for (int i = 0; i < cr->n && k + 16 < sizeof list; i++)
+        if (cr->diag[i].drift_ls > max_drift) {
+            k += (size_t)snprintf(list + k, sizeof list - k, "%s%d", shown ? ", " : "", i);
+            shown++;
+        }
+    if (shown < cr->drifted) snprintf(list + k, sizeof list - k, ", ...");
+    fprintf(stderr,
+            "gpdm: warning: %d agent(s) drift out of the training region (latents up to "
+            "%.3g length scales from the nearest training latent, limit %g, after %d "
+            "redraw round(s)): %s\n",
+            cr->drifted, cr->variety.drift_ls_max, max_drift, cr->rounds, list);
+}
+
+/* Samples and places the crowd cr of model m on skel (progress on stderr per o->verbosity),
+ * then warns of drifted agents. */
+static int build_crowd(crowd_cli *o, const gpdm_model *m, const gpdm_skel *skel,
+                       gpdm_crowd *cr /* OUT */, gpdm_err *err)
+{
+    const gpdm_sample_settings *ss = &o->set.sample;
+    if (o->verbosity > 0)
+        fprintf(stderr,
+                "gpdm: crowd of %d agents x %d frames from %s (N %d, q %d): sampling (warm-up %d, "
+                "%d iterations x %d leapfrog steps, %s backend) ...\n",
+                o->set.agents, o->set.frames, o->model_path, m->N, m->q, ss->warmup, ss->iters,
+                ss->leapfrog, ss->backend == GPDM_SAMPLE_CL ? "cl" : "ref");
+    o->set.sample.progress = on_progress;
+    o->set.sample.progress_inst = &o->verbosity;
+    int rc = gpdm_crowd_build(m, skel, &o->set, cr, err);
+    if (rc) return rc;
+    if (cr->drifted > 0) warn_drifted(cr, o->set.max_drift);
+    return GPDM_OK;
+}
+
+/* DIR/previews/ and DIR/index.html; *t_prev: the seconds it took. */
+static int write_previews(const crowd_cli *o, const gpdm_model *m, const gpdm_skel *skel,
+                          const gpdm_crowd *cr, double *t_prev /* OUT */, gpdm_err *err)
+{
+    int skipped = 0;
+    const double tp = now_s();
+    if (o->verbosity > 0) fprintf(stderr, "gpdm: drawing previews ...\n");
+    int rc = gpdm_crowd_previews(o->out, m, skel, cr, o->videos, &skipped, err);
+    if (rc) return rc;
+    char title[256];
+    snprintf(title, sizeof title, "gpdm crowd: %d agents from %s", cr->n, o->model_path);
+    rc = gpdm_viz_report_write(o->out, NULL, title, err);
+    if (rc) return rc;
+    *t_prev = now_s() - tp;
+    if (skipped && o->verbosity > 0)
+        fprintf(stderr, "gpdm: warning: no ffmpeg: %d animations not written\n", skipped);
+    return GPDM_OK;
+}
+
+/* The summary on stdout: placement, files, timings (t0: the run's start), variety. */
+static void print_summary(const crowd_cli *o, const gpdm_crowd *cr, double t_prev, double t0)
+{
+    const gpdm_crowd_settings *set = &o->set;
+    const char *out = o->out;
+    printf("crowd: %d agents x %d frames (%.1f s at %.0f fps), %s layout, spacing %.3g m"
+           "%s, closest pair %.3f m (minimum %.3g m), %d re-placement(s)\n",
+           cr->n, cr->T, cr->T * cr->frame_time, 1.0 / cr->frame_time,
+           gpdm_crowd_layout_name(set->place.layout), cr->place.spacing,
+           cr->place.grows ? " (grown)" : "", cr->closest, set->place.min_dist, cr->place.replaced);
+    printf("  scene (glTF 2.0):  %s/scene.gltf (+ scene.bin)\n", out);
+    printf("  agents (BVH, m):   %s/agents/agent_000.bvh .. agent_%03d.bvh\n", out, cr->n - 1);
+    printf("  manifest:          %s/crowd.json\n", out);
+    if (o->previews) {
+        printf("  previews:          %s/previews/\n", out);
+        printf("  report:            %s/index.html\n", out);
+    }
+    printf("  sampling %.1f s (accept %.3f, %ld divergences), placement %.2f s, files %.2f s, "
+           "previews %.1f s, total %.1f s\n",
+           cr->t_sample, cr->res.hmc.mean_accept, cr->res.hmc.total_divergences, cr->t_place,
+           cr->t_build, t_prev, now_s() - t0);
+    printf("  variety: agents differ by %.2f deg on average (joint angles, phase-aligned; the "
+           "most similar pair %d, %d: %.2f deg); nearest training pose %.2f deg mean, %.2f "
+           "max; drift up to %.2f length scales%s\n",
+           cr->variety.spread_mean_deg, cr->variety.min_a, cr->variety.min_b,
+           cr->variety.spread_min_deg, cr->res.nearest_stat.mean, cr->res.nearest_stat.max,
+           cr->variety.drift_ls_max, cr->redrawn ? " (after redrawing)" : "");
+    if (cr->redrawn)
+        printf("  redrawn: %d agent(s) had drifted beyond %g length scales\n", cr->redrawn,
+               set->max_drift);
+}
+
+/* Loads the model and its skeleton, builds the crowd, writes it (and the previews) and
+ * prints the summary. Returns the exit status. */
+static int run_crowd(crowd_cli *o, gpdm_err *err)
+{
     const double t0 = now_s();
     gpdm_model m;
     gpdm_model_init(&m);
@@ -355,87 +488,28 @@ int gpdm_cli_crowd(int argc, char **argv)
     gpdm_crowd_init(&cr);
     char skel_used[GPDM_MODEL_PATH_MAX];
     skel_used[0] = '\0';
-    int rc = gpdm_model_io_load(model_path, &m, &err);
-    if (!rc) rc = gpdm_sample_load_skeleton(&m, model_path, skel_override, &skel, skel_used, &err);
-    if (rc) goto fail;
-    if (verbosity > 0)
-        fprintf(stderr,
-                "gpdm: crowd of %d agents x %d frames from %s (N %d, q %d): sampling (warm-up %d, "
-                "%d iterations x %d leapfrog steps, %s backend) ...\n",
-                set.agents, set.frames, model_path, m.N, m.q, set.sample.warmup, set.sample.iters,
-                set.sample.leapfrog, set.sample.backend == GPDM_SAMPLE_CL ? "cl" : "ref");
-    set.sample.progress = on_progress;
-    set.sample.progress_inst = &verbosity;
-    rc = gpdm_crowd_build(&m, &skel, &set, &cr, &err);
-    if (rc) goto fail;
-    if (cr.drifted > 0) { /* one line, also with -q: these agents may look wrong */
-        char list[512];
-        size_t k = 0;
-        int shown = 0;
-        list[0] = '\0';
-        for (int i = 0; i < cr.n && k + 16 < sizeof list; i++)
-            if (cr.diag[i].drift_ls > set.max_drift) {
-                k += (size_t)snprintf(list + k, sizeof list - k, "%s%d", shown ? ", " : "", i);
-                shown++;
-            }
-        if (shown < cr.drifted) snprintf(list + k, sizeof list - k, ", ...");
-        fprintf(stderr,
-                "gpdm: warning: %d agent(s) drift out of the training region (latents up to "
-                "%.3g length scales from the nearest training latent, limit %g, after %d "
-                "redraw round(s)): %s\n",
-                cr.drifted, cr.variety.drift_ls_max, set.max_drift, cr.rounds, list);
-    }
-    rc = gpdm_crowd_write(out, model_path, skel_used, &m, &set, &cr, &err);
-    if (rc) goto fail;
-    int skipped = 0;
+    int rc = gpdm_model_io_load(o->model_path, &m, err);
+    if (!rc)
+        rc = gpdm_sample_load_skeleton(&m, o->model_path, o->skel_override, &skel, skel_used, err);
+    if (!rc) rc = build_crowd(o, &m, &skel, &cr, err);
+    if (!rc) rc = gpdm_crowd_write(o->out, o->model_path, skel_used, &m, &o->set, &cr, err);
     double t_prev = 0;
-    if (previews) {
-        const double tp = now_s();
-        if (verbosity > 0) fprintf(stderr, "gpdm: drawing previews ...\n");
-        rc = gpdm_crowd_previews(out, &m, &skel, &cr, videos, &skipped, &err);
-        if (rc) goto fail;
-        char title[256];
-        snprintf(title, sizeof title, "gpdm crowd: %d agents from %s", cr.n, model_path);
-        rc = gpdm_viz_report_write(out, NULL, title, &err);
-        if (rc) goto fail;
-        t_prev = now_s() - tp;
-        if (skipped && verbosity > 0)
-            fprintf(stderr, "gpdm: warning: no ffmpeg: %d animations not written\n", skipped);
-    }
-    if (verbosity > 0) {
-        printf("crowd: %d agents x %d frames (%.1f s at %.0f fps), %s layout, spacing %.3g m"
-               "%s, closest pair %.3f m (minimum %.3g m), %d re-placement(s)\n",
-               cr.n, cr.T, cr.T * cr.frame_time, 1.0 / cr.frame_time,
-               gpdm_crowd_layout_name(set.place.layout), cr.place.spacing,
-               cr.place.grows ? " (grown)" : "", cr.closest, set.place.min_dist, cr.place.replaced);
-        printf("  scene (glTF 2.0):  %s/scene.gltf (+ scene.bin)\n", out);
-        printf("  agents (BVH, m):   %s/agents/agent_000.bvh .. agent_%03d.bvh\n", out, cr.n - 1);
-        printf("  manifest:          %s/crowd.json\n", out);
-        if (previews) {
-            printf("  previews:          %s/previews/\n", out);
-            printf("  report:            %s/index.html\n", out);
-        }
-        printf("  sampling %.1f s (accept %.3f, %ld divergences), placement %.2f s, files %.2f s, "
-               "previews %.1f s, total %.1f s\n",
-               cr.t_sample, cr.res.hmc.mean_accept, cr.res.hmc.total_divergences, cr.t_place,
-               cr.t_build, t_prev, now_s() - t0);
-        printf("  variety: agents differ by %.2f deg on average (joint angles, phase-aligned; the "
-               "most similar pair %d, %d: %.2f deg); nearest training pose %.2f deg mean, %.2f "
-               "max; drift up to %.2f length scales%s\n",
-               cr.variety.spread_mean_deg, cr.variety.min_a, cr.variety.min_b,
-               cr.variety.spread_min_deg, cr.res.nearest_stat.mean, cr.res.nearest_stat.max,
-               cr.variety.drift_ls_max, cr.redrawn ? " (after redrawing)" : "");
-        if (cr.redrawn)
-            printf("  redrawn: %d agent(s) had drifted beyond %g length scales\n", cr.redrawn,
-                   set.max_drift);
-    }
+    if (!rc && o->previews) rc = write_previews(o, &m, &skel, &cr, &t_prev, err);
+    if (!rc && o->verbosity > 0) print_summary(o, &cr, t_prev, t0);
     gpdm_crowd_free(&cr);
     gpdm_skel_free(&skel);
     gpdm_model_free(&m);
-    return 0;
-fail:
-    gpdm_crowd_free(&cr);
-    gpdm_skel_free(&skel);
-    gpdm_model_free(&m);
-    return gpdm_cli_fail(&err);
+    return rc ? gpdm_cli_fail(err) : 0;
+}
+
+int gpdm_cli_crowd(int argc, char **argv)
+{
+    crowd_cli o;
+    int st = parse_args(argc, argv, &o);
+    if (st != GO_ON) return st;
+    gpdm_err err;
+    gpdm_err_clear(&err);
+    st = check_settings(&o.set, &err);
+    if (st != GO_ON) return st;
+    return run_crowd(&o, &err);
 }

@@ -246,6 +246,128 @@ typedef struct learn_job {
     gpdm_learn_ckpt rck; /* and its checkpoint block */
 } learn_job;
 
+/* The checkpoint counters of a run from its start: a fresh ctx pc for job (its output,
+ * the test hook) and hooks hk that snapshot to job->ckpt every job->ckpt_every iterations. */
+static void init_run(const learn_job *job, progress_ctx *pc /* OUT */,
+                     gpdm_learn_hooks *hk /* OUT */)
+{
+    memset(pc, 0, sizeof *pc);
+    pc->verbosity = job->verbosity;
+    pc->ckpt_path = job->ckpt;
+    gpdm_learn_ckpt_init(&pc->base);
+    test_hook(pc);
+    snprintf(pc->base.output, sizeof pc->base.output, "%s", job->out);
+    memset(hk, 0, sizeof *hk);
+    hk->snapshot_every = job->ckpt_every;
+    hk->snapshot = on_snapshot;
+    hk->snapshot_ctx = pc;
+}
+
+/* --resume: the loaded settings st with the options the command line may change
+ * (--iters, --gtol, --ftol, --backend, --device) put in, checked. */
+static int resume_settings(const learn_job *job, gpdm_learn_settings *st, gpdm_err *err)
+{
+    if (job->iters_given) st->max_iter = job->set->max_iter;
+    if (job->gtol_given) st->gtol = job->set->gtol;
+    if (job->ftol_given) st->ftol = job->set->ftol;
+    if (job->backend_given) memcpy(st->backend, job->set->backend, sizeof st->backend);
+    if (job->device_given) memcpy(st->device, job->set->device, sizeof st->device);
+    return gpdm_learn_settings_check(st, err);
+}
+
+/* --resume: goes on learning m (the loaded state) from its checkpoint block job->rck. */
+static int learn_resumed(const learn_job *job, gpdm_model *m, progress_ctx *pc,
+                         gpdm_learn_hooks *hk, gpdm_learn_result *res /* OUT */, gpdm_err *err)
+{
+    gpdm_learn_ckpt ck = job->rck;
+    pc->base = ck;
+    snprintf(pc->base.output, sizeof pc->base.output, "%s", job->out);
+    hk->resume = 1;
+    hk->beta_init = ck.beta;
+    hk->w_updates = ck.w_updates;
+    if (job->verbosity > 1)
+        fprintf(stderr, "gpdm: resuming %s at iteration %d of %d (L %.10g)%s\n", job->resume_from,
+                m->iterations, m->settings.max_iter, m->objective,
+                ck.present ? "" : " (a model file, not a checkpoint)");
+    pc->t0 = now_s();
+    return gpdm_learn_run_hooked(m, hk, on_progress, pc, res, err);
+}
+
+/* A fresh run: learns m (OUT) from the job's motion files. */
+static int learn_fresh(const learn_job *job, gpdm_model *m /* OUT */, progress_ctx *pc,
+                       const gpdm_learn_hooks *hk, gpdm_learn_result *res /* OUT */, gpdm_err *err)
+{
+    const gpdm_learn_settings *set = job->set;
+    if (job->verbosity > 1)
+        fprintf(stderr, "gpdm: learning from %d motion(s), q %d, lambda %s, W %s, backend %s\n",
+                job->nmot, set->q, set->lambda_spec,
+                set->use_w ? (set->w_every ? "closed-form" : "gradient") : "off", set->backend);
+    pc->t0 = now_s();
+    return gpdm_learn_files_hooked(job->skel, job->motions, job->nmot, set, job->fps_given, hk,
+                                   on_progress, pc, m, res, err);
+}
+
+/* Interrupted by a signal: m is at its best state; saves the checkpoint (not MODEL), says
+ * how to resume and frees m. Returns the exit status (128 + the signal, 1 when the
+ * checkpoint could not be saved). */
+static int save_interrupted(const learn_job *job, gpdm_model *m, const progress_ctx *pc)
+{
+    int sig = g_stop_signal;
+    gpdm_learn_ckpt c;
+    ckpt_state(pc, &pc->last, &c);
+    gpdm_err err;
+    gpdm_err_clear(&err);
+    int src = gpdm_learn_ckpt_save(job->ckpt, m, &c, &err);
+    int iter = m->iterations;
+    double f = m->objective;
+    gpdm_model_free(m);
+    if (src) {
+        fprintf(stderr,
+                "gpdm: interrupted at iteration %d; the checkpoint could not be saved: %s\n", iter,
+                err.msg);
+        return 1;
+    }
+    fprintf(stderr,
+            "gpdm: interrupted at iteration %d (L %.10g); checkpoint saved to %s; continue "
+            "with: gpdm learn --resume=%s -o %s\n",
+            iter, f, job->ckpt, job->ckpt, job->out);
+    return 128 + sig;
+}
+
+/* MODEL is saved: removes the stale checkpoint and reports how the run ended (res; resumed
+ * at start_iter). Returns the exit status: 1 when the objective failed at every step. */
+static int report_finished(const learn_job *job, const gpdm_model *m, const gpdm_learn_result *res,
+                           const progress_ctx *pc, int start_iter)
+{
+    const char *out = job->out;
+    if (!same_file(job->ckpt, out)) unlink(job->ckpt);
+    int failed = res->status == GPDM_OPT_EVAL_FAILED;
+    if (failed) {
+        fprintf(stderr,
+                "gpdm: learning stopped at iteration %d: the objective failed at every "
+                "step tried (last: %s); %s holds the last good state (L %.10g)\n",
+                m->iterations, res->last_fail[0] ? res->last_fail : "unknown", out, m->objective);
+    } else if (job->verbosity > 0) {
+        char resumed[64] = "";
+        if (job->resume) snprintf(resumed, sizeof resumed, ", resumed at %d", start_iter);
+        fprintf(
+            stderr,
+            "gpdm: wrote %s (N %d frames in %d sequence(s), D %d, q %d, lambda %.6g; L %.10g -> "
+            "%.10g in %d iterations%s, %s, %.2f s)\n",
+            out, m->N, m->S, m->D, m->q, m->lambda, res->f_init, res->f_final, m->iterations,
+            resumed, m->stop_reason, pc->base.seconds + res->seconds);
+        if (res->jitter_y > 0 || res->jitter_x > 0)
+            fprintf(stderr, "gpdm: note: jitter was needed (largest %.3g on K_Y, %.3g on K_X)\n",
+                    res->jitter_y, res->jitter_x);
+        if (res->n_failed > 0)
+            fprintf(stderr, "gpdm: note: %d evaluation(s) failed and were rejected as steps\n",
+                    res->n_failed);
+    }
+    return failed ? 1 : 0;
+}
+
+/* Learns (fresh or resumed), with Ctrl-C / SIGTERM caught, then saves MODEL (or, when
+ * interrupted, the checkpoint). Returns the exit status. */
 static int run_learning(const learn_job *job)
 {
     gpdm_err err;
@@ -259,399 +381,400 @@ static int run_learning(const learn_job *job)
     gpdm_learn_result res;
     memset(&res, 0, sizeof res);
     progress_ctx pc;
-    memset(&pc, 0, sizeof pc);
-    pc.verbosity = job->verbosity;
-    pc.ckpt_path = job->ckpt;
-    gpdm_learn_ckpt_init(&pc.base);
-    test_hook(&pc);
-    const char *out = job->out;
-    snprintf(pc.base.output, sizeof pc.base.output, "%s", out);
     gpdm_learn_hooks hk;
-    memset(&hk, 0, sizeof hk);
-    hk.snapshot_every = job->ckpt_every;
-    hk.snapshot = on_snapshot;
-    hk.snapshot_ctx = &pc;
+    init_run(job, &pc, &hk);
     int start_iter = 0, rc;
 
     stop_signals(1);
     if (job->resume) {
-        gpdm_learn_ckpt ck = job->rck;
-        gpdm_learn_settings *st = &m.settings;
-        if (job->iters_given) st->max_iter = job->set->max_iter;
-        if (job->gtol_given) st->gtol = job->set->gtol;
-        if (job->ftol_given) st->ftol = job->set->ftol;
-        if (job->backend_given) memcpy(st->backend, job->set->backend, sizeof st->backend);
-        if (job->device_given) memcpy(st->device, job->set->device, sizeof st->device);
-        rc = gpdm_learn_settings_check(st, &err);
+        rc = resume_settings(job, &m.settings, &err);
         if (rc) {
             gpdm_model_free(&m);
             stop_signals(0);
             return gpdm_cli_fail(&err);
         }
-        pc.base = ck;
-        snprintf(pc.base.output, sizeof pc.base.output, "%s", out);
         start_iter = m.iterations;
-        hk.resume = 1;
-        hk.beta_init = ck.beta;
-        hk.w_updates = ck.w_updates;
-        if (job->verbosity > 1)
-            fprintf(stderr, "gpdm: resuming %s at iteration %d of %d (L %.10g)%s\n",
-                    job->resume_from, m.iterations, st->max_iter, m.objective,
-                    ck.present ? "" : " (a model file, not a checkpoint)");
-        pc.t0 = now_s();
-        rc = gpdm_learn_run_hooked(&m, &hk, on_progress, &pc, &res, &err);
+        rc = learn_resumed(job, &m, &pc, &hk, &res, &err);
     } else {
-        const gpdm_learn_settings *set = job->set;
-        if (job->verbosity > 1)
-            fprintf(stderr,
-                    "gpdm: learning from %d motion(s), q %d, lambda %s, W %s, backend %s\n",
-                    job->nmot, set->q, set->lambda_spec,
-                    set->use_w ? (set->w_every ? "closed-form" : "gradient") : "off",
-                    set->backend);
-        pc.t0 = now_s();
-        rc = gpdm_learn_files_hooked(job->skel, job->motions, job->nmot, set, job->fps_given, &hk,
-                                     on_progress, &pc, &m, &res, &err);
+        rc = learn_fresh(job, &m, &pc, &hk, &res, &err);
     }
     stop_signals(0);
 
-    if (rc == GPDM_ERR_CANCELLED && g_stop_signal) {
-        /* interrupted: the model is at its best state; save the checkpoint, not MODEL */
-        int sig = g_stop_signal;
-        gpdm_learn_ckpt c;
-        ckpt_state(&pc, &pc.last, &c);
-        gpdm_err_clear(&err);
-        int src = gpdm_learn_ckpt_save(job->ckpt, &m, &c, &err);
-        int iter = m.iterations;
-        double f = m.objective;
-        gpdm_model_free(&m);
-        if (src) {
-            fprintf(stderr, "gpdm: interrupted at iteration %d; the checkpoint could not be saved: %s\n",
-                    iter, err.msg);
-            return 1;
-        }
-        fprintf(stderr,
-                "gpdm: interrupted at iteration %d (L %.10g); checkpoint saved to %s; continue "
-                "with: gpdm learn --resume=%s -o %s\n",
-                iter, f, job->ckpt, job->ckpt, out);
-        return 128 + sig;
-    }
+    if (rc == GPDM_ERR_CANCELLED && g_stop_signal) return save_interrupted(job, &m, &pc);
+    if (!rc) rc = gpdm_model_io_save(job->out, &m, &err);
     if (rc) {
         gpdm_model_free(&m);
         return gpdm_cli_fail(&err);
     }
-    rc = gpdm_model_io_save(out, &m, &err);
-    if (rc) {
-        gpdm_model_free(&m);
-        return gpdm_cli_fail(&err);
-    }
-    /* the run ended: its checkpoint is stale (MODEL holds the final state) */
-    if (!same_file(job->ckpt, out)) unlink(job->ckpt);
-    int failed = res.status == GPDM_OPT_EVAL_FAILED;
-    if (failed) {
-        fprintf(stderr,
-                "gpdm: learning stopped at iteration %d: the objective failed at every "
-                "step tried (last: %s); %s holds the last good state (L %.10g)\n",
-                m.iterations, res.last_fail[0] ? res.last_fail : "unknown", out, m.objective);
-    } else if (job->verbosity > 0) {
-        char resumed[64] = "";
-        if (job->resume) snprintf(resumed, sizeof resumed, ", resumed at %d", start_iter);
-        fprintf(
-            stderr,
-            "gpdm: wrote %s (N %d frames in %d sequence(s), D %d, q %d, lambda %.6g; L %.10g -> "
-            "%.10g in %d iterations%s, %s, %.2f s)\n",
-            out, m.N, m.S, m.D, m.q, m.lambda, res.f_init, res.f_final, m.iterations, resumed,
-            m.stop_reason, pc.base.seconds + res.seconds);
-        if (res.jitter_y > 0 || res.jitter_x > 0)
-            fprintf(stderr, "gpdm: note: jitter was needed (largest %.3g on K_Y, %.3g on K_X)\n",
-                    res.jitter_y, res.jitter_x);
-        if (res.n_failed > 0)
-            fprintf(stderr, "gpdm: note: %d evaluation(s) failed and were rejected as steps\n",
-                    res.n_failed);
-    }
+    int st = report_finished(job, &m, &res, &pc, start_iter);
     gpdm_model_free(&m);
-    return failed ? 1 : 0;
+    return st;
+}
+
+/* What the option parsers return besides an exit status: GO_ON (the option was taken, or
+ * parsing is done and the command runs), NOT_MINE (c is not one of this parser's options). */
+enum { GO_ON = -1, NOT_MINE = -2 };
+
+enum {
+    O_DOFS = 256,
+    O_SUB,
+    O_LAMBDA,
+    O_NOW,
+    O_WEVERY,
+    O_FIXA,
+    O_FIXB,
+    O_ITERS,
+    O_GTOL,
+    O_FTOL,
+    O_BACKEND,
+    O_DEVICE,
+    O_SEED,
+    O_FPS,
+    O_INFO,
+    O_JSON,
+    O_CKPT,
+    O_CKPT_EVERY,
+    O_RESUME,
+    O_OPTIMIZER,
+    O_PLATEAU
+};
+
+static const struct option opts[] = {{"skeleton", required_argument, 0, 'a'},
+                                     {"motion", required_argument, 0, 'm'},
+                                     {"output", required_argument, 0, 'o'},
+                                     {"q-dim", required_argument, 0, 'd'},
+                                     {"dofs", required_argument, 0, O_DOFS},
+                                     {"subsample", required_argument, 0, O_SUB},
+                                     {"lambda", required_argument, 0, O_LAMBDA},
+                                     {"no-w", no_argument, 0, O_NOW},
+                                     {"w-every", required_argument, 0, O_WEVERY},
+                                     {"fix-a", optional_argument, 0, O_FIXA},
+                                     {"fix-b", optional_argument, 0, O_FIXB},
+                                     {"iters", required_argument, 0, O_ITERS},
+                                     {"gtol", required_argument, 0, O_GTOL},
+                                     {"ftol", required_argument, 0, O_FTOL},
+                                     {"backend", required_argument, 0, O_BACKEND},
+                                     {"device", required_argument, 0, O_DEVICE},
+                                     {"seed", required_argument, 0, O_SEED},
+                                     {"fps", required_argument, 0, O_FPS},
+                                     {"info", required_argument, 0, O_INFO},
+                                     {"json", no_argument, 0, O_JSON},
+                                     {"checkpoint", required_argument, 0, O_CKPT},
+                                     {"checkpoint-every", required_argument, 0, O_CKPT_EVERY},
+                                     {"resume", optional_argument, 0, O_RESUME},
+                                     {"optimizer", required_argument, 0, O_OPTIMIZER},
+                                     {"plateau", required_argument, 0, O_PLATEAU},
+                                     {"quiet", no_argument, 0, 'q'},
+                                     {"verbose", no_argument, 0, 'v'},
+                                     {"help", no_argument, 0, 'h'},
+                                     {0, 0, 0, 0}};
+
+/* The command line of `gpdm learn`, parsed. refused: the first option --resume does not
+ * allow (0: none); *_given: whether the option was on the command line. */
+typedef struct learn_cli {
+    const char *skel, *out, *info, *ckpt, *resume_from;
+    const char *motions[MAX_MOTIONS];
+    int nmot, json, fps_given, verbosity, ckpt_every, resume, refused;
+    int iters_given, gtol_given, ftol_given, backend_given, device_given;
+    gpdm_learn_settings set;
+} learn_cli;
+
+/* Notes option c in o: the first one --resume refuses (it takes the model's set-up from
+ * the checkpoint), and which of the ones it may override were given. */
+static void note_option(int c, learn_cli *o)
+{
+    int allowed = c == 'o' || c == 'q' || c == 'v' || c == 'h' || c == O_ITERS || c == O_GTOL ||
+                  c == O_FTOL || c == O_BACKEND || c == O_DEVICE || c == O_CKPT ||
+                  c == O_CKPT_EVERY || c == O_RESUME || c == O_INFO || c == O_JSON || c == '?' ||
+                  c == ':';
+    if (!o->refused && !allowed) o->refused = c;
+    o->iters_given |= c == O_ITERS;
+    o->gtol_given |= c == O_GTOL;
+    o->ftol_given |= c == O_FTOL;
+    o->backend_given |= c == O_BACKEND;
+    o->device_given |= c == O_DEVICE;
+}
+
+/* --seed: an unsigned integer (no sign). 0 when s is not one. */
+static int parse_seed(const char *s, unsigned long long *out)
+{
+    char *end;
+    if (!*s || *s == '-') return 0;
+    unsigned long long v = strtoull(s, &end, 0);
+    if (*end) return 0;
+    *out = v;
+    return 1;
+}
+
+/* --plateau K,TOL (or off / 0: none) into s. 0 on a bad argument. */
+static int parse_plateau(const char *arg, gpdm_learn_settings *s)
+{
+    const char *comma = strchr(arg, ',');
+    char kbuf[32];
+    size_t kl = comma ? (size_t)(comma - arg) : 0;
+    double v;
+    if (!strcmp(arg, "off") || !strcmp(arg, "0")) {
+        s->plateau_k = 0;
+        s->plateau_tol = 0;
+        return 1;
+    }
+    if (comma && kl > 0 && kl < sizeof kbuf) {
+        memcpy(kbuf, arg, kl);
+        kbuf[kl] = '\0';
+    } else {
+        kbuf[0] = '\0';
+    }
+    if (!kbuf[0] || !parse_int_opt(kbuf, 1, 100000000, &s->plateau_k) ||
+        !gpdm_parse_double(comma + 1, &v) || !(v > 0))
+        return 0;
+    s->plateau_tol = v;
+    return 1;
+}
+
+/* The model's options (latent dimension, DOFs, lambda, W, held hyperparameters, seed)
+ * into s. */
+static int parse_model_option(int c, const char *arg, gpdm_learn_settings *s)
+{
+    double v;
+    switch (c) {
+    case 'd':
+        if (!parse_int_opt(arg, 1, 1000000, &s->q))
+            return gpdm_cli_usage_error("learn", "--q-dim needs an integer >= 1, got '%s'", arg);
+        return GO_ON;
+    case O_DOFS:
+        if (!*arg || strlen(arg) >= sizeof s->dofs)
+            return gpdm_cli_usage_error("learn", "--dofs needs a DOF set");
+        snprintf(s->dofs, sizeof s->dofs, "%s", arg);
+        return GO_ON;
+    case O_SUB:
+        if (!parse_int_opt(arg, 1, 1000000, &s->subsample))
+            return gpdm_cli_usage_error("learn", "--subsample needs an integer >= 1, got '%s'",
+                                        arg);
+        return GO_ON;
+    case O_LAMBDA:
+        if (strcmp(arg, "balanced") && (!gpdm_parse_double(arg, &v) || v < 0))
+            return gpdm_cli_usage_error(
+                "learn", "--lambda needs 'balanced' or a number >= 0, got '%s'", arg);
+        snprintf(s->lambda_spec, sizeof s->lambda_spec, "%s", arg);
+        return GO_ON;
+    case O_NOW: s->use_w = 0; return GO_ON;
+    case O_WEVERY:
+        if (!parse_int_opt(arg, 0, 1000000, &s->w_every))
+            return gpdm_cli_usage_error("learn", "--w-every needs an integer >= 0, got '%s'", arg);
+        return GO_ON;
+    case O_FIXA:
+        if (!parse_fix(arg, 4, s->a0, &s->fix_a))
+            return gpdm_cli_usage_error(
+                "learn", "--fix-a takes A1,A2,A3,A4 (numbers > 0 or '-'), got '%s'", arg);
+        return GO_ON;
+    case O_FIXB:
+        if (!parse_fix(arg, 3, s->b0, &s->fix_b))
+            return gpdm_cli_usage_error(
+                "learn", "--fix-b takes B1,B2,B3 (numbers > 0 or '-'), got '%s'", arg);
+        return GO_ON;
+    case O_SEED:
+        if (!parse_seed(arg, &s->seed))
+            return gpdm_cli_usage_error("learn", "--seed needs an unsigned integer, got '%s'", arg);
+        return GO_ON;
+    default: return NOT_MINE;
+    }
+}
+
+/* The optimiser's options (iterations, tolerances, optimizer, plateau, backend, device)
+ * into s. */
+static int parse_opt_option(int c, const char *arg, gpdm_learn_settings *s)
+{
+    double v;
+    switch (c) {
+    case O_ITERS:
+        if (!parse_int_opt(arg, 0, 100000000, &s->max_iter))
+            return gpdm_cli_usage_error("learn", "--iters needs an integer >= 0, got '%s'", arg);
+        return GO_ON;
+    case O_GTOL:
+    case O_FTOL:
+        if (!gpdm_parse_double(arg, &v) || v < 0)
+            return gpdm_cli_usage_error("learn", "--%s needs a number >= 0, got '%s'",
+                                        c == O_GTOL ? "gtol" : "ftol", arg);
+        if (c == O_GTOL)
+            s->gtol = v;
+        else
+            s->ftol = v;
+        return GO_ON;
+    case O_BACKEND:
+        if (strcmp(arg, "ref") && strcmp(arg, "cl"))
+            return gpdm_cli_usage_error("learn", "--backend must be ref or cl, got '%s'", arg);
+        snprintf(s->backend, sizeof s->backend, "%s", arg);
+        return GO_ON;
+    case O_DEVICE:
+        if (strlen(arg) >= sizeof s->device)
+            return gpdm_cli_usage_error("learn", "--device spec too long");
+        snprintf(s->device, sizeof s->device, "%s", arg);
+        return GO_ON;
+    case O_OPTIMIZER:
+        if (strcmp(arg, "scg") && strcmp(arg, "lbfgs"))
+            return gpdm_cli_usage_error("learn", "--optimizer must be scg or lbfgs, got '%s'", arg);
+        snprintf(s->optimizer, sizeof s->optimizer, "%s", arg);
+        return GO_ON;
+    case O_PLATEAU:
+        if (!parse_plateau(arg, s))
+            return gpdm_cli_usage_error(
+                "learn", "--plateau needs K,TOL (integer K >= 1, number TOL > 0) or off, got '%s'",
+                arg);
+        return GO_ON;
+    default: return NOT_MINE;
+    }
+}
+
+/* The inputs', outputs' and checkpoints' options, and -q, -v, -h, into o. */
+static int parse_io_option(int c, const char *arg, const char *word, learn_cli *o)
+{
+    double v;
+    switch (c) {
+    case 'a': o->skel = arg; return GO_ON;
+    case 'm':
+        if (o->nmot >= MAX_MOTIONS)
+            return gpdm_cli_usage_error("learn", "at most %d motions", MAX_MOTIONS);
+        o->motions[o->nmot++] = arg;
+        return GO_ON;
+    case 'o': o->out = arg; return GO_ON;
+    case O_FPS:
+        if (!gpdm_parse_double(arg, &v) || !(v > 0) || v > 1e6)
+            return gpdm_cli_usage_error("learn", "--fps needs a number > 0, got '%s'", arg);
+        o->set.fps = v;
+        o->fps_given = 1;
+        return GO_ON;
+    case O_INFO: o->info = arg; return GO_ON;
+    case O_JSON: o->json = 1; return GO_ON;
+    case O_CKPT:
+        if (!*arg) return gpdm_cli_usage_error("learn", "--checkpoint needs a FILE");
+        o->ckpt = arg;
+        return GO_ON;
+    case O_CKPT_EVERY:
+        if (!parse_int_opt(arg, 0, 100000000, &o->ckpt_every))
+            return gpdm_cli_usage_error("learn",
+                                        "--checkpoint-every needs an integer >= 0, got '%s'", arg);
+        return GO_ON;
+    case O_RESUME:
+        o->resume = 1;
+        if (arg && !*arg) return gpdm_cli_usage_error("learn", "--resume= needs a FILE");
+        o->resume_from = arg;
+        return GO_ON;
+    case 'q': o->verbosity = 0; return GO_ON;
+    case 'v': o->verbosity = 2; return GO_ON;
+    case 'h': usage(stdout); return 0;
+    default: return gpdm_cli_usage_error("learn", "unknown or incomplete option '%s'", word);
+    }
+}
+
+/* argv into o (defaults first). GO_ON: go on; else the exit status (0 after --help, 2
+ * after a usage error). */
+static int parse_args(int argc, char **argv, learn_cli *o)
+{
+    memset(o, 0, sizeof *o);
+    o->verbosity = gpdm_cli_verbosity;
+    o->ckpt_every = GPDM_CKPT_EVERY;
+    gpdm_learn_settings_init(&o->set);
+    optind = 1;
+    opterr = 0;
+    int c;
+    while ((c = getopt_long(argc, argv, "a:m:o:d:qvh", opts, NULL)) != -1) {
+        note_option(c, o);
+        int st = parse_model_option(c, optarg, &o->set);
+        if (st == NOT_MINE) st = parse_opt_option(c, optarg, &o->set);
+        if (st == NOT_MINE) st = parse_io_option(c, optarg, argv[optind - 1], o);
+        if (st != GO_ON) return st;
+    }
+    /* "--resume FILE": the one word left over is the FILE */
+    if (o->resume && !o->resume_from && optind == argc - 1) o->resume_from = argv[optind++];
+    if (optind != argc)
+        return gpdm_cli_usage_error("learn", "unexpected argument '%s'", argv[optind]);
+    return GO_ON;
+}
+
+/* The usage error for option refused (an opts value) given with --resume. Returns 2. */
+static int refused_error(int refused)
+{
+    const char *name = "?";
+    char sh[3] = {'-', (char)refused, 0};
+    for (int i = 0; opts[i].name; i++)
+        if (opts[i].val == refused) name = opts[i].name;
+    return gpdm_cli_usage_error(
+        "learn", "%s%s cannot be given with --resume (the set-up comes from the checkpoint)",
+        refused < 256 ? sh : "--", refused < 256 ? "" : name);
+}
+
+/* --resume: the FILE (default MODEL.ckpt, in resume_buf), loaded into rm and rck; the
+ * output from the checkpoint when -o is not given; the checkpoint to go on updating.
+ * GO_ON, or the exit status. */
+static int resolve_resume(learn_cli *o, char *resume_buf, size_t resume_size,
+                          gpdm_model *rm /* OUT */, gpdm_learn_ckpt *rck /* OUT */)
+{
+    if (o->refused) return refused_error(o->refused);
+    if (!o->resume_from) {
+        if (!o->out)
+            return gpdm_cli_usage_error("learn", "--resume needs a FILE, or -o MODEL to resume "
+                                                 "from MODEL.ckpt");
+        if (!gpdm_learn_ckpt_default_path(o->out, resume_buf, resume_size))
+            return gpdm_cli_usage_error("learn", "output path too long");
+        o->resume_from = resume_buf;
+    }
+    gpdm_err e;
+    gpdm_err_clear(&e);
+    if (gpdm_learn_ckpt_load(o->resume_from, rm, rck, &e)) return gpdm_cli_fail(&e);
+    if (!o->out) { /* the output recorded in the checkpoint */
+        if (!rck->output[0]) {
+            gpdm_model_free(rm);
+            return gpdm_cli_usage_error("learn", "%s names no output model: give -o MODEL",
+                                        o->resume_from);
+        }
+        o->out = rck->output;
+    }
+    /* a checkpoint goes on being updated where it is (a plain model never is) */
+    if (!o->ckpt && rck->present) o->ckpt = o->resume_from;
+    return GO_ON;
+}
+
+/* The checkpoint path (default MODEL.ckpt, in ckpt_buf), which must not be the output
+ * model (then rm is freed). GO_ON, or 2 after a usage error. */
+static int resolve_checkpoint(learn_cli *o, char *ckpt_buf, size_t ckpt_size, gpdm_model *rm)
+{
+    if (!o->ckpt) {
+        if (!gpdm_learn_ckpt_default_path(o->out, ckpt_buf, ckpt_size))
+            return gpdm_cli_usage_error("learn", "output path too long");
+        o->ckpt = ckpt_buf;
+    }
+    if (same_file(o->ckpt, o->out)) {
+        gpdm_model_free(rm);
+        return gpdm_cli_usage_error("learn", "--checkpoint must not be the output model");
+    }
+    return GO_ON;
 }
 
 int gpdm_cli_learn(int argc, char **argv)
 {
-    enum {
-        O_DOFS = 256,
-        O_SUB,
-        O_LAMBDA,
-        O_NOW,
-        O_WEVERY,
-        O_FIXA,
-        O_FIXB,
-        O_ITERS,
-        O_GTOL,
-        O_FTOL,
-        O_BACKEND,
-        O_DEVICE,
-        O_SEED,
-        O_FPS,
-        O_INFO,
-        O_JSON,
-        O_CKPT,
-        O_CKPT_EVERY,
-        O_RESUME,
-        O_OPTIMIZER,
-        O_PLATEAU
-    };
-    static const struct option opts[] = {{"skeleton", required_argument, 0, 'a'},
-                                         {"motion", required_argument, 0, 'm'},
-                                         {"output", required_argument, 0, 'o'},
-                                         {"q-dim", required_argument, 0, 'd'},
-                                         {"dofs", required_argument, 0, O_DOFS},
-                                         {"subsample", required_argument, 0, O_SUB},
-                                         {"lambda", required_argument, 0, O_LAMBDA},
-                                         {"no-w", no_argument, 0, O_NOW},
-                                         {"w-every", required_argument, 0, O_WEVERY},
-                                         {"fix-a", optional_argument, 0, O_FIXA},
-                                         {"fix-b", optional_argument, 0, O_FIXB},
-                                         {"iters", required_argument, 0, O_ITERS},
-                                         {"gtol", required_argument, 0, O_GTOL},
-                                         {"ftol", required_argument, 0, O_FTOL},
-                                         {"backend", required_argument, 0, O_BACKEND},
-                                         {"device", required_argument, 0, O_DEVICE},
-                                         {"seed", required_argument, 0, O_SEED},
-                                         {"fps", required_argument, 0, O_FPS},
-                                         {"info", required_argument, 0, O_INFO},
-                                         {"json", no_argument, 0, O_JSON},
-                                         {"checkpoint", required_argument, 0, O_CKPT},
-                                         {"checkpoint-every", required_argument, 0, O_CKPT_EVERY},
-                                         {"resume", optional_argument, 0, O_RESUME},
-                                         {"optimizer", required_argument, 0, O_OPTIMIZER},
-                                         {"plateau", required_argument, 0, O_PLATEAU},
-                                         {"quiet", no_argument, 0, 'q'},
-                                         {"verbose", no_argument, 0, 'v'},
-                                         {"help", no_argument, 0, 'h'},
-                                         {0, 0, 0, 0}};
-    const char *skel = NULL, *out = NULL, *info = NULL;
-    int json = 0;
-    const char *motions[MAX_MOTIONS];
-    int nmot = 0, c, fps_given = 0;
-    int verbosity = gpdm_cli_verbosity;
-    const char *ckpt = NULL, *resume_from = NULL;
-    int ckpt_every = GPDM_CKPT_EVERY, resume = 0, refused = 0;
-    int iters_given = 0, gtol_given = 0, ftol_given = 0, backend_given = 0, device_given = 0;
-    gpdm_learn_settings set;
-    gpdm_learn_settings_init(&set);
-    optind = 1;
-    opterr = 0;
-    while ((c = getopt_long(argc, argv, "a:m:o:d:qvh", opts, NULL)) != -1) {
-        double v;
-        /* --resume takes the model's set-up from the checkpoint: note the first other option */
-        int allowed = c == 'o' || c == 'q' || c == 'v' || c == 'h' || c == O_ITERS ||
-                      c == O_GTOL || c == O_FTOL || c == O_BACKEND || c == O_DEVICE ||
-                      c == O_CKPT || c == O_CKPT_EVERY || c == O_RESUME || c == O_INFO ||
-                      c == O_JSON || c == '?' || c == ':';
-        if (!refused && !allowed) refused = c;
-        iters_given |= c == O_ITERS;
-        gtol_given |= c == O_GTOL;
-        ftol_given |= c == O_FTOL;
-        backend_given |= c == O_BACKEND;
-        device_given |= c == O_DEVICE;
-        switch (c) {
-        case 'a': skel = optarg; break;
-        case 'm':
-            if (nmot >= MAX_MOTIONS)
-                return gpdm_cli_usage_error("learn", "at most %d motions", MAX_MOTIONS);
-            motions[nmot++] = optarg;
-            break;
-        case 'o': out = optarg; break;
-        case 'd':
-            if (!parse_int_opt(optarg, 1, 1000000, &set.q))
-                return gpdm_cli_usage_error("learn", "--q-dim needs an integer >= 1, got '%s'",
-                                            optarg);
-            break;
-        case O_DOFS:
-            if (!*optarg || strlen(optarg) >= sizeof set.dofs)
-                return gpdm_cli_usage_error("learn", "--dofs needs a DOF set");
-            snprintf(set.dofs, sizeof set.dofs, "%s", optarg);
-            break;
-        case O_SUB:
-            if (!parse_int_opt(optarg, 1, 1000000, &set.subsample))
-                return gpdm_cli_usage_error("learn", "--subsample needs an integer >= 1, got '%s'",
-                                            optarg);
-            break;
-        case O_LAMBDA:
-            if (strcmp(optarg, "balanced") && (!gpdm_parse_double(optarg, &v) || v < 0))
-                return gpdm_cli_usage_error(
-                    "learn", "--lambda needs 'balanced' or a number >= 0, got '%s'", optarg);
-            snprintf(set.lambda_spec, sizeof set.lambda_spec, "%s", optarg);
-            break;
-        case O_NOW: set.use_w = 0; break;
-        case O_WEVERY:
-            if (!parse_int_opt(optarg, 0, 1000000, &set.w_every))
-                return gpdm_cli_usage_error("learn", "--w-every needs an integer >= 0, got '%s'",
-                                            optarg);
-            break;
-        case O_FIXA:
-            if (!parse_fix(optarg, 4, set.a0, &set.fix_a))
-                return gpdm_cli_usage_error(
-                    "learn", "--fix-a takes A1,A2,A3,A4 (numbers > 0 or '-'), got '%s'", optarg);
-            break;
-        case O_FIXB:
-            if (!parse_fix(optarg, 3, set.b0, &set.fix_b))
-                return gpdm_cli_usage_error(
-                    "learn", "--fix-b takes B1,B2,B3 (numbers > 0 or '-'), got '%s'", optarg);
-            break;
-        case O_ITERS:
-            if (!parse_int_opt(optarg, 0, 100000000, &set.max_iter))
-                return gpdm_cli_usage_error("learn", "--iters needs an integer >= 0, got '%s'",
-                                            optarg);
-            break;
-        case O_GTOL:
-        case O_FTOL:
-            if (!gpdm_parse_double(optarg, &v) || v < 0)
-                return gpdm_cli_usage_error("learn", "--%s needs a number >= 0, got '%s'",
-                                            c == O_GTOL ? "gtol" : "ftol", optarg);
-            if (c == O_GTOL)
-                set.gtol = v;
-            else
-                set.ftol = v;
-            break;
-        case O_BACKEND:
-            if (strcmp(optarg, "ref") && strcmp(optarg, "cl"))
-                return gpdm_cli_usage_error("learn", "--backend must be ref or cl, got '%s'",
-                                            optarg);
-            snprintf(set.backend, sizeof set.backend, "%s", optarg);
-            break;
-        case O_DEVICE:
-            if (strlen(optarg) >= sizeof set.device)
-                return gpdm_cli_usage_error("learn", "--device spec too long");
-            snprintf(set.device, sizeof set.device, "%s", optarg);
-            break;
-        case O_SEED: {
-            char *end;
-            if (!*optarg || *optarg == '-')
-                return gpdm_cli_usage_error("learn", "--seed needs an unsigned integer, got '%s'",
-                                            optarg);
-            unsigned long long s = strtoull(optarg, &end, 0);
-            if (*end)
-                return gpdm_cli_usage_error("learn", "--seed needs an unsigned integer, got '%s'",
-                                            optarg);
-            set.seed = s;
-            break;
-        }
-        case O_FPS:
-            if (!gpdm_parse_double(optarg, &v) || !(v > 0) || v > 1e6)
-                return gpdm_cli_usage_error("learn", "--fps needs a number > 0, got '%s'", optarg);
-            set.fps = v;
-            fps_given = 1;
-            break;
-        case O_INFO: info = optarg; break;
-        case O_JSON: json = 1; break;
-        case O_CKPT:
-            if (!*optarg) return gpdm_cli_usage_error("learn", "--checkpoint needs a FILE");
-            ckpt = optarg;
-            break;
-        case O_CKPT_EVERY:
-            if (!parse_int_opt(optarg, 0, 100000000, &ckpt_every))
-                return gpdm_cli_usage_error(
-                    "learn", "--checkpoint-every needs an integer >= 0, got '%s'", optarg);
-            break;
-        case O_RESUME:
-            resume = 1;
-            if (optarg && !*optarg) return gpdm_cli_usage_error("learn", "--resume= needs a FILE");
-            resume_from = optarg;
-            break;
-        case O_OPTIMIZER:
-            if (strcmp(optarg, "scg") && strcmp(optarg, "lbfgs"))
-                return gpdm_cli_usage_error("learn", "--optimizer must be scg or lbfgs, got '%s'",
-                                            optarg);
-            snprintf(set.optimizer, sizeof set.optimizer, "%s", optarg);
-            break;
-        case O_PLATEAU: {
-            const char *comma = strchr(optarg, ',');
-            char kbuf[32];
-            size_t kl = comma ? (size_t)(comma - optarg) : 0;
-            if (!strcmp(optarg, "off") || !strcmp(optarg, "0")) {
-                set.plateau_k = 0;
-                set.plateau_tol = 0;
-                break;
-            }
-            if (comma && kl > 0 && kl < sizeof kbuf) {
-                memcpy(kbuf, optarg, kl);
-                kbuf[kl] = '\0';
-            } else {
-                kbuf[0] = '\0';
-            }
-            if (!kbuf[0] || !parse_int_opt(kbuf, 1, 100000000, &set.plateau_k) ||
-                !gpdm_parse_double(comma + 1, &v) || !(v > 0))
-                return gpdm_cli_usage_error(
-                    "learn", "--plateau needs K,TOL (integer K >= 1, number TOL > 0) or off, got '%s'",
-                    optarg);
-            set.plateau_tol = v;
-            break;
-        }
-        case 'q': verbosity = 0; break;
-        case 'v': verbosity = 2; break;
-        case 'h': usage(stdout); return 0;
-        default:
-            return gpdm_cli_usage_error("learn", "unknown or incomplete option '%s'",
-                                        argv[optind - 1]);
-        }
-    }
-    /* "--resume FILE": the one word left over is the FILE */
-    if (resume && !resume_from && optind == argc - 1) resume_from = argv[optind++];
-    if (optind != argc)
-        return gpdm_cli_usage_error("learn", "unexpected argument '%s'", argv[optind]);
-    if (info) return gpdm_cli_info_model(info, json);
+    learn_cli o;
+    int st = parse_args(argc, argv, &o);
+    if (st != GO_ON) return st;
+    if (o.info) return gpdm_cli_info_model(o.info, o.json);
     char ckpt_buf[GPDM_MODEL_PATH_MAX + 8], resume_buf[GPDM_MODEL_PATH_MAX];
     gpdm_learn_ckpt rck;
     gpdm_learn_ckpt_init(&rck);
     gpdm_model rm;
     gpdm_model_init(&rm);
-    if (resume) {
-        if (refused) {
-            const char *name = "?";
-            char sh[3] = {'-', (char)refused, 0};
-            for (int i = 0; opts[i].name; i++)
-                if (opts[i].val == refused) name = opts[i].name;
-            return gpdm_cli_usage_error(
-                "learn", "%s%s cannot be given with --resume (the set-up comes from the checkpoint)",
-                refused < 256 ? sh : "--", refused < 256 ? "" : name);
-        }
-        if (!resume_from) {
-            if (!out)
-                return gpdm_cli_usage_error("learn", "--resume needs a FILE, or -o MODEL to resume "
-                                                     "from MODEL.ckpt");
-            if (!gpdm_learn_ckpt_default_path(out, resume_buf, sizeof resume_buf))
-                return gpdm_cli_usage_error("learn", "output path too long");
-            resume_from = resume_buf;
-        }
-        gpdm_err e;
-        gpdm_err_clear(&e);
-        if (gpdm_learn_ckpt_load(resume_from, &rm, &rck, &e)) return gpdm_cli_fail(&e);
-        if (!out) { /* the output recorded in the checkpoint */
-            if (!rck.output[0]) {
-                gpdm_model_free(&rm);
-                return gpdm_cli_usage_error("learn", "%s names no output model: give -o MODEL",
-                                            resume_from);
-            }
-            out = rck.output;
-        }
-        /* a checkpoint goes on being updated where it is (a plain model never is) */
-        if (!ckpt && rck.present) ckpt = resume_from;
+    if (o.resume) {
+        st = resolve_resume(&o, resume_buf, sizeof resume_buf, &rm, &rck);
+        if (st != GO_ON) return st;
     } else {
-        if (nmot == 0) return gpdm_cli_usage_error("learn", "no training motion (-m FILE)");
-        if (!out) return gpdm_cli_usage_error("learn", "no output model (-o MODEL)");
+        if (o.nmot == 0) return gpdm_cli_usage_error("learn", "no training motion (-m FILE)");
+        if (!o.out) return gpdm_cli_usage_error("learn", "no output model (-o MODEL)");
     }
-    if (!ckpt) {
-        if (!gpdm_learn_ckpt_default_path(out, ckpt_buf, sizeof ckpt_buf))
-            return gpdm_cli_usage_error("learn", "output path too long");
-        ckpt = ckpt_buf;
-    }
-    if (same_file(ckpt, out)) {
-        gpdm_model_free(&rm);
-        return gpdm_cli_usage_error("learn", "--checkpoint must not be the output model");
-    }
-    learn_job job = {skel,         out,         ckpt,       resume_from,   motions,
-                     nmot,         fps_given,   verbosity,  ckpt_every,    resume,
-                     &set,         iters_given, gtol_given, ftol_given,    backend_given,
-                     device_given, &rm,         rck};
-    int st = run_learning(&job);
+    st = resolve_checkpoint(&o, ckpt_buf, sizeof ckpt_buf, &rm);
+    if (st != GO_ON) return st;
+    learn_job job = {o.skel,         o.out,         o.ckpt,       o.resume_from, o.motions,
+                     o.nmot,         o.fps_given,   o.verbosity,  o.ckpt_every,  o.resume,
+                     &o.set,         o.iters_given, o.gtol_given, o.ftol_given,  o.backend_given,
+                     o.device_given, &rm,           rck};
+    st = run_learning(&job);
     gpdm_model_free(&rm);
     return st;
 }

@@ -110,7 +110,21 @@ static int learning_curve(const char *model, const char *out, const char *title,
     return 0;
 }
 
-int gpdm_cli_preview(int argc, char **argv)
+/* parse_args's result when parsing is done and the command runs (else an exit status). */
+enum { GO_ON = -1 };
+
+/* The command line of `gpdm preview`, parsed. w, h: -1 unless --size; centred: -1 unless
+ * --centred or --advancing. */
+typedef struct preview_cli {
+    const char *motions[PREVIEW_MAX], *skels[PREVIEW_MAX], *out, *title, *curve;
+    int nm, ns, every, w, h, centred, overlay, persp, quiet;
+    double fps;
+    gpdm_viz_view view;
+} preview_cli;
+
+/* argv into o (defaults first). GO_ON: run the command; else the exit status (0 after
+ * --help, 2 after a usage error). */
+static int parse_args(int argc, char **argv, preview_cli *o)
 {
     static const struct option opts[] = {{"motion", required_argument, 0, 'm'},
                                          {"skeleton", required_argument, 0, 'a'},
@@ -129,122 +143,167 @@ int gpdm_cli_preview(int argc, char **argv)
                                          {"quiet", no_argument, 0, 'q'},
                                          {"help", no_argument, 0, 'h'},
                                          {0, 0, 0, 0}};
-    const char *motions[PREVIEW_MAX], *skels[PREVIEW_MAX], *out = NULL, *title = NULL;
-    const char *curve = NULL;
-    int nm = 0, ns = 0, every = 0, w = -1, h = -1, centred = -1, overlay = 0, persp = 0;
-    int quiet = 0, c;
-    double fps = 30;
-    gpdm_viz_view view = GPDM_VIEW_SIDE;
+    memset(o, 0, sizeof *o);
+    o->w = o->h = o->centred = -1;
+    o->fps = 30;
+    o->view = GPDM_VIEW_SIDE;
     optind = 1;
     opterr = 0;
+    int c;
     while ((c = getopt_long(argc, argv, "m:a:o:k:qh", opts, NULL)) != -1) {
         long v;
         switch (c) {
         case 'm':
-            if (nm == PREVIEW_MAX) return gpdm_cli_usage_error("preview", "at most %d -m", PREVIEW_MAX);
-            motions[nm++] = optarg;
+            if (o->nm == PREVIEW_MAX)
+                return gpdm_cli_usage_error("preview", "at most %d -m", PREVIEW_MAX);
+            o->motions[o->nm++] = optarg;
             break;
         case 'a':
-            if (ns == PREVIEW_MAX) return gpdm_cli_usage_error("preview", "at most %d -a", PREVIEW_MAX);
-            skels[ns++] = optarg;
+            if (o->ns == PREVIEW_MAX)
+                return gpdm_cli_usage_error("preview", "at most %d -a", PREVIEW_MAX);
+            o->skels[o->ns++] = optarg;
             break;
-        case 'o': out = optarg; break;
+        case 'o': o->out = optarg; break;
         case 'k':
             if (!gpdm_parse_int(optarg, &v) || v < 1 || v > 100000)
-                return gpdm_cli_usage_error("preview", "--every wants a whole number >= 1, got '%s'", optarg);
-            every = (int)v;
+                return gpdm_cli_usage_error("preview",
+                                            "--every wants a whole number >= 1, got '%s'", optarg);
+            o->every = (int)v;
             break;
         case O_VIEW:
-            if (!gpdm_viz_view_parse(optarg, &view))
-                return gpdm_cli_usage_error("preview", "unknown view '%s' (side, front, top, three-quarter)", optarg);
+            if (!gpdm_viz_view_parse(optarg, &o->view))
+                return gpdm_cli_usage_error(
+                    "preview", "unknown view '%s' (side, front, top, three-quarter)", optarg);
             break;
         case O_SIZE:
-            if (!parse_size(optarg, &w, &h))
-                return gpdm_cli_usage_error("preview", "--size wants WxH (W >= 0, 16 <= H <= 16384), got '%s'", optarg);
+            if (!parse_size(optarg, &o->w, &o->h))
+                return gpdm_cli_usage_error(
+                    "preview", "--size wants WxH (W >= 0, 16 <= H <= 16384), got '%s'", optarg);
             break;
         case O_FPS:
-            if (!gpdm_parse_double(optarg, &fps) || fps < 1 || fps > 240)
-                return gpdm_cli_usage_error("preview", "--fps wants a number in 1..240, got '%s'", optarg);
+            if (!gpdm_parse_double(optarg, &o->fps) || o->fps < 1 || o->fps > 240)
+                return gpdm_cli_usage_error("preview", "--fps wants a number in 1..240, got '%s'",
+                                            optarg);
             break;
-        case O_CENTRED: centred = 1; break;
-        case O_ADVANCING: centred = 0; break;
-        case O_OVERLAY: overlay = 1; break;
-        case O_TITLE: title = optarg; break;
-        case O_PERSP: persp = 1; break;
-        case O_CURVE: curve = optarg; break;
-        case 'q': quiet = 1; break;
+        case O_CENTRED: o->centred = 1; break;
+        case O_ADVANCING: o->centred = 0; break;
+        case O_OVERLAY: o->overlay = 1; break;
+        case O_TITLE: o->title = optarg; break;
+        case O_PERSP: o->persp = 1; break;
+        case O_CURVE: o->curve = optarg; break;
+        case 'q': o->quiet = 1; break;
         case 'h': usage(stdout); return 0;
         default:
-            return gpdm_cli_usage_error("preview", "unknown or incomplete option '%s'", argv[optind - 1]);
+            return gpdm_cli_usage_error("preview", "unknown or incomplete option '%s'",
+                                        argv[optind - 1]);
         }
     }
-    if (optind != argc) return gpdm_cli_usage_error("preview", "unexpected argument '%s'", argv[optind]);
-    if (curve) {
-        if (nm) return gpdm_cli_usage_error("preview", "--learning-curve takes no -m");
-        if (!out) return gpdm_cli_usage_error("preview", "no output (-o)");
-        return learning_curve(curve, out, title, quiet);
-    }
-    if (!nm) return gpdm_cli_usage_error("preview", "no motion (-m)");
-    if (!out) return gpdm_cli_usage_error("preview", "no output (-o)");
-    if (ns > 1 && ns != nm)
-        return gpdm_cli_usage_error("preview", "%d -a for %d -m: give one, or one per motion", ns, nm);
-    gpdm_err err;
-    gpdm_err_clear(&err);
-    gpdm_viz_format fmt = gpdm_viz_format_of(out);
-    if (fmt == GPDM_VIZ_FMT_UNKNOWN) {
-        gpdm_err_set(&err, GPDM_ERR_INVALID, "%s: unknown output type (expected .png, .svg or .mp4)", out);
-        return gpdm_cli_fail(&err);
-    }
-    gpdm_viz_track tracks[PREVIEW_MAX];
-    memset(tracks, 0, sizeof tracks);
-    int rc = GPDM_OK, nt = 0;
-    for (int i = 0; i < nm && !rc; i++) {
+    if (optind != argc)
+        return gpdm_cli_usage_error("preview", "unexpected argument '%s'", argv[optind]);
+    return GO_ON;
+}
+
+/* Loads the motions of o and their stick-figure tracks (*nt: how many loaded, all of them
+ * unless it fails). */
+static int load_tracks(const preview_cli *o, gpdm_viz_track tracks[PREVIEW_MAX], int *nt /* OUT */,
+                       gpdm_err *err)
+{
+    int rc = GPDM_OK;
+    *nt = 0;
+    for (int i = 0; i < o->nm && !rc; i++) {
         gpdm_skel s = {0};
         gpdm_motion m = {0};
-        rc = gpdm_mocap_load(ns ? skels[ns == 1 ? 0 : i] : NULL, motions[i], &s, &m, &err);
-        if (!rc) rc = gpdm_viz_track_fk(&tracks[i], &s, &m, &err);
+        rc = gpdm_mocap_load(o->ns ? o->skels[o->ns == 1 ? 0 : i] : NULL, o->motions[i], &s, &m,
+                             err);
+        if (!rc) rc = gpdm_viz_track_fk(&tracks[i], &s, &m, err);
         if (!rc) {
-            snprintf(tracks[i].label, sizeof tracks[i].label, "%s", base_name(motions[i]));
-            tracks[i].color = nm == 1 ? 0 : i;
-            nt++;
+            snprintf(tracks[i].label, sizeof tracks[i].label, "%s", base_name(o->motions[i]));
+            tracks[i].color = o->nm == 1 ? 0 : i;
+            (*nt)++;
         }
         gpdm_motion_free(&m);
         gpdm_skel_free(&s);
     }
+    return rc;
+}
+
+/* The nt tracks as an MP4 animation (fmt MP4) or a filmstrip, titled title. */
+static int draw_tracks(const preview_cli *o, gpdm_viz_format fmt, const gpdm_viz_track *tracks,
+                       int nt, const char *title, gpdm_err *err)
+{
+    if (fmt == GPDM_VIZ_FMT_MP4) {
+        gpdm_viz_anim_opts a;
+        gpdm_viz_anim_opts_init(&a);
+        a.fps = o->fps;
+        a.every = o->every;
+        a.view = o->view;
+        a.perspective = o->persp;
+        a.title = title;
+        if (o->w > 0) a.width = o->w;
+        if (o->h > 0) a.height = o->h;
+        return gpdm_viz_anim_motions(o->out, tracks, nt, &a, err);
+    }
+    gpdm_viz_strip_opts f;
+    gpdm_viz_strip_opts_init(&f);
+    if (o->every) f.every = o->every;
+    f.view = o->view;
+    f.perspective = o->persp;
+    f.centred = o->centred;
+    f.overlay = o->overlay;
+    f.title = title;
+    int rows = o->overlay ? 1 : nt;
+    if (o->w >= 0) f.width = o->w;
+    if (o->h > 0) f.height = (int)((o->h - 34) / rows);
+    return gpdm_viz_filmstrip_write(o->out, tracks, nt, &f, err);
+}
+
+/* -m MOTION ... -o OUT: loads, draws, says what it wrote. Returns the exit status. */
+static int preview_motions(const preview_cli *o)
+{
+    gpdm_err err;
+    gpdm_err_clear(&err);
+    gpdm_viz_format fmt = gpdm_viz_format_of(o->out);
+    if (fmt == GPDM_VIZ_FMT_UNKNOWN) {
+        gpdm_err_set(&err, GPDM_ERR_INVALID,
+                     "%s: unknown output type (expected .png, .svg or .mp4)", o->out);
+        return gpdm_cli_fail(&err);
+    }
+    gpdm_viz_track tracks[PREVIEW_MAX];
+    memset(tracks, 0, sizeof tracks);
+    int nt;
+    int rc = load_tracks(o, tracks, &nt, &err);
     char deftitle[256];
+    const char *title = o->title;
     if (!title) {
-        if (nm == 1) snprintf(deftitle, sizeof deftitle, "%s", base_name(motions[0]));
-        else snprintf(deftitle, sizeof deftitle, "%d motions", nm);
+        if (o->nm == 1)
+            snprintf(deftitle, sizeof deftitle, "%s", base_name(o->motions[0]));
+        else
+            snprintf(deftitle, sizeof deftitle, "%d motions", o->nm);
         title = deftitle;
     }
-    if (!rc && fmt == GPDM_VIZ_FMT_MP4) {
-        gpdm_viz_anim_opts o;
-        gpdm_viz_anim_opts_init(&o);
-        o.fps = fps;
-        o.every = every;
-        o.view = view;
-        o.perspective = persp;
-        o.title = title;
-        if (w > 0) o.width = w;
-        if (h > 0) o.height = h;
-        rc = gpdm_viz_anim_motions(out, tracks, nt, &o, &err);
-    } else if (!rc) {
-        gpdm_viz_strip_opts o;
-        gpdm_viz_strip_opts_init(&o);
-        if (every) o.every = every;
-        o.view = view;
-        o.perspective = persp;
-        o.centred = centred;
-        o.overlay = overlay;
-        o.title = title;
-        int rows = overlay ? 1 : nt;
-        if (w >= 0) o.width = w;
-        if (h > 0) o.height = (int)((h - 34) / rows);
-        rc = gpdm_viz_filmstrip_write(out, tracks, nt, &o, &err);
-    }
-    for (int i = 0; i < nt; i++) gpdm_viz_track_free(&tracks[i]);
+    if (!rc) rc = draw_tracks(o, fmt, tracks, nt, title, &err);
+    for (int i = 0; i < nt; i++)
+        gpdm_viz_track_free(&tracks[i]);
     if (rc) return gpdm_cli_fail(&err);
-    if (!quiet && gpdm_cli_verbosity > 0)
-        fprintf(stderr, "gpdm: wrote %s (%d motion%s)\n", out, nm, nm == 1 ? "" : "s");
+    if (!o->quiet && gpdm_cli_verbosity > 0)
+        fprintf(stderr, "gpdm: wrote %s (%d motion%s)\n", o->out, o->nm, o->nm == 1 ? "" : "s");
     return 0;
+}
+
+int gpdm_cli_preview(int argc, char **argv)
+{
+    preview_cli o;
+    int st = parse_args(argc, argv, &o);
+    if (st != GO_ON) return st;
+    if (o.curve) {
+        if (o.nm) return gpdm_cli_usage_error("preview", "--learning-curve takes no -m");
+        if (!o.out) return gpdm_cli_usage_error("preview", "no output (-o)");
+        return learning_curve(o.curve, o.out, o.title, o.quiet);
+    }
+    if (!o.nm) return gpdm_cli_usage_error("preview", "no motion (-m)");
+    if (!o.out) return gpdm_cli_usage_error("preview", "no output (-o)");
+    if (o.ns > 1 && o.ns != o.nm)
+        return gpdm_cli_usage_error("preview", "%d -a for %d -m: give one, or one per motion", o.ns,
+                                    o.nm);
+    return preview_motions(&o);
 }

@@ -99,30 +99,181 @@ static int on_progress(void *inst, const gpdm_sample_report *r)
     return 0;
 }
 
-int gpdm_cli_sample(int argc, char **argv)
+/* What the option parsers return besides an exit status: GO_ON (the option was taken, or
+ * parsing is done and the command runs), NOT_MINE (c is not one of this parser's options). */
+enum { GO_ON = -1, NOT_MINE = -2 };
+
+enum {
+    O_TAU = 256,
+    O_SEED,
+    O_START,
+    O_WARMUP,
+    O_ITERS,
+    O_LEAP,
+    O_MODE,
+    O_FORMAT,
+    O_BACKEND,
+    O_DEVICE,
+    O_SKEL,
+    O_PLACE,
+    O_SPACING,
+    O_DRAWS,
+    O_PERTURB,
+    O_OPTIT,
+    O_NOMASS,
+    O_SHARED,
+    O_NODRAWS,
+    O_THREADS
+};
+
+/* The command line of `gpdm sample`, parsed. */
+typedef struct sample_cli {
+    const char *out, *skel_override, *model_path;
+    int verbosity;
+    gpdm_sample_settings set;
+} sample_cli;
+
+/* --seed: an unsigned integer (no sign, no leading blank). 0 when s is not one. */
+static int parse_seed(const char *s, uint64_t *out)
 {
-    enum {
-        O_TAU = 256,
-        O_SEED,
-        O_START,
-        O_WARMUP,
-        O_ITERS,
-        O_LEAP,
-        O_MODE,
-        O_FORMAT,
-        O_BACKEND,
-        O_DEVICE,
-        O_SKEL,
-        O_PLACE,
-        O_SPACING,
-        O_DRAWS,
-        O_PERTURB,
-        O_OPTIT,
-        O_NOMASS,
-        O_SHARED,
-        O_NODRAWS,
-        O_THREADS
-    };
+    char *end;
+    if (!*s || *s == '-' || *s == '+' || *s == ' ') return 0;
+    unsigned long long sv = strtoull(s, &end, 0);
+    if (*end) return 0;
+    *out = sv;
+    return 1;
+}
+
+/* The chains' options (sizes, start, HMC, energy) into s. */
+static int parse_chain_option(int c, const char *arg, gpdm_sample_settings *s)
+{
+    double v;
+    switch (c) {
+    case 'n':
+        if (!parse_int_opt(arg, 1, 1000000, &s->chains))
+            return gpdm_cli_usage_error("sample", "-n needs an integer 1 .. 1000000, got '%s'",
+                                        arg);
+        return GO_ON;
+    case 'T':
+        if (!parse_int_opt(arg, 3, 1000000, &s->frames))
+            return gpdm_cli_usage_error("sample", "-T needs an integer 3 .. 1000000, got '%s'",
+                                        arg);
+        return GO_ON;
+    case O_TAU:
+        if (!gpdm_parse_double(arg, &v) || !(v > 0))
+            return gpdm_cli_usage_error("sample", "--tau needs a number > 0, got '%s'", arg);
+        s->tau = v;
+        return GO_ON;
+    case O_SEED:
+        if (!parse_seed(arg, &s->seed))
+            return gpdm_cli_usage_error("sample", "--seed needs an unsigned integer, got '%s'",
+                                        arg);
+        return GO_ON;
+    case O_START:
+        if (!strcmp(arg, "random"))
+            s->start_frame = GPDM_SAMPLE_START_RANDOM;
+        else if (!parse_int_opt(arg, 0, 100000000, &s->start_frame))
+            return gpdm_cli_usage_error(
+                "sample", "--start-frame needs a frame number >= 0 or 'random', got '%s'", arg);
+        return GO_ON;
+    case O_WARMUP:
+        if (!parse_int_opt(arg, 0, 100000000, &s->warmup))
+            return gpdm_cli_usage_error("sample", "--warmup needs an integer >= 0, got '%s'", arg);
+        return GO_ON;
+    case O_ITERS:
+        if (!parse_int_opt(arg, 1, 100000000, &s->iters))
+            return gpdm_cli_usage_error("sample", "--iters needs an integer >= 1, got '%s'", arg);
+        return GO_ON;
+    case O_LEAP:
+        if (!parse_int_opt(arg, 1, 1000000, &s->leapfrog))
+            return gpdm_cli_usage_error("sample", "--leapfrog needs an integer >= 1, got '%s'",
+                                        arg);
+        return GO_ON;
+    case O_MODE:
+        if (!strcmp(arg, "joint"))
+            s->mode = GPDM_DYN_JOINT;
+        else if (!strcmp(arg, "markov"))
+            s->mode = GPDM_DYN_MARKOV;
+        else
+            return gpdm_cli_usage_error("sample", "--mode must be joint or markov, got '%s'", arg);
+        return GO_ON;
+    case O_PERTURB:
+        if (!gpdm_parse_double(arg, &v) || v < 0)
+            return gpdm_cli_usage_error("sample", "--perturb needs a number >= 0, got '%s'", arg);
+        s->perturb = v;
+        return GO_ON;
+    case O_OPTIT:
+        if (!parse_int_opt(arg, 0, 100000000, &s->opt_iters))
+            return gpdm_cli_usage_error("sample", "--opt-iters needs an integer >= 0, got '%s'",
+                                        arg);
+        return GO_ON;
+    case O_NOMASS: s->adapt_mass = 0; return GO_ON;
+    case O_SHARED: s->per_chain = 0; return GO_ON;
+    case O_NODRAWS: s->keep_draws = 0; return GO_ON;
+    default: return NOT_MINE;
+    }
+}
+
+/* The outputs' and the device's options (format, backend, placement, draws) into s. */
+static int parse_output_option(int c, const char *arg, gpdm_sample_settings *s)
+{
+    double v;
+    switch (c) {
+    case O_FORMAT:
+        if (!strcmp(arg, "bvh"))
+            s->formats = GPDM_SAMPLE_FMT_BVH;
+        else if (!strcmp(arg, "amc"))
+            s->formats = GPDM_SAMPLE_FMT_AMC;
+        else if (!strcmp(arg, "both"))
+            s->formats = GPDM_SAMPLE_FMT_BVH | GPDM_SAMPLE_FMT_AMC;
+        else
+            return gpdm_cli_usage_error("sample", "--format must be bvh, amc or both, got '%s'",
+                                        arg);
+        return GO_ON;
+    case O_BACKEND:
+        if (!strcmp(arg, "ref"))
+            s->backend = GPDM_SAMPLE_REF;
+        else if (!strcmp(arg, "cl"))
+            s->backend = GPDM_SAMPLE_CL;
+        else
+            return gpdm_cli_usage_error("sample", "--backend must be ref or cl, got '%s'", arg);
+        return GO_ON;
+    case O_DEVICE:
+        if (strlen(arg) >= sizeof s->device)
+            return gpdm_cli_usage_error("sample", "--device spec too long");
+        snprintf(s->device, sizeof s->device, "%s", arg);
+        return GO_ON;
+    case O_PLACE:
+        if (!strcmp(arg, "same"))
+            s->place = GPDM_SAMPLE_PLACE_SAME;
+        else if (!strcmp(arg, "line"))
+            s->place = GPDM_SAMPLE_PLACE_LINE;
+        else
+            return gpdm_cli_usage_error("sample", "--placement must be same or line, got '%s'",
+                                        arg);
+        return GO_ON;
+    case O_SPACING:
+        if (!gpdm_parse_double(arg, &v) || v < 0)
+            return gpdm_cli_usage_error("sample", "--spacing needs a number >= 0, got '%s'", arg);
+        s->spacing = v;
+        return GO_ON;
+    case O_DRAWS:
+        if (!parse_int_opt(arg, 1, 1000000, &s->draws_out))
+            return gpdm_cli_usage_error("sample", "--draws needs an integer >= 1, got '%s'", arg);
+        return GO_ON;
+    case O_THREADS:
+        if (!parse_int_opt(arg, 0, 16, &s->threads))
+            return gpdm_cli_usage_error("sample", "--threads needs an integer 0 .. 16, got '%s'",
+                                        arg);
+        return GO_ON;
+    default: return NOT_MINE;
+    }
+}
+
+/* argv into o (defaults first). GO_ON: run the command; else the exit status (0 after
+ * --help, 2 after a usage error). */
+static int parse_args(int argc, char **argv, sample_cli *o)
+{
     static const struct option opts[] = {{"output", required_argument, 0, 'o'},
                                          {"chains", required_argument, 0, 'n'},
                                          {"frames", required_argument, 0, 'T'},
@@ -150,142 +301,24 @@ int gpdm_cli_sample(int argc, char **argv)
                                          {"verbose", no_argument, 0, 'v'},
                                          {"help", no_argument, 0, 'h'},
                                          {0, 0, 0, 0}};
-    const char *out = NULL, *skel_override = NULL, *model_path = NULL;
-    int verbosity = gpdm_cli_verbosity, c;
-    gpdm_sample_settings set;
-    gpdm_sample_settings_init(&set);
+    memset(o, 0, sizeof *o);
+    o->verbosity = gpdm_cli_verbosity;
+    gpdm_sample_settings_init(&o->set);
     optind = 1;
     opterr = 0;
+    int c;
     while ((c = getopt_long(argc, argv, "o:n:T:qvh", opts, NULL)) != -1) {
-        double v;
-        switch (c) {
-        case 'o': out = optarg; break;
-        case 'n':
-            if (!parse_int_opt(optarg, 1, 1000000, &set.chains))
-                return gpdm_cli_usage_error("sample", "-n needs an integer 1 .. 1000000, got '%s'",
-                                            optarg);
-            break;
-        case 'T':
-            if (!parse_int_opt(optarg, 3, 1000000, &set.frames))
-                return gpdm_cli_usage_error("sample", "-T needs an integer 3 .. 1000000, got '%s'",
-                                            optarg);
-            break;
-        case O_TAU:
-            if (!gpdm_parse_double(optarg, &v) || !(v > 0))
-                return gpdm_cli_usage_error("sample", "--tau needs a number > 0, got '%s'", optarg);
-            set.tau = v;
-            break;
-        case O_SEED: {
-            char *end;
-            if (!*optarg || *optarg == '-' || *optarg == '+' || *optarg == ' ')
-                return gpdm_cli_usage_error("sample", "--seed needs an unsigned integer, got '%s'",
-                                            optarg);
-            unsigned long long sv = strtoull(optarg, &end, 0);
-            if (*end)
-                return gpdm_cli_usage_error("sample", "--seed needs an unsigned integer, got '%s'",
-                                            optarg);
-            set.seed = sv;
-            break;
+        int st = parse_chain_option(c, optarg, &o->set);
+        if (st == NOT_MINE) st = parse_output_option(c, optarg, &o->set);
+        if (st != NOT_MINE) {
+            if (st != GO_ON) return st;
+            continue;
         }
-        case O_START:
-            if (!strcmp(optarg, "random"))
-                set.start_frame = GPDM_SAMPLE_START_RANDOM;
-            else if (!parse_int_opt(optarg, 0, 100000000, &set.start_frame))
-                return gpdm_cli_usage_error(
-                    "sample", "--start-frame needs a frame number >= 0 or 'random', got '%s'",
-                    optarg);
-            break;
-        case O_WARMUP:
-            if (!parse_int_opt(optarg, 0, 100000000, &set.warmup))
-                return gpdm_cli_usage_error("sample", "--warmup needs an integer >= 0, got '%s'",
-                                            optarg);
-            break;
-        case O_ITERS:
-            if (!parse_int_opt(optarg, 1, 100000000, &set.iters))
-                return gpdm_cli_usage_error("sample", "--iters needs an integer >= 1, got '%s'",
-                                            optarg);
-            break;
-        case O_LEAP:
-            if (!parse_int_opt(optarg, 1, 1000000, &set.leapfrog))
-                return gpdm_cli_usage_error("sample", "--leapfrog needs an integer >= 1, got '%s'",
-                                            optarg);
-            break;
-        case O_MODE:
-            if (!strcmp(optarg, "joint"))
-                set.mode = GPDM_DYN_JOINT;
-            else if (!strcmp(optarg, "markov"))
-                set.mode = GPDM_DYN_MARKOV;
-            else
-                return gpdm_cli_usage_error("sample", "--mode must be joint or markov, got '%s'",
-                                            optarg);
-            break;
-        case O_FORMAT:
-            if (!strcmp(optarg, "bvh"))
-                set.formats = GPDM_SAMPLE_FMT_BVH;
-            else if (!strcmp(optarg, "amc"))
-                set.formats = GPDM_SAMPLE_FMT_AMC;
-            else if (!strcmp(optarg, "both"))
-                set.formats = GPDM_SAMPLE_FMT_BVH | GPDM_SAMPLE_FMT_AMC;
-            else
-                return gpdm_cli_usage_error("sample", "--format must be bvh, amc or both, got '%s'",
-                                            optarg);
-            break;
-        case O_BACKEND:
-            if (!strcmp(optarg, "ref"))
-                set.backend = GPDM_SAMPLE_REF;
-            else if (!strcmp(optarg, "cl"))
-                set.backend = GPDM_SAMPLE_CL;
-            else
-                return gpdm_cli_usage_error("sample", "--backend must be ref or cl, got '%s'",
-                                            optarg);
-            break;
-        case O_DEVICE:
-            if (strlen(optarg) >= sizeof set.device)
-                return gpdm_cli_usage_error("sample", "--device spec too long");
-            snprintf(set.device, sizeof set.device, "%s", optarg);
-            break;
-        case O_SKEL: skel_override = optarg; break;
-        case O_PLACE:
-            if (!strcmp(optarg, "same"))
-                set.place = GPDM_SAMPLE_PLACE_SAME;
-            else if (!strcmp(optarg, "line"))
-                set.place = GPDM_SAMPLE_PLACE_LINE;
-            else
-                return gpdm_cli_usage_error("sample", "--placement must be same or line, got '%s'",
-                                            optarg);
-            break;
-        case O_SPACING:
-            if (!gpdm_parse_double(optarg, &v) || v < 0)
-                return gpdm_cli_usage_error("sample", "--spacing needs a number >= 0, got '%s'",
-                                            optarg);
-            set.spacing = v;
-            break;
-        case O_DRAWS:
-            if (!parse_int_opt(optarg, 1, 1000000, &set.draws_out))
-                return gpdm_cli_usage_error("sample", "--draws needs an integer >= 1, got '%s'",
-                                            optarg);
-            break;
-        case O_PERTURB:
-            if (!gpdm_parse_double(optarg, &v) || v < 0)
-                return gpdm_cli_usage_error("sample", "--perturb needs a number >= 0, got '%s'",
-                                            optarg);
-            set.perturb = v;
-            break;
-        case O_OPTIT:
-            if (!parse_int_opt(optarg, 0, 100000000, &set.opt_iters))
-                return gpdm_cli_usage_error("sample", "--opt-iters needs an integer >= 0, got '%s'",
-                                            optarg);
-            break;
-        case O_NOMASS: set.adapt_mass = 0; break;
-        case O_SHARED: set.per_chain = 0; break;
-        case O_NODRAWS: set.keep_draws = 0; break;
-        case O_THREADS:
-            if (!parse_int_opt(optarg, 0, 16, &set.threads))
-                return gpdm_cli_usage_error("sample", "--threads needs an integer 0 .. 16, got '%s'",
-                                            optarg);
-            break;
-        case 'q': verbosity = 0; break;
-        case 'v': verbosity = 2; break;
+        switch (c) {
+        case 'o': o->out = optarg; break;
+        case O_SKEL: o->skel_override = optarg; break;
+        case 'q': o->verbosity = 0; break;
+        case 'v': o->verbosity = 2; break;
         case 'h': usage(stdout); return 0;
         default:
             return gpdm_cli_usage_error("sample", "unknown or incomplete option '%s'",
@@ -293,20 +326,69 @@ int gpdm_cli_sample(int argc, char **argv)
         }
     }
     if (optind >= argc) return gpdm_cli_usage_error("sample", "no model file");
-    model_path = argv[optind++];
+    o->model_path = argv[optind++];
     if (optind != argc)
         return gpdm_cli_usage_error("sample", "unexpected argument '%s'", argv[optind]);
-    if (!out) return gpdm_cli_usage_error("sample", "no output folder (-o DIR)");
-    if (set.draws_out > set.iters)
-        return gpdm_cli_usage_error("sample", "--draws %d is more than --iters %d", set.draws_out,
-                                    set.iters);
-    if (set.draws_out > 1 && !set.keep_draws)
-        return gpdm_cli_usage_error("sample", "--draws > 1 needs kept draws (drop --no-draws)");
-    gpdm_err err;
-    gpdm_err_clear(&err);
-    if (gpdm_sample_settings_check(&set, &err))
-        return gpdm_cli_usage_error("sample", "%s", err.msg + (strncmp(err.msg, "sample: ", 8) ? 0 : 8));
+    if (!o->out) return gpdm_cli_usage_error("sample", "no output folder (-o DIR)");
+    return GO_ON;
+}
 
+/* The settings' consistency (--draws against --iters and --no-draws, then the library's
+ * check). GO_ON, or 2 after a usage error. */
+static int check_settings(const gpdm_sample_settings *set, gpdm_err *err)
+{
+    if (set->draws_out > set->iters)
+        return gpdm_cli_usage_error("sample", "--draws %d is more than --iters %d", set->draws_out,
+                                    set->iters);
+    if (set->draws_out > 1 && !set->keep_draws)
+        return gpdm_cli_usage_error("sample", "--draws > 1 needs kept draws (drop --no-draws)");
+    gpdm_err_clear(err);
+    if (gpdm_sample_settings_check(set, err))
+        return gpdm_cli_usage_error("sample", "%s",
+                                    err->msg + (strncmp(err->msg, "sample: ", 8) ? 0 : 8));
+    return GO_ON;
+}
+
+/* The model at o->model_path and the skeleton to decode on (skel_used: its path); an AMC
+ * output needs an ASF skeleton. */
+static int load_inputs(const sample_cli *o, gpdm_model *m, gpdm_skel *skel,
+                       char skel_used[GPDM_MODEL_PATH_MAX], gpdm_err *err)
+{
+    int rc = gpdm_model_io_load(o->model_path, m, err);
+    if (!rc)
+        rc = gpdm_sample_load_skeleton(m, o->model_path, o->skel_override, skel, skel_used, err);
+    if (!rc && (o->set.formats & GPDM_SAMPLE_FMT_AMC) && skel->kind != GPDM_SKEL_ASF)
+        rc = gpdm_err_set(err, GPDM_ERR_INVALID,
+                          "%s: --format amc needs an ASF skeleton, the model's is a BVH",
+                          o->model_path);
+    return rc;
+}
+
+/* After writing: a warning per chain that fell back to an earlier state, then (unless -q)
+ * the summary line, both on stderr. */
+static void report_result(const sample_cli *o, const gpdm_sample_result *res)
+{
+    if (res->fallbacks > 0)
+        for (int k = 0; k < res->M; k++)
+            if (res->motion[k].fallback)
+                fprintf(
+                    stderr, "gpdm: warning: chain %d: its state did not reconstruct; wrote %s\n",
+                    res->motion[k].chain,
+                    res->motion[k].fallback == 1 ? "its last good draw" : "its optimised start");
+    if (o->verbosity > 0)
+        fprintf(stderr,
+                "gpdm: wrote %d motion(s) to %s (%s; accept mean %.3f, harmonic %.3f; %ld "
+                "divergences; eps %.4g; R-hat(log p) %.4g; sigma_Y^2 mean %.4g; nearest training "
+                "pose %.3f deg; %.2f s)\n",
+                res->M, o->out, res->backend_desc, res->hmc.mean_accept, res->hmc.hmean_accept,
+                res->hmc.total_divergences, res->hmc.eps, res->rhat_logp, res->sigma2_stat.mean,
+                res->nearest_stat.mean, res->t_total + res->t_write);
+}
+
+/* Loads, samples, writes DIR and reports. Returns the exit status. */
+static int run_sample(sample_cli *o, gpdm_err *err)
+{
+    const gpdm_sample_settings *set = &o->set;
     gpdm_model m;
     gpdm_model_init(&m);
     gpdm_skel skel;
@@ -315,48 +397,33 @@ int gpdm_cli_sample(int argc, char **argv)
     gpdm_sample_result_init(&res);
     char skel_used[GPDM_MODEL_PATH_MAX];
     skel_used[0] = '\0';
-    int rc = gpdm_model_io_load(model_path, &m, &err);
-    if (!rc) rc = gpdm_sample_load_skeleton(&m, model_path, skel_override, &skel, skel_used, &err);
-    if (!rc && (set.formats & GPDM_SAMPLE_FMT_AMC) && skel.kind != GPDM_SKEL_ASF)
-        rc = gpdm_err_set(&err, GPDM_ERR_INVALID,
-                          "%s: --format amc needs an ASF skeleton, the model's is a BVH",
-                          model_path);
-    if (rc) goto fail;
-    if (verbosity > 1)
+    int rc = load_inputs(o, &m, &skel, skel_used, err);
+    if (!rc && o->verbosity > 1)
         fprintf(stderr,
                 "gpdm: model %s (N %d, D %d, q %d), skeleton %s; %d chains x %d frames, tau %g, "
                 "warm-up %d, %d iterations x %d leapfrog steps, %s backend\n",
-                model_path, m.N, m.D, m.q, skel_used, set.chains, set.frames, set.tau, set.warmup,
-                set.iters, set.leapfrog, set.backend == GPDM_SAMPLE_CL ? "cl" : "ref");
-    prog_ctx pc = {verbosity};
-    set.progress = on_progress;
-    set.progress_inst = &pc;
-    rc = gpdm_sample_run(&m, &set, &res, &err);
-    if (rc) goto fail;
-    rc = gpdm_sample_write(out, model_path, skel_used, &m, &skel, &set, &res, &err);
-    if (rc) goto fail;
-    if (res.fallbacks > 0)
-        for (int o = 0; o < res.M; o++)
-            if (res.motion[o].fallback)
-                fprintf(stderr,
-                        "gpdm: warning: chain %d: its state did not reconstruct; wrote %s\n",
-                        res.motion[o].chain,
-                        res.motion[o].fallback == 1 ? "its last good draw" : "its optimised start");
-    if (verbosity > 0)
-        fprintf(stderr,
-                "gpdm: wrote %d motion(s) to %s (%s; accept mean %.3f, harmonic %.3f; %ld "
-                "divergences; eps %.4g; R-hat(log p) %.4g; sigma_Y^2 mean %.4g; nearest training "
-                "pose %.3f deg; %.2f s)\n",
-                res.M, out, res.backend_desc, res.hmc.mean_accept, res.hmc.hmean_accept,
-                res.hmc.total_divergences, res.hmc.eps, res.rhat_logp, res.sigma2_stat.mean,
-                res.nearest_stat.mean, res.t_total + res.t_write);
+                o->model_path, m.N, m.D, m.q, skel_used, set->chains, set->frames, set->tau,
+                set->warmup, set->iters, set->leapfrog,
+                set->backend == GPDM_SAMPLE_CL ? "cl" : "ref");
+    prog_ctx pc = {o->verbosity};
+    o->set.progress = on_progress;
+    o->set.progress_inst = &pc;
+    if (!rc) rc = gpdm_sample_run(&m, set, &res, err);
+    if (!rc) rc = gpdm_sample_write(o->out, o->model_path, skel_used, &m, &skel, set, &res, err);
+    if (!rc) report_result(o, &res);
     gpdm_sample_result_free(&res);
     gpdm_skel_free(&skel);
     gpdm_model_free(&m);
-    return 0;
-fail:
-    gpdm_sample_result_free(&res);
-    gpdm_skel_free(&skel);
-    gpdm_model_free(&m);
-    return gpdm_cli_fail(&err);
+    return rc ? gpdm_cli_fail(err) : 0;
+}
+
+int gpdm_cli_sample(int argc, char **argv)
+{
+    sample_cli o;
+    int st = parse_args(argc, argv, &o);
+    if (st != GO_ON) return st;
+    gpdm_err err;
+    st = check_settings(&o.set, &err);
+    if (st != GO_ON) return st;
+    return run_sample(&o, &err);
 }
