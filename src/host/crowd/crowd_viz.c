@@ -142,43 +142,25 @@ static int warmup_plot(const char *path, const gpdm_crowd *c, gpdm_err *err)
     return gpdm_viz_canvas_commit(&cv, err);
 }
 
+#define PREVIEW_PATH_MAX 4200 /* DIR/previews/NAME */
+
 static int path_in(char *buf, size_t n, const char *dir, const char *name)
 {
     int k = snprintf(buf, n, "%s/previews/%s", dir, name);
     return k > 0 && (size_t)k < n;
 }
 
-int gpdm_crowd_previews(const char *dir, const gpdm_model *m, const gpdm_skel *model_skel,
-                        const gpdm_crowd *c, int videos, int *skipped, gpdm_err *err)
+/* figure 2: PCA start (the learner's own initialisation, recomputed into Xinit, N x q) vs
+ * learned X, PNG and SVG */
+static int latent_init_learned(const char *dir, const gpdm_model *m, double *Xinit, gpdm_err *err)
 {
-    if (skipped) *skipped = 0;
-    if (!dir || !m || !model_skel || !c || !c->motion || c->n < 1)
-        return gpdm_err_set(err, GPDM_ERR_INVALID, "crowd: nothing to preview");
-    char path[4200];
-    if (!path_in(path, sizeof path, dir, ""))
-        return gpdm_err_set(err, GPDM_ERR_INVALID, "crowd: output folder name too long");
-    mkdir(path, 0777); /* exists or fails: the first write reports it */
-    const int n = c->n, q = m->q, len = c->len;
-    int rc = GPDM_OK;
-    gpdm_viz_track *tr = calloc((size_t)n, sizeof *tr);
-    gpdm_viz_track strip[1 + STRIP_SAMPLES];
-    memset(strip, 0, sizeof strip);
-    double *Xinit = malloc(sizeof(double) * (size_t)m->N * q);
-    double *Xs = malloc(sizeof(double) * (size_t)len * q * LATENT_SAMPLES);
-    gpdm_motion train;
-    memset(&train, 0, sizeof train);
-    char title[160];
-    if (!tr || !Xinit || !Xs) {
-        rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
-        goto done;
-    }
-
-    /* figure 2: PCA start (the learner's own initialisation, recomputed) vs learned X */
-    rc = gpdm_pca_init(m->Y, m->N, m->D, m->N, q, Xinit, NULL, err);
-    if (rc) goto done;
+    const int q = m->q;
+    int rc = gpdm_pca_init(m->Y, m->N, m->D, m->N, q, Xinit, NULL, err);
+    if (rc) return rc;
     gpdm_viz_traj init = {
         Xinit, m->N, q, m->N, m->starts, m->S, "PCA initialisation", GPDM_VIZ_COLOR_TRAIN, 1, 0};
     gpdm_viz_traj learned = {m->X, m->N, q, m->N, m->starts, m->S, "learned GPDM", 0, 1, 0};
+    char title[160], path[PREVIEW_PATH_MAX];
     snprintf(title, sizeof title, "Latent space: PCA start and learned trajectory (N %d, q %d)",
              m->N, q);
     const char *ext[2] = {"png", "svg"};
@@ -188,9 +170,15 @@ int gpdm_crowd_previews(const char *dir, const gpdm_model *m, const gpdm_skel *m
         path_in(path, sizeof path, dir, nm);
         rc = gpdm_viz_plot_latent_compare(path, title, &init, &learned, err);
     }
-    if (rc) goto done;
+    return rc;
+}
 
-    /* figure 3: HMC samples over the training trajectory, one colour per chain */
+/* figure 3: HMC samples over the training trajectory, one colour per chain, PNG and SVG (Xs:
+ * room for LATENT_SAMPLES latent paths, len x q each) */
+static int latent_samples(const char *dir, const gpdm_model *m, const gpdm_crowd *c, double *Xs,
+                          gpdm_err *err)
+{
+    const int n = c->n, q = m->q, len = c->len;
     const int ns = n < LATENT_SAMPLES ? n : LATENT_SAMPLES;
     gpdm_viz_traj samp[LATENT_SAMPLES];
     char slab[LATENT_SAMPLES][32];
@@ -205,55 +193,70 @@ int gpdm_crowd_previews(const char *dir, const gpdm_model *m, const gpdm_skel *m
     }
     gpdm_viz_traj train_tr = {
         m->X, m->N, q, m->N, m->starts, m->S, "training", GPDM_VIZ_COLOR_TRAIN, 0, 0};
+    char title[160], path[PREVIEW_PATH_MAX];
     snprintf(title, sizeof title,
              "HMC samples (%d of %d chains, %d frames) over the training "
              "trajectory",
              ns, n, len);
+    const char *ext[2] = {"png", "svg"};
+    int rc = GPDM_OK;
     for (int e = 0; e < 2 && !rc; e++) {
         char nm[64];
         snprintf(nm, sizeof nm, "latent_samples.%s", ext[e]);
         path_in(path, sizeof path, dir, nm);
         rc = gpdm_viz_plot_latent_samples(path, title, &train_tr, samp, ns, err);
     }
-    if (rc) goto done;
+    return rc;
+}
 
-    /* tracks of the placed crowd (metres) */
-    for (int i = 0; i < n && !rc; i++) {
+/* tr[i]: the placed crowd's agent i (metres) */
+static int crowd_tracks(gpdm_viz_track *tr, const gpdm_crowd *c, gpdm_err *err)
+{
+    int rc = GPDM_OK;
+    for (int i = 0; i < c->n && !rc; i++) {
         char lab[32];
         snprintf(lab, sizeof lab, "agent %d", i);
         rc = track_m(&tr[i], &c->skel, &c->motion[i], 1, gpdm_crowd_color(i), lab, err);
     }
-    if (rc) goto done;
+    return rc;
+}
 
-    /* motions side by side: the training clip (decoded from the model's Y, first sequence)
-     * and the first sampled motions, each turned back to heading 0 and started at the origin */
-    rc = gpdm_pose_decode(&m->codec, model_skel, m->Y, m->starts[1] - m->starts[0], m->N, NULL,
-                          &train, err);
-    if (rc) goto done;
-    rc = track_m(&strip[0], model_skel, &train, c->unit_m, GPDM_VIZ_COLOR_TRAIN, "training clip",
+/* motions side by side into strip[0..nst): the training clip (decoded from the model's Y,
+ * first sequence, into train) and the first sampled motions, each turned back to heading 0
+ * and started at the origin; drawn into motions.png */
+static int motions_strip(const char *dir, const gpdm_model *m, const gpdm_skel *model_skel,
+                         const gpdm_crowd *c, gpdm_motion *train, gpdm_viz_track *strip, int nst,
+                         gpdm_err *err)
+{
+    int rc = gpdm_pose_decode(&m->codec, model_skel, m->Y, m->starts[1] - m->starts[0], m->N, NULL,
+                              train, err);
+    if (rc) return rc;
+    rc = track_m(&strip[0], model_skel, train, c->unit_m, GPDM_VIZ_COLOR_TRAIN, "training clip",
                  err);
-    if (rc) goto done;
-    {
-        const double *r = gpdm_viz_track_joint(&strip[0], 0, 0);
-        gpdm_viz_track_place(&strip[0], 0, -r[0], -r[2]);
-    }
-    const int nst = 1 + (n < STRIP_SAMPLES ? n : STRIP_SAMPLES);
+    if (rc) return rc;
+    const double *r = gpdm_viz_track_joint(&strip[0], 0, 0);
+    gpdm_viz_track_place(&strip[0], 0, -r[0], -r[2]);
     for (int i = 1; i < nst && !rc; i++) {
         char lab[64];
         snprintf(lab, sizeof lab, "sampled: agent %d", i - 1);
         rc = track_m(&strip[i], &c->skel, &c->motion[i - 1], 1, gpdm_crowd_color(i - 1), lab, err);
         if (!rc) unplace(&strip[i], c->place.agent[i - 1].heading_deg);
     }
-    if (rc) goto done;
+    if (rc) return rc;
     gpdm_viz_strip_opts so;
     gpdm_viz_strip_opts_init(&so);
     so.title = "Training clip and sampled motions";
     so.height = 220;
+    char path[PREVIEW_PATH_MAX];
     path_in(path, sizeof path, dir, "motions.png");
-    rc = gpdm_viz_filmstrip_write(path, strip, nst, &so, err);
-    if (rc) goto done;
+    return gpdm_viz_filmstrip_write(path, strip, nst, &so, err);
+}
 
-    /* crowd stills at the last frame: trails show the whole clip */
+/* crowd stills at the last frame, from above and three-quarter: trails show the whole clip */
+static int crowd_stills(const char *dir, const gpdm_crowd *c, const gpdm_viz_track *tr,
+                        gpdm_err *err)
+{
+    const int n = c->n;
     gpdm_viz_crowd_opts co;
     gpdm_viz_crowd_opts_init(&co);
     co.frame = c->T - 1;
@@ -261,78 +264,118 @@ int gpdm_crowd_previews(const char *dir, const gpdm_model *m, const gpdm_skel *m
     co.height = 800;
     co.view = GPDM_VIEW_TOP;
     co.perspective = 0;
+    char title[160], path[PREVIEW_PATH_MAX];
     snprintf(title, sizeof title,
              "Crowd of %d from above (%s layout; closest pair %.2f m, minimum %.2f m)", n,
              gpdm_crowd_layout_name(c->layout), c->closest, c->min_dist);
     co.title = title;
     path_in(path, sizeof path, dir, "crowd_top.png");
-    rc = gpdm_viz_crowd_write(path, tr, n, &co, err);
-    if (rc) goto done;
+    int rc = gpdm_viz_crowd_write(path, tr, n, &co, err);
+    if (rc) return rc;
     co.view = GPDM_VIEW_THREE_QUARTER;
     co.perspective = 1;
     snprintf(title, sizeof title, "Crowd of %d, three-quarter view", n);
     path_in(path, sizeof path, dir, "crowd_three_quarter.png");
-    rc = gpdm_viz_crowd_write(path, tr, n, &co, err);
-    if (rc) goto done;
+    return gpdm_viz_crowd_write(path, tr, n, &co, err);
+}
 
-    /* the learning curve of the model, when its file has one (gpdm_model.h) */
-    if (m->curve_n > 0) {
-        gpdm_viz_learning lc = {m->curve, m->curve + 1, m->curve + 3, m->curve_n,
-                                GPDM_MODEL_CURVE_COLS};
-        snprintf(title, sizeof title, "Learning curve (%d iterations, %s)", m->iterations,
-                 m->settings.optimizer);
-        for (int e = 0; e < 2 && !rc; e++) {
-            char nm[64];
-            snprintf(nm, sizeof nm, "learning_curve.%s", ext[e]);
-            path_in(path, sizeof path, dir, nm);
-            rc = gpdm_viz_plot_learning(path, &lc, title, err);
-        }
-        if (rc) goto done;
+/* the learning curve the model's file holds (gpdm_model.h; m->curve_n > 0), PNG and SVG */
+static int learning_curve(const char *dir, const gpdm_model *m, gpdm_err *err)
+{
+    gpdm_viz_learning lc = {m->curve, m->curve + 1, m->curve + 3, m->curve_n,
+                            GPDM_MODEL_CURVE_COLS};
+    char title[160], path[PREVIEW_PATH_MAX];
+    snprintf(title, sizeof title, "Learning curve (%d iterations, %s)", m->iterations,
+             m->settings.optimizer);
+    const char *ext[2] = {"png", "svg"};
+    int rc = GPDM_OK;
+    for (int e = 0; e < 2 && !rc; e++) {
+        char nm[64];
+        snprintf(nm, sizeof nm, "learning_curve.%s", ext[e]);
+        path_in(path, sizeof path, dir, nm);
+        rc = gpdm_viz_plot_learning(path, &lc, title, err);
     }
+    return rc;
+}
 
-    /* HMC warm-up (across the chains) and sigma_Y^2 of a few agents */
+/* HMC warm-up (across the chains, when recorded) and sigma_Y^2 of a few agents */
+static int chain_plots(const char *dir, const gpdm_crowd *c, gpdm_err *err)
+{
+    const int n = c->n;
+    char path[PREVIEW_PATH_MAX];
     if (c->nwarm > 0 && c->warm_accept) {
         path_in(path, sizeof path, dir, "hmc_warmup.png");
-        rc = warmup_plot(path, c, err);
-        if (rc) goto done;
+        int rc = warmup_plot(path, c, err);
+        if (rc) return rc;
     }
     path_in(path, sizeof path, dir, "sigma2.png");
-    rc = gpdm_viz_plot_sigma2(path, c->res.sigma2, len, n < SIGMA2_AGENTS ? n : SIGMA2_AGENTS,
-                              1.0 / c->frame_time, err);
-    if (rc) goto done;
+    return gpdm_viz_plot_sigma2(path, c->res.sigma2, c->len, n < SIGMA2_AGENTS ? n : SIGMA2_AGENTS,
+                                1.0 / c->frame_time, err);
+}
 
-    if (videos) {
-        gpdm_viz_anim_opts ao;
-        gpdm_viz_anim_opts_init(&ao);
-        ao.title = "Training clip and sampled motions";
-        path_in(path, sizeof path, dir, "motions.mp4");
-        int vr = gpdm_viz_anim_motions(path, strip, nst, &ao, err);
-        if (vr == GPDM_ERR_UNSUPPORTED) {
-            if (skipped) *skipped = 4;
-            goto done; /* no ffmpeg: the stills are there */
-        }
-        if (vr) {
-            rc = vr;
-            goto done;
-        }
-        gpdm_viz_anim_opts_init(&ao);
-        ao.width = 960;
-        ao.height = 540;
-        ao.view = GPDM_VIEW_THREE_QUARTER;
-        ao.perspective = 1;
-        snprintf(title, sizeof title, "Crowd of %d, three-quarter view", n);
-        ao.title = title;
-        path_in(path, sizeof path, dir, "crowd_three_quarter.mp4");
-        rc = gpdm_viz_anim_crowd(path, tr, n, &ao, err);
-        if (rc) goto done;
-        ao.view = GPDM_VIEW_TOP;
-        ao.perspective = 0;
-        snprintf(title, sizeof title, "Crowd of %d from above", n);
-        path_in(path, sizeof path, dir, "crowd_top.mp4");
-        rc = gpdm_viz_anim_crowd(path, tr, n, &ao, err);
-        if (rc) goto done;
+/* the motions' and the crowd's MP4s; without ffmpeg none, *skipped = 4 and GPDM_OK (the
+ * stills are there) */
+static int videos_write(const char *dir, const gpdm_crowd *c, const gpdm_viz_track *strip, int nst,
+                        const gpdm_viz_track *tr, int *skipped, gpdm_err *err)
+{
+    const int n = c->n;
+    char title[160], path[PREVIEW_PATH_MAX];
+    gpdm_viz_anim_opts ao;
+    gpdm_viz_anim_opts_init(&ao);
+    ao.title = "Training clip and sampled motions";
+    path_in(path, sizeof path, dir, "motions.mp4");
+    int rc = gpdm_viz_anim_motions(path, strip, nst, &ao, err);
+    if (rc == GPDM_ERR_UNSUPPORTED) {
+        if (skipped) *skipped = 4;
+        return GPDM_OK;
     }
-done:
+    if (rc) return rc;
+    gpdm_viz_anim_opts_init(&ao);
+    ao.width = 960;
+    ao.height = 540;
+    ao.view = GPDM_VIEW_THREE_QUARTER;
+    ao.perspective = 1;
+    snprintf(title, sizeof title, "Crowd of %d, three-quarter view", n);
+    ao.title = title;
+    path_in(path, sizeof path, dir, "crowd_three_quarter.mp4");
+    rc = gpdm_viz_anim_crowd(path, tr, n, &ao, err);
+    if (rc) return rc;
+    ao.view = GPDM_VIEW_TOP;
+    ao.perspective = 0;
+    snprintf(title, sizeof title, "Crowd of %d from above", n);
+    path_in(path, sizeof path, dir, "crowd_top.mp4");
+    return gpdm_viz_anim_crowd(path, tr, n, &ao, err);
+}
+
+int gpdm_crowd_previews(const char *dir, const gpdm_model *m, const gpdm_skel *model_skel,
+                        const gpdm_crowd *c, int videos, int *skipped, gpdm_err *err)
+{
+    if (skipped) *skipped = 0;
+    if (!dir || !m || !model_skel || !c || !c->motion || c->n < 1)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "crowd: nothing to preview");
+    char path[PREVIEW_PATH_MAX];
+    if (!path_in(path, sizeof path, dir, ""))
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "crowd: output folder name too long");
+    mkdir(path, 0777); /* exists or fails: the first write reports it */
+    const int n = c->n, q = m->q, len = c->len;
+    const int nst = 1 + (n < STRIP_SAMPLES ? n : STRIP_SAMPLES);
+    int rc = GPDM_OK;
+    gpdm_viz_track *tr = calloc((size_t)n, sizeof *tr);
+    gpdm_viz_track strip[1 + STRIP_SAMPLES];
+    memset(strip, 0, sizeof strip);
+    double *Xinit = malloc(sizeof(double) * (size_t)m->N * q);
+    double *Xs = malloc(sizeof(double) * (size_t)len * q * LATENT_SAMPLES);
+    gpdm_motion train;
+    memset(&train, 0, sizeof train);
+    if (!tr || !Xinit || !Xs) rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
+    if (!rc) rc = latent_init_learned(dir, m, Xinit, err);
+    if (!rc) rc = latent_samples(dir, m, c, Xs, err);
+    if (!rc) rc = crowd_tracks(tr, c, err);
+    if (!rc) rc = motions_strip(dir, m, model_skel, c, &train, strip, nst, err);
+    if (!rc) rc = crowd_stills(dir, c, tr, err);
+    if (!rc && m->curve_n > 0) rc = learning_curve(dir, m, err);
+    if (!rc) rc = chain_plots(dir, c, err);
+    if (!rc && videos) rc = videos_write(dir, c, strip, nst, tr, skipped, err);
     if (tr)
         for (int i = 0; i < n; i++)
             gpdm_viz_track_free(&tr[i]);

@@ -168,16 +168,16 @@ typedef struct agent_idx {
     int *rot_acc; /* per joint, -1: static */
 } agent_idx;
 
-int gpdm_gltf_write_scene(const char *path, const gpdm_gltf_agent *ag, int n,
-                          const gpdm_gltf_opts *oin, gpdm_err *err)
+/* length of a bone (joint offset d); bones of length <= 1e-6 get no node */
+static double bone_len(const double d[3])
 {
-    gpdm_gltf_opts o;
-    if (oin)
-        o = *oin;
-    else
-        gpdm_gltf_opts_init(&o);
-    if (!path || !ag || n < 1) return gpdm_err_set(err, GPDM_ERR_INVALID, "gltf: no agents");
-    if (!(o.bone_width > 0) || !isfinite(o.bone_width)) o.bone_width = 0.04;
+    return sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+}
+
+/* GPDM_OK when every agent has a BVH-kind skeleton, a fitting finite motion and joints in
+ * parent-first order; else the first agent's error */
+static int check_agents(const gpdm_gltf_agent *ag, int n, gpdm_err *err)
+{
     for (int i = 0; i < n; i++) {
         const gpdm_skel *s = ag[i].skel;
         const gpdm_motion *m = ag[i].motion;
@@ -195,221 +195,246 @@ int gpdm_gltf_write_scene(const char *path, const gpdm_gltf_agent *ag, int n,
             if (s->joints[j].parent >= j)
                 return gpdm_err_set(err, GPDM_ERR_INVALID, "gltf: agent %d: joint order", i);
     }
+    return GPDM_OK;
+}
+
+/* bin_path: path with its extension replaced by .bin; bin_name: that file's name (the
+ * buffer's uri) */
+static int bin_names(const char *path, char *bin_path, size_t path_sz, char *bin_name,
+                     size_t name_sz, gpdm_err *err)
+{
     const char *slash = strrchr(path, '/');
     const char *base = slash ? slash + 1 : path;
     const char *dot = strrchr(base, '.');
     size_t stem = dot ? (size_t)(dot - path) : strlen(path);
-    char bin_path[4096], bin_name[512];
-    if (stem + 5 >= sizeof bin_path || strlen(base) + 5 >= sizeof bin_name)
+    if (stem + 5 >= path_sz || strlen(base) + 5 >= name_sz)
         return gpdm_err_set(err, GPDM_ERR_INVALID, "gltf: path too long");
-    snprintf(bin_path, sizeof bin_path, "%.*s.bin", (int)stem, path);
-    snprintf(bin_name, sizeof bin_name, "%.*s.bin",
-             (int)(dot ? (size_t)(dot - base) : strlen(base)), base);
+    snprintf(bin_path, path_sz, "%.*s.bin", (int)stem, path);
+    snprintf(bin_name, name_sz, "%.*s.bin", (int)(dot ? (size_t)(dot - base) : strlen(base)), base);
+    return GPDM_OK;
+}
 
-    gl g;
-    memset(&g, 0, sizeof g);
-    agent_idx *ix = calloc((size_t)n, sizeof *ix);
-    double *tmp = NULL;
-    int rc = GPDM_OK, pos_acc = -1, idx_acc = -1;
-    if (!ix) {
-        rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "gltf: out of memory");
-        goto done;
+/* the bone mesh all agents share: an octahedron along +y, base at 0, tip at 1 */
+static void add_bone_mesh(gl *g, int *pos_acc, int *idx_acc)
+{
+    static const double V[6 * 3] = {0,    0,   0, 0.5, 0.2, 0,    0, 0.2, 0.5,
+                                    -0.5, 0.2, 0, 0,   0.2, -0.5, 0, 1,   0};
+    double I[24];
+    for (int i = 0; i < 4; i++) {
+        int a = 1 + i, b = 1 + (i + 1) % 4;
+        I[6 * i + 0] = a, I[6 * i + 1] = b, I[6 * i + 2] = 0; /* lower cone */
+        I[6 * i + 3] = a, I[6 * i + 4] = 5, I[6 * i + 5] = b; /* upper cone */
     }
-    if (o.bones) {
-        static const double V[6 * 3] = {0,    0,   0, 0.5, 0.2, 0,    0, 0.2, 0.5,
-                                        -0.5, 0.2, 0, 0,   0.2, -0.5, 0, 1,   0};
-        double I[24];
-        for (int i = 0; i < 4; i++) {
-            int a = 1 + i, b = 1 + (i + 1) % 4;
-            I[6 * i + 0] = a, I[6 * i + 1] = b, I[6 * i + 2] = 0; /* lower cone */
-            I[6 * i + 3] = a, I[6 * i + 4] = 5, I[6 * i + 5] = b; /* upper cone */
-        }
-        pos_acc = add_acc(&g, V, 6, 3, GLTF_FLOAT, GLTF_ARRAY_BUFFER);
-        idx_acc = add_acc(&g, I, 24, 1, GLTF_USHORT, GLTF_ELEMENT_BUFFER);
+    *pos_acc = add_acc(g, V, 6, 3, GLTF_FLOAT, GLTF_ARRAY_BUFFER);
+    *idx_acc = add_acc(g, I, 24, 1, GLTF_USHORT, GLTF_ELEMENT_BUFFER);
+}
+
+/* the times accessor of agent i: shared with an earlier agent of the same frame count and
+ * frame time, else a new one (tmp: F scratch values) */
+static int agent_times(gl *g, const gpdm_gltf_agent *ag, const agent_idx *ix, int i, double *tmp)
+{
+    const gpdm_motion *m = ag[i].motion;
+    const int F = m->nframes;
+    for (int k = 0; k < i; k++)
+        if (ag[k].motion->nframes == F && ag[k].motion->frame_time == m->frame_time)
+            return ix[k].time_acc;
+    for (int f = 0; f < F; f++)
+        tmp[f] = f * m->frame_time;
+    return add_acc(g, tmp, F, 1, GLTF_FLOAT, 0);
+}
+
+/* the root's translation (offset + its channels) at every frame (tmp: 3 F scratch values) */
+static int root_path(gl *g, const gpdm_skel *s, const gpdm_motion *m, double *tmp)
+{
+    for (int f = 0; f < m->nframes; f++) {
+        double L[9], t[3];
+        gpdm_skel_joint_local(s, 0, m->data + (size_t)f * m->nchan, L, t);
+        for (int k = 0; k < 3; k++)
+            tmp[3 * f + k] = s->joints[0].offset[k] + t[k];
     }
-    for (int i = 0; i < n && !g.nomem; i++) {
-        const gpdm_skel *s = ag[i].skel;
-        const gpdm_motion *m = ag[i].motion;
-        const int F = m->nframes, J = s->njoints;
-        ix[i].rot_acc = malloc(sizeof(int) * (size_t)J);
-        free(tmp);
-        tmp = malloc(sizeof(double) * 4 * (size_t)F);
-        if (!ix[i].rot_acc || !tmp) {
-            g.nomem = 1;
-            break;
-        }
-        /* times: shared with an earlier agent of the same frame count and frame time */
-        ix[i].time_acc = -1;
-        for (int k = 0; k < i; k++)
-            if (ag[k].motion->nframes == F && ag[k].motion->frame_time == m->frame_time) {
-                ix[i].time_acc = ix[k].time_acc;
-                break;
-            }
-        if (ix[i].time_acc < 0) {
-            for (int f = 0; f < F; f++)
-                tmp[f] = f * m->frame_time;
-            ix[i].time_acc = add_acc(&g, tmp, F, 1, GLTF_FLOAT, 0);
-        }
+    return add_acc(g, tmp, m->nframes, 3, GLTF_FLOAT, 0);
+}
+
+/* rot_acc[j]: the rotation accessor of joint j (sign-continuous quaternions), -1 for a joint
+ * without channels or whose stored rotation never changes (tmp: 4 F scratch values) */
+static void joint_rotations(gl *g, const gpdm_skel *s, const gpdm_motion *m, double *tmp,
+                            int *rot_acc)
+{
+    const int F = m->nframes;
+    for (int j = 0; j < s->njoints; j++) {
+        rot_acc[j] = -1;
+        if (s->joints[j].nchan == 0) continue;
+        int moves = 0;
         for (int f = 0; f < F; f++) {
             double L[9], t[3];
-            gpdm_skel_joint_local(s, 0, m->data + (size_t)f * m->nchan, L, t);
-            for (int k = 0; k < 3; k++)
-                tmp[3 * f + k] = s->joints[0].offset[k] + t[k];
+            gpdm_skel_joint_local(s, j, m->data + (size_t)f * m->nchan, L, t);
+            gpdm_gltf_quat_from_mat(L, f ? tmp + 4 * (f - 1) : NULL, tmp + 4 * f);
+            if (f &&
+                ((float)tmp[4 * f] != (float)tmp[0] || (float)tmp[4 * f + 1] != (float)tmp[1] ||
+                 (float)tmp[4 * f + 2] != (float)tmp[2] || (float)tmp[4 * f + 3] != (float)tmp[3]))
+                moves = 1;
         }
-        ix[i].trans_acc = add_acc(&g, tmp, F, 3, GLTF_FLOAT, 0);
-        for (int j = 0; j < J; j++) {
-            ix[i].rot_acc[j] = -1;
-            if (s->joints[j].nchan == 0) continue;
-            int moves = 0;
-            for (int f = 0; f < F; f++) {
-                double L[9], t[3];
-                gpdm_skel_joint_local(s, j, m->data + (size_t)f * m->nchan, L, t);
-                gpdm_gltf_quat_from_mat(L, f ? tmp + 4 * (f - 1) : NULL, tmp + 4 * f);
-                if (f &&
-                    ((float)tmp[4 * f] != (float)tmp[0] || (float)tmp[4 * f + 1] != (float)tmp[1] ||
-                     (float)tmp[4 * f + 2] != (float)tmp[2] ||
-                     (float)tmp[4 * f + 3] != (float)tmp[3]))
-                    moves = 1;
-            }
-            if (moves || F == 1) ix[i].rot_acc[j] = add_acc(&g, tmp, F, 4, GLTF_FLOAT, 0);
-        }
+        if (moves || F == 1) rot_acc[j] = add_acc(g, tmp, F, 4, GLTF_FLOAT, 0);
     }
-    if (g.nomem) {
-        rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "gltf: out of memory");
-        goto done;
-    }
+}
 
-    /* the binary buffer */
+/* every agent's animation accessors into g and ix; g->nomem set on allocation failure */
+static void add_agents(gl *g, const gpdm_gltf_agent *ag, int n, agent_idx *ix)
+{
+    double *tmp = NULL;
+    for (int i = 0; i < n && !g->nomem; i++) {
+        const gpdm_skel *s = ag[i].skel;
+        const gpdm_motion *m = ag[i].motion;
+        ix[i].rot_acc = malloc(sizeof(int) * (size_t)s->njoints);
+        free(tmp);
+        tmp = malloc(sizeof(double) * 4 * (size_t)m->nframes);
+        if (!ix[i].rot_acc || !tmp) {
+            g->nomem = 1;
+            break;
+        }
+        ix[i].time_acc = agent_times(g, ag, ix, i, tmp);
+        ix[i].trans_acc = root_path(g, s, m, tmp);
+        joint_rotations(g, s, m, tmp, ix[i].rot_acc);
+    }
+    free(tmp);
+}
+
+static int write_bin(const char *bin_path, const gl *g, gpdm_err *err)
+{
     gpdm_afile bf;
-    rc = gpdm_afile_open(&bf, bin_path, err);
-    if (rc) goto done;
-    if (g.len && fwrite(g.bin, 1, g.len, bf.fp) != g.len) {
+    int rc = gpdm_afile_open(&bf, bin_path, err);
+    if (rc) return rc;
+    if (g->len && fwrite(g->bin, 1, g->len, bf.fp) != g->len) {
         gpdm_afile_abort(&bf);
-        rc = gpdm_err_set(err, GPDM_ERR_IO, "%s: write failed", bin_path);
-        goto done;
+        return gpdm_err_set(err, GPDM_ERR_IO, "%s: write failed", bin_path);
     }
-    rc = gpdm_afile_commit(&bf, err);
-    if (rc) goto done;
+    return gpdm_afile_commit(&bf, err);
+}
 
-    /* the JSON: compact, one top-level member per line */
-    gpdm_afile jf;
-    rc = gpdm_afile_open(&jf, path, err);
-    if (rc) goto done;
-    FILE *f = jf.fp;
-    fprintf(f, "{\"asset\":{\"version\":\"2.0\",\"generator\":");
-    put_str(f, o.generator ? o.generator : "gpdm crowd");
-    fprintf(f, "},\n\"extras\":{\"units\":\"m\",\"up\":\"+y\",\"agents\":%d},\n", n);
-    fprintf(f, "\"scene\":0,\n\"scenes\":[{\"name\":\"crowd\",\"nodes\":[");
-    /* node numbering: per agent a group node, then J joint nodes, then its bone nodes */
-    int *first = malloc(sizeof(int) * (size_t)(n + 1));
-    if (!first) {
-        gpdm_afile_abort(&jf);
-        rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "gltf: out of memory");
-        goto done;
-    }
+/* the list of the scene's root nodes; first[i]: agent i's group node, first[n]: the node
+ * count. Node numbering: per agent a group node, then J joint nodes, then its bone nodes. */
+static void put_scene_roots(FILE *f, const gpdm_gltf_agent *ag, int n, int bones, int *first)
+{
     int nodes = 0;
     for (int i = 0; i < n; i++) {
         first[i] = nodes;
         const gpdm_skel *s = ag[i].skel;
         int nb = 0;
-        if (o.bones)
-            for (int j = 1; j < s->njoints; j++) {
-                const double *d = s->joints[j].offset;
-                if (sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) > 1e-6) nb++;
-            }
+        if (bones)
+            for (int j = 1; j < s->njoints; j++)
+                if (bone_len(s->joints[j].offset) > 1e-6) nb++;
         nodes += 1 + s->njoints + nb;
         fprintf(f, "%s%d", i ? "," : "", first[i]);
     }
     first[n] = nodes;
-    fprintf(f, "]}],\n\"nodes\":[");
+}
+
+/* joint j's node of agent a (joint nodes from j0, bone nodes from bone): rest transform of
+ * frame 0, children = child joints, then the bones to them */
+static void put_joint_node(FILE *f, const gpdm_gltf_agent *a, int j, int j0, int bone, int bones)
+{
+    const gpdm_skel *s = a->skel;
+    const gpdm_joint *jt = &s->joints[j];
+    const int J = s->njoints;
+    double L[9], t[3], q[4], tr[3];
+    gpdm_skel_joint_local(s, j, a->motion->data, L, t);
+    gpdm_gltf_quat_from_mat(L, NULL, q);
+    for (int k = 0; k < 3; k++)
+        tr[k] = jt->offset[k] + (j == 0 ? t[k] : 0);
+    char nm[GPDM_NAME_MAX + 64];
+    snprintf(nm, sizeof nm, "%s:%s", a->name, jt->name);
+    fprintf(f, ",\n{\"name\":");
+    put_str(f, nm);
+    fprintf(f, ",\"translation\":");
+    put_vec(f, tr, 3);
+    fprintf(f, ",\"rotation\":");
+    put_vec(f, q, 4);
+    int nc = 0;
+    for (int k = j + 1; k < J; k++)
+        if (s->joints[k].parent == j) fprintf(f, "%s%d", nc++ ? "," : ",\"children\":[", j0 + k);
+    if (bones) {
+        int bk = bone;
+        for (int k = 1; k < J; k++) {
+            if (!(bone_len(s->joints[k].offset) > 1e-6)) continue;
+            if (s->joints[k].parent == j) fprintf(f, "%s%d", nc++ ? "," : ",\"children\":[", bk);
+            bk++;
+        }
+    }
+    if (nc) fputc(']', f);
+    fputc('}', f);
+}
+
+/* agent a's bone nodes: the mesh turned onto each bone, scaled to its length */
+static void put_bone_nodes(FILE *f, const gpdm_gltf_agent *a, int mesh, double bone_width)
+{
+    const gpdm_skel *s = a->skel;
+    for (int k = 1; k < s->njoints; k++) {
+        const double *d = s->joints[k].offset;
+        double len = bone_len(d);
+        if (!(len > 1e-6)) continue;
+        double u[3] = {d[0] / len, d[1] / len, d[2] / len}, q[4];
+        quat_y_to(u, q);
+        double w = fmin(bone_width, 0.5 * len);
+        double sc[3] = {w, len, w};
+        char nm[GPDM_NAME_MAX + 64];
+        snprintf(nm, sizeof nm, "%s:%s.bone", a->name, s->joints[k].name);
+        fprintf(f, ",\n{\"name\":");
+        put_str(f, nm);
+        fprintf(f, ",\"rotation\":");
+        put_vec(f, q, 4);
+        fprintf(f, ",\"scale\":");
+        put_vec(f, sc, 3);
+        fprintf(f, ",\"mesh\":%d}", mesh);
+    }
+}
+
+/* the "nodes" array: per agent its group node, joint nodes and bone nodes */
+static void put_nodes(FILE *f, const gpdm_gltf_agent *ag, int n, const gpdm_gltf_opts *o,
+                      const int *first)
+{
+    fprintf(f, "\"nodes\":[");
     for (int i = 0; i < n; i++) {
-        const gpdm_skel *s = ag[i].skel;
-        const gpdm_motion *m = ag[i].motion;
-        const int J = s->njoints, g0 = first[i], j0 = g0 + 1;
-        int bone = j0 + J;
+        const int J = ag[i].skel->njoints, j0 = first[i] + 1;
         fprintf(f, "%s\n{\"name\":", i ? "," : "");
         put_str(f, ag[i].name);
         fprintf(f, ",\"children\":[%d]}", j0);
-        /* bone node index per joint j (child of its parent's node), or -1 */
-        for (int j = 0; j < J; j++) {
-            const gpdm_joint *jt = &s->joints[j];
-            double L[9], t[3], q[4], tr[3];
-            gpdm_skel_joint_local(s, j, m->data, L, t);
-            gpdm_gltf_quat_from_mat(L, NULL, q);
-            for (int k = 0; k < 3; k++)
-                tr[k] = jt->offset[k] + (j == 0 ? t[k] : 0);
-            char nm[GPDM_NAME_MAX + 64];
-            snprintf(nm, sizeof nm, "%s:%s", ag[i].name, jt->name);
-            fprintf(f, ",\n{\"name\":");
-            put_str(f, nm);
-            fprintf(f, ",\"translation\":");
-            put_vec(f, tr, 3);
-            fprintf(f, ",\"rotation\":");
-            put_vec(f, q, 4);
-            /* children: child joints, then the bones to them */
-            int nc = 0;
-            for (int k = j + 1; k < J; k++)
-                if (s->joints[k].parent == j)
-                    fprintf(f, "%s%d", nc++ ? "," : ",\"children\":[", j0 + k);
-            if (o.bones) {
-                int bk = bone;
-                for (int k = 1; k < J; k++) {
-                    const double *d = s->joints[k].offset;
-                    if (!(sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) > 1e-6)) continue;
-                    if (s->joints[k].parent == j)
-                        fprintf(f, "%s%d", nc++ ? "," : ",\"children\":[", bk);
-                    bk++;
-                }
-            }
-            if (nc) fputc(']', f);
-            fputc('}', f);
-        }
-        if (o.bones)
-            for (int k = 1; k < J; k++) {
-                const double *d = s->joints[k].offset;
-                double len = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
-                if (!(len > 1e-6)) continue;
-                double u[3] = {d[0] / len, d[1] / len, d[2] / len}, q[4];
-                quat_y_to(u, q);
-                double w = fmin(o.bone_width, 0.5 * len);
-                double sc[3] = {w, len, w};
-                char nm[GPDM_NAME_MAX + 64];
-                snprintf(nm, sizeof nm, "%s:%s.bone", ag[i].name, s->joints[k].name);
-                fprintf(f, ",\n{\"name\":");
-                put_str(f, nm);
-                fprintf(f, ",\"rotation\":");
-                put_vec(f, q, 4);
-                fprintf(f, ",\"scale\":");
-                put_vec(f, sc, 3);
-                fprintf(f, ",\"mesh\":%d}", i);
-                bone++;
-            }
+        for (int j = 0; j < J; j++)
+            put_joint_node(f, &ag[i], j, j0, j0 + J, o->bones);
+        if (o->bones) put_bone_nodes(f, &ag[i], i, o->bone_width);
     }
     fprintf(f, "],\n");
-    if (o.bones) {
-        fprintf(f, "\"meshes\":[");
-        for (int i = 0; i < n; i++) {
-            fprintf(f, "%s\n{\"name\":", i ? "," : "");
-            put_str(f, ag[i].name);
-            fprintf(f,
-                    ",\"primitives\":[{\"attributes\":{\"POSITION\":%d},\"indices\":%d,"
-                    "\"material\":%d,\"mode\":4}]}",
-                    pos_acc, idx_acc, i);
-        }
-        fprintf(f, "],\n\"materials\":[");
-        for (int i = 0; i < n; i++) {
-            double c[4] = {ag[i].rgb[0], ag[i].rgb[1], ag[i].rgb[2], 1};
-            for (int k = 0; k < 3; k++)
-                c[k] = fmin(1, fmax(0, isfinite(c[k]) ? c[k] : 0.5));
-            fprintf(f, "%s\n{\"name\":", i ? "," : "");
-            put_str(f, ag[i].name);
-            fprintf(f, ",\"doubleSided\":true,\"pbrMetallicRoughness\":{\"baseColorFactor\":");
-            put_vec(f, c, 4);
-            fprintf(f, ",\"metallicFactor\":0,\"roughnessFactor\":0.8}}");
-        }
-        fprintf(f, "],\n");
+}
+
+/* one bone mesh and one material (the agent's colour) per agent */
+static void put_meshes(FILE *f, const gpdm_gltf_agent *ag, int n, int pos_acc, int idx_acc)
+{
+    fprintf(f, "\"meshes\":[");
+    for (int i = 0; i < n; i++) {
+        fprintf(f, "%s\n{\"name\":", i ? "," : "");
+        put_str(f, ag[i].name);
+        fprintf(f,
+                ",\"primitives\":[{\"attributes\":{\"POSITION\":%d},\"indices\":%d,"
+                "\"material\":%d,\"mode\":4}]}",
+                pos_acc, idx_acc, i);
     }
-    /* one animation, channels for every agent */
+    fprintf(f, "],\n\"materials\":[");
+    for (int i = 0; i < n; i++) {
+        double c[4] = {ag[i].rgb[0], ag[i].rgb[1], ag[i].rgb[2], 1};
+        for (int k = 0; k < 3; k++)
+            c[k] = fmin(1, fmax(0, isfinite(c[k]) ? c[k] : 0.5));
+        fprintf(f, "%s\n{\"name\":", i ? "," : "");
+        put_str(f, ag[i].name);
+        fprintf(f, ",\"doubleSided\":true,\"pbrMetallicRoughness\":{\"baseColorFactor\":");
+        put_vec(f, c, 4);
+        fprintf(f, ",\"metallicFactor\":0,\"roughnessFactor\":0.8}}");
+    }
+    fprintf(f, "],\n");
+}
+
+/* one animation, channels for every agent: its root's translation, then its moving joints */
+static void put_animation(FILE *f, const gpdm_gltf_agent *ag, int n, const agent_idx *ix,
+                          const int *first)
+{
     fprintf(f, "\"animations\":[{\"name\":\"crowd\",\"channels\":[");
     int ns = 0;
     for (int i = 0; i < n; i++) {
@@ -434,10 +459,15 @@ int gpdm_gltf_write_scene(const char *path, const gpdm_gltf_agent *ag, int n,
                         ix[i].time_acc, ix[i].rot_acc[j]);
     }
     fprintf(f, "]}],\n");
+}
+
+/* accessors, their bufferViews (one each) and the buffer (its uri: bin_name) */
+static void put_buffers(FILE *f, const gl *g, const char *bin_name)
+{
     static const char *type_name[5] = {"", "SCALAR", "", "VEC3", "VEC4"};
     fprintf(f, "\"accessors\":[");
-    for (int a = 0; a < g.na; a++) {
-        const acc *A = &g.a[a];
+    for (int a = 0; a < g->na; a++) {
+        const acc *A = &g->a[a];
         fprintf(f,
                 "%s\n{\"bufferView\":%d,\"componentType\":%d,\"count\":%d,\"type\":\"%s\",\"min\":",
                 a ? "," : "", a, A->ctype, A->count, type_name[A->ncomp]);
@@ -447,8 +477,8 @@ int gpdm_gltf_write_scene(const char *path, const gpdm_gltf_agent *ag, int n,
         fputc('}', f);
     }
     fprintf(f, "],\n\"bufferViews\":[");
-    for (int a = 0; a < g.na; a++) {
-        const acc *A = &g.a[a];
+    for (int a = 0; a < g->na; a++) {
+        const acc *A = &g->a[a];
         fprintf(f, "%s\n{\"buffer\":0,\"byteOffset\":%zu,\"byteLength\":%zu", a ? "," : "",
                 A->view_off, A->view_len);
         if (A->target) fprintf(f, ",\"target\":%d", A->target);
@@ -456,15 +486,70 @@ int gpdm_gltf_write_scene(const char *path, const gpdm_gltf_agent *ag, int n,
     }
     fprintf(f, "],\n\"buffers\":[{\"uri\":");
     put_str(f, bin_name);
-    fprintf(f, ",\"byteLength\":%zu}]\n}\n", g.len);
+    fprintf(f, ",\"byteLength\":%zu}]", g->len);
+}
+
+/* the JSON: compact, one top-level member per line */
+static int write_json(const char *path, const gpdm_gltf_agent *ag, int n, const gpdm_gltf_opts *o,
+                      const gl *g, const agent_idx *ix, int pos_acc, int idx_acc,
+                      const char *bin_name, gpdm_err *err)
+{
+    gpdm_afile jf;
+    int rc = gpdm_afile_open(&jf, path, err);
+    if (rc) return rc;
+    FILE *f = jf.fp;
+    fprintf(f, "{\"asset\":{\"version\":\"2.0\",\"generator\":");
+    put_str(f, o->generator ? o->generator : "gpdm crowd");
+    fprintf(f, "},\n\"extras\":{\"units\":\"m\",\"up\":\"+y\",\"agents\":%d},\n", n);
+    fprintf(f, "\"scene\":0,\n\"scenes\":[{\"name\":\"crowd\",\"nodes\":[");
+    int *first = malloc(sizeof(int) * (size_t)(n + 1));
+    if (!first) {
+        gpdm_afile_abort(&jf);
+        return gpdm_err_set(err, GPDM_ERR_NOMEM, "gltf: out of memory");
+    }
+    put_scene_roots(f, ag, n, o->bones, first);
+    fprintf(f, "]}],\n");
+    put_nodes(f, ag, n, o, first);
+    if (o->bones) put_meshes(f, ag, n, pos_acc, idx_acc);
+    put_animation(f, ag, n, ix, first);
+    put_buffers(f, g, bin_name);
+    fprintf(f, "\n}\n");
     free(first);
-    rc = gpdm_afile_commit(&jf, err);
-done:
-    if (ix)
+    return gpdm_afile_commit(&jf, err);
+}
+
+int gpdm_gltf_write_scene(const char *path, const gpdm_gltf_agent *ag, int n,
+                          const gpdm_gltf_opts *oin, gpdm_err *err)
+{
+    gpdm_gltf_opts o;
+    if (oin)
+        o = *oin;
+    else
+        gpdm_gltf_opts_init(&o);
+    if (!path || !ag || n < 1) return gpdm_err_set(err, GPDM_ERR_INVALID, "gltf: no agents");
+    if (!(o.bone_width > 0) || !isfinite(o.bone_width)) o.bone_width = 0.04;
+    int rc = check_agents(ag, n, err);
+    if (rc) return rc;
+    char bin_path[4096], bin_name[512];
+    rc = bin_names(path, bin_path, sizeof bin_path, bin_name, sizeof bin_name, err);
+    if (rc) return rc;
+
+    gl g;
+    memset(&g, 0, sizeof g);
+    int pos_acc = -1, idx_acc = -1;
+    agent_idx *ix = calloc((size_t)n, sizeof *ix);
+    if (!ix) {
+        rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "gltf: out of memory");
+    } else {
+        if (o.bones) add_bone_mesh(&g, &pos_acc, &idx_acc);
+        add_agents(&g, ag, n, ix);
+        if (g.nomem) rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "gltf: out of memory");
+        if (!rc) rc = write_bin(bin_path, &g, err); /* the binary buffer first */
+        if (!rc) rc = write_json(path, ag, n, &o, &g, ix, pos_acc, idx_acc, bin_name, err);
         for (int i = 0; i < n; i++)
             free(ix[i].rot_acc);
+    }
     free(ix);
-    free(tmp);
     free(g.bin);
     free(g.a);
     return rc;

@@ -188,18 +188,38 @@ static void draw_legend(cairo_t *cr, gpdm_viz_rect a, const gpdm_viz_series *s, 
     cairo_restore(cr);
 }
 
-/* the plot, with an equal-aspect option for latent planes */
-static void plot_draw_ex(cairo_t *cr, gpdm_viz_rect r, const gpdm_viz_plot_opts *o,
-                         const gpdm_viz_series *s, int ns, gpdm_viz_rect *area, int equal)
+/* the plot area inside r: room for the title, the tick labels and the axis labels */
+static gpdm_viz_rect plot_area(gpdm_viz_rect r, const gpdm_viz_plot_opts *o)
 {
     double top = r.y + (o->title ? 34 : 12);
     double left = r.x + (o->ylabel ? 74 : 58), right = r.x + r.w - 16;
     double bottom = r.y + r.h - (o->xlabel ? 44 : 28);
     if (right - left < 20) right = left + 20;
     if (bottom - top < 20) bottom = top + 20;
-    gpdm_viz_rect a = {left, top, right - left, bottom - top};
-    if (area) *area = a;
-    if (o->title) gpdm_viz_text(cr, r.x + r.w * 0.5, r.y + 22, 14, 1, 0.5, INK, o->title);
+    return (gpdm_viz_rect){left, top, right - left, bottom - top};
+}
+
+/* widens one axis so that a unit is as long on x as on y in area a (x padded first) */
+static void equal_aspect(gpdm_viz_rect a, axis *ax, axis *ay)
+{
+    double py = a.h / (ay->hi - ay->lo);
+    double xpad = 0.06 * (ax->hi - ax->lo);
+    ax->lo -= xpad, ax->hi += xpad;
+    double px = a.w / (ax->hi - ax->lo);
+    if (px > py) { /* widen x */
+        double need = a.w / py, c = 0.5 * (ax->lo + ax->hi);
+        ax->lo = c - need * 0.5, ax->hi = c + need * 0.5;
+    } else {
+        double need = a.h / px, c = 0.5 * (ay->lo + ay->hi);
+        ay->lo = c - need * 0.5, ay->hi = c + need * 0.5;
+    }
+}
+
+/* the axes: the data range (bands and reference line included), the options' limits, y
+ * padded (x stays tight: iterations, time); equal: same scale on both (linear y only) */
+static void plot_axes(const gpdm_viz_plot_opts *o, const gpdm_viz_series *s, int ns,
+                      gpdm_viz_rect a, int equal, axis *axp, axis *ayp)
+{
     double x0, x1, y0, y1;
     if (!data_range(s, ns, o->logy, &x0, &x1, &y0, &y1)) {
         x0 = 0, x1 = 1, y0 = o->logy ? 1 : 0, y1 = o->logy ? 10 : 1;
@@ -226,33 +246,70 @@ static void plot_draw_ex(cairo_t *cr, gpdm_viz_rect r, const gpdm_viz_plot_opts 
         }
         double pad = 0.06 * (y1 - y0);
         ay = (axis){y0 - (isfinite(o->ymin) ? 0 : pad), y1 + (isfinite(o->ymax) ? 0 : pad), 0};
-        if (!equal && !isfinite(o->xmin) && !isfinite(o->xmax)) {
-            /* x stays tight (iterations, time); */
-        }
-        if (equal) {
-            double px = a.w / (ax.hi - ax.lo), py = a.h / (ay.hi - ay.lo);
-            double xpad = 0.06 * (ax.hi - ax.lo);
-            ax.lo -= xpad, ax.hi += xpad;
-            px = a.w / (ax.hi - ax.lo);
-            if (px > py) { /* widen x */
-                double need = a.w / py, c = 0.5 * (ax.lo + ax.hi);
-                ax.lo = c - need * 0.5, ax.hi = c + need * 0.5;
-            } else {
-                double need = a.h / px, c = 0.5 * (ay.lo + ay.hi);
-                ay.lo = c - need * 0.5, ay.hi = c + need * 0.5;
-            }
+        if (equal) equal_aspect(a, &ax, &ay);
+    }
+    *axp = ax;
+    *ayp = ay;
+}
+
+/* data -> device coordinates: the plot area and its axes */
+typedef struct plot_map {
+    gpdm_viz_rect a;
+    axis ax, ay;
+} plot_map;
+
+static double map_x(const plot_map *pm, double x)
+{
+    return pm->a.x + ax_t(&pm->ax, x) * pm->a.w;
+}
+
+static double map_y(const plot_map *pm, double y)
+{
+    return pm->a.y + pm->a.h - ax_t(&pm->ay, y) * pm->a.h;
+}
+
+/* a horizontal grid line at device y py with its tick label */
+static void y_tick(cairo_t *cr, gpdm_viz_rect a, double py, const char *label)
+{
+    cairo_set_source_rgb(cr, GRID.r, GRID.g, GRID.b);
+    cairo_move_to(cr, a.x, floor(py) + 0.5);
+    cairo_line_to(cr, a.x + a.w, floor(py) + 0.5);
+    cairo_stroke(cr);
+    gpdm_viz_text(cr, a.x - 6, py + 4, 10, 0, 1, GREY, label);
+}
+
+/* log y: ticks at the powers of ten (1, 2, 5 times them on a short axis, every few on a
+ * long one) */
+static void y_ticks_log(cairo_t *cr, const plot_map *pm)
+{
+    const axis *ay = &pm->ay;
+    char buf[64];
+    double span = ay->hi - ay->lo;
+    int e0 = (int)floor(ay->lo), e1 = (int)ceil(ay->hi);
+    int every = span > 12 ? (int)ceil(span / 8) : 1;
+    for (int e = e0; e <= e1; e++) {
+        static const double mult[3] = {1, 2, 5};
+        for (int m = 0; m < (span < 2.5 ? 3 : 1); m++) {
+            if (every > 1 && (e % every)) continue;
+            double v = mult[m] * pow(10, e), t = ax_t(ay, v);
+            if (t < -1e-9 || t > 1 + 1e-9) continue;
+            double py = pm->a.y + pm->a.h - t * pm->a.h;
+            fmt_tick(buf, sizeof buf, v, 0, 1);
+            y_tick(cr, pm->a, py, buf);
         }
     }
-    cairo_save(cr);
-    cairo_set_source_rgb(cr, 1, 1, 1);
-    cairo_rectangle(cr, a.x, a.y, a.w, a.h);
-    cairo_fill(cr);
-    /* ticks and grid */
+}
+
+/* grid lines and tick labels of both axes */
+static void draw_grid(cairo_t *cr, const plot_map *pm)
+{
+    const gpdm_viz_rect a = pm->a;
+    const axis *ax = &pm->ax, *ay = &pm->ay;
     cairo_set_line_width(cr, 1);
     char buf[64];
-    double xstep = tick_step((ax.hi - ax.lo) / fmax(2, a.w / 80));
-    for (double v = ceil(ax.lo / xstep) * xstep; v <= ax.hi + 1e-9 * xstep; v += xstep) {
-        double px = a.x + ax_t(&ax, v) * a.w;
+    double xstep = tick_step((ax->hi - ax->lo) / fmax(2, a.w / 80));
+    for (double v = ceil(ax->lo / xstep) * xstep; v <= ax->hi + 1e-9 * xstep; v += xstep) {
+        double px = map_x(pm, v);
         cairo_set_source_rgb(cr, GRID.r, GRID.g, GRID.b);
         cairo_move_to(cr, floor(px) + 0.5, a.y);
         cairo_line_to(cr, floor(px) + 0.5, a.y + a.h);
@@ -260,118 +317,104 @@ static void plot_draw_ex(cairo_t *cr, gpdm_viz_rect r, const gpdm_viz_plot_opts 
         fmt_tick(buf, sizeof buf, v, xstep, 0);
         gpdm_viz_text(cr, px, a.y + a.h + 15, 10, 0, 0.5, GREY, buf);
     }
-    if (ay.log) {
-        double span = ay.hi - ay.lo;
-        int e0 = (int)floor(ay.lo), e1 = (int)ceil(ay.hi);
-        int every = span > 12 ? (int)ceil(span / 8) : 1;
-        for (int e = e0; e <= e1; e++) {
-            static const double mult[3] = {1, 2, 5};
-            for (int m = 0; m < (span < 2.5 ? 3 : 1); m++) {
-                if (every > 1 && (e % every)) continue;
-                double v = mult[m] * pow(10, e), t = ax_t(&ay, v);
-                if (t < -1e-9 || t > 1 + 1e-9) continue;
-                double py = a.y + a.h - t * a.h;
-                cairo_set_source_rgb(cr, GRID.r, GRID.g, GRID.b);
-                cairo_move_to(cr, a.x, floor(py) + 0.5);
-                cairo_line_to(cr, a.x + a.w, floor(py) + 0.5);
-                cairo_stroke(cr);
-                fmt_tick(buf, sizeof buf, v, 0, 1);
-                gpdm_viz_text(cr, a.x - 6, py + 4, 10, 0, 1, GREY, buf);
-            }
-        }
-    } else {
-        double ystep = tick_step((ay.hi - ay.lo) / fmax(2, a.h / 55));
-        for (double v = ceil(ay.lo / ystep) * ystep; v <= ay.hi + 1e-9 * ystep; v += ystep) {
-            double py = a.y + a.h - ax_t(&ay, v) * a.h;
-            cairo_set_source_rgb(cr, GRID.r, GRID.g, GRID.b);
-            cairo_move_to(cr, a.x, floor(py) + 0.5);
-            cairo_line_to(cr, a.x + a.w, floor(py) + 0.5);
-            cairo_stroke(cr);
-            fmt_tick(buf, sizeof buf, v, ystep, 0);
-            gpdm_viz_text(cr, a.x - 6, py + 4, 10, 0, 1, GREY, buf);
-        }
+    if (ay->log) {
+        y_ticks_log(cr, pm);
+        return;
     }
-    /* reference line */
-    cairo_rectangle(cr, a.x, a.y, a.w, a.h);
-    cairo_clip(cr);
-    if (isfinite(o->hline) && (!o->logy || o->hline > 0)) {
-        double py = a.y + a.h - ax_t(&ay, o->hline) * a.h;
-        double dash[2] = {6, 4};
-        cairo_set_dash(cr, dash, 2, 0);
-        cairo_set_source_rgb(cr, GREY.r, GREY.g, GREY.b);
-        cairo_set_line_width(cr, 1.5);
-        cairo_move_to(cr, a.x, py);
-        cairo_line_to(cr, a.x + a.w, py);
-        cairo_stroke(cr);
-        cairo_set_dash(cr, NULL, 0, 0);
+    double ystep = tick_step((ay->hi - ay->lo) / fmax(2, a.h / 55));
+    for (double v = ceil(ay->lo / ystep) * ystep; v <= ay->hi + 1e-9 * ystep; v += ystep) {
+        fmt_tick(buf, sizeof buf, v, ystep, 0);
+        y_tick(cr, a, map_y(pm, v), buf);
     }
-    /* bands (under every line) */
-    for (int k = 0; k < ns; k++) {
-        if (!s[k].lo || !s[k].hi) continue;
-        gpdm_viz_rgb c = gpdm_viz_palette(gpdm_viz_color_index(s[k].color, k));
-        cairo_set_source_rgba(cr, c.r, c.g, c.b, 0.22);
-        for (int i = 0; i < s[k].n;) { /* one polygon per finite run */
-            int j = i;
-            while (j < s[k].n && band_ok(o, &s[k], j)) j++;
-            if (j - i >= 2) {
-                double bx, px, py;
-                for (int t = i; t < j; t++) {
-                    series_x(&s[k], t, &bx);
-                    px = a.x + ax_t(&ax, bx) * a.w;
-                    py = a.y + a.h - ax_t(&ay, s[k].hi[t]) * a.h;
-                    if (t == i) cairo_move_to(cr, px, py);
-                    else cairo_line_to(cr, px, py);
-                }
-                for (int t = j - 1; t >= i; t--) {
-                    series_x(&s[k], t, &bx);
-                    px = a.x + ax_t(&ax, bx) * a.w;
-                    py = a.y + a.h - ax_t(&ay, s[k].lo[t]) * a.h;
-                    cairo_line_to(cr, px, py);
-                }
-                cairo_close_path(cr);
-                cairo_fill(cr);
+}
+
+/* the dashed reference line at y = v */
+static void draw_hline(cairo_t *cr, const plot_map *pm, double v)
+{
+    double py = map_y(pm, v);
+    double dash[2] = {6, 4};
+    cairo_set_dash(cr, dash, 2, 0);
+    cairo_set_source_rgb(cr, GREY.r, GREY.g, GREY.b);
+    cairo_set_line_width(cr, 1.5);
+    cairo_move_to(cr, pm->a.x, py);
+    cairo_line_to(cr, pm->a.x + pm->a.w, py);
+    cairo_stroke(cr);
+    cairo_set_dash(cr, NULL, 0, 0);
+}
+
+/* the band lo..hi of series s (number k), one polygon per run of drawable samples */
+static void draw_band(cairo_t *cr, const plot_map *pm, const gpdm_viz_plot_opts *o,
+                      const gpdm_viz_series *s, int k)
+{
+    gpdm_viz_rgb c = gpdm_viz_palette(gpdm_viz_color_index(s->color, k));
+    cairo_set_source_rgba(cr, c.r, c.g, c.b, 0.22);
+    for (int i = 0; i < s->n;) {
+        int j = i;
+        while (j < s->n && band_ok(o, s, j)) j++;
+        if (j - i >= 2) {
+            double bx;
+            for (int t = i; t < j; t++) {
+                series_x(s, t, &bx);
+                double px = map_x(pm, bx), py = map_y(pm, s->hi[t]);
+                if (t == i) cairo_move_to(cr, px, py);
+                else cairo_line_to(cr, px, py);
             }
-            i = j > i ? j : i + 1;
-        }
-    }
-    /* series */
-    cairo_set_line_join(cr, CAIRO_LINE_JOIN_ROUND);
-    cairo_set_line_cap(cr, CAIRO_LINE_CAP_ROUND);
-    for (int k = 0; k < ns; k++) {
-        gpdm_viz_rgb c = gpdm_viz_palette(gpdm_viz_color_index(s[k].color, k));
-        cairo_set_source_rgb(cr, c.r, c.g, c.b);
-        cairo_set_line_width(cr, s[k].width > 0 ? s[k].width : 2);
-        double dash[2] = {6, 4};
-        cairo_set_dash(cr, dash, s[k].dashed ? 2 : 0, 0);
-        int pen = 0;
-        for (int i = 0; i < s[k].n; i++) {
-            double x, y = s[k].y[i];
-            series_x(&s[k], i, &x);
-            if (!isfinite(x) || !isfinite(y) || (o->logy && !(y > 0))) {
-                pen = 0;
-                continue;
+            for (int t = j - 1; t >= i; t--) {
+                series_x(s, t, &bx);
+                cairo_line_to(cr, map_x(pm, bx), map_y(pm, s->lo[t]));
             }
-            double px = a.x + ax_t(&ax, x) * a.w, py = a.y + a.h - ax_t(&ay, y) * a.h;
-            if (pen) cairo_line_to(cr, px, py);
-            else cairo_move_to(cr, px, py);
-            pen = 1;
-        }
-        cairo_stroke(cr);
-        cairo_set_dash(cr, NULL, 0, 0);
-        if (s[k].points) {
-            for (int i = 0; i < s[k].n; i++) {
-                double x, y = s[k].y[i];
-                series_x(&s[k], i, &x);
-                if (!isfinite(x) || !isfinite(y) || (o->logy && !(y > 0))) continue;
-                double px = a.x + ax_t(&ax, x) * a.w, py = a.y + a.h - ax_t(&ay, y) * a.h;
-                cairo_new_sub_path(cr);
-                cairo_arc(cr, px, py, 2.2, 0, 2 * M_PI_VIZ);
-            }
+            cairo_close_path(cr);
             cairo_fill(cr);
         }
+        i = j > i ? j : i + 1;
     }
-    cairo_reset_clip(cr);
-    if (o->legend) draw_legend(cr, a, s, ns, isfinite(o->hline) ? o->hline_label : NULL);
+}
+
+/* sample i of s at (*x, *y); 1 when it can be drawn (finite, positive on a log axis) */
+static int sample_ok(const gpdm_viz_plot_opts *o, const gpdm_viz_series *s, int i, double *x,
+                     double *y)
+{
+    *y = s->y[i];
+    series_x(s, i, x);
+    return !(!isfinite(*x) || !isfinite(*y) || (o->logy && !(*y > 0)));
+}
+
+/* series s (number k): its line, broken where a sample cannot be drawn, and its points */
+static void draw_series(cairo_t *cr, const plot_map *pm, const gpdm_viz_plot_opts *o,
+                        const gpdm_viz_series *s, int k)
+{
+    gpdm_viz_rgb c = gpdm_viz_palette(gpdm_viz_color_index(s->color, k));
+    cairo_set_source_rgb(cr, c.r, c.g, c.b);
+    cairo_set_line_width(cr, s->width > 0 ? s->width : 2);
+    double dash[2] = {6, 4};
+    cairo_set_dash(cr, dash, s->dashed ? 2 : 0, 0);
+    int pen = 0;
+    for (int i = 0; i < s->n; i++) {
+        double x, y;
+        if (!sample_ok(o, s, i, &x, &y)) {
+            pen = 0;
+            continue;
+        }
+        double px = map_x(pm, x), py = map_y(pm, y);
+        if (pen) cairo_line_to(cr, px, py);
+        else cairo_move_to(cr, px, py);
+        pen = 1;
+    }
+    cairo_stroke(cr);
+    cairo_set_dash(cr, NULL, 0, 0);
+    if (!s->points) return;
+    for (int i = 0; i < s->n; i++) {
+        double x, y;
+        if (!sample_ok(o, s, i, &x, &y)) continue;
+        cairo_new_sub_path(cr);
+        cairo_arc(cr, map_x(pm, x), map_y(pm, y), 2.2, 0, 2 * M_PI_VIZ);
+    }
+    cairo_fill(cr);
+}
+
+/* the frame round area a and the axis labels in r */
+static void draw_frame(cairo_t *cr, gpdm_viz_rect r, gpdm_viz_rect a, const gpdm_viz_plot_opts *o)
+{
     cairo_set_source_rgb(cr, FRAME.r, FRAME.g, FRAME.b);
     cairo_set_line_width(cr, 1);
     cairo_rectangle(cr, floor(a.x) + 0.5, floor(a.y) + 0.5, floor(a.w), floor(a.h));
@@ -384,6 +427,34 @@ static void plot_draw_ex(cairo_t *cr, gpdm_viz_rect r, const gpdm_viz_plot_opts 
         gpdm_viz_text(cr, 0, 0, 12, 0, 0.5, INK, o->ylabel);
         cairo_restore(cr);
     }
+}
+
+/* the plot, with an equal-aspect option for latent planes */
+static void plot_draw_ex(cairo_t *cr, gpdm_viz_rect r, const gpdm_viz_plot_opts *o,
+                         const gpdm_viz_series *s, int ns, gpdm_viz_rect *area, int equal)
+{
+    gpdm_viz_rect a = plot_area(r, o);
+    if (area) *area = a;
+    if (o->title) gpdm_viz_text(cr, r.x + r.w * 0.5, r.y + 22, 14, 1, 0.5, INK, o->title);
+    plot_map pm = {.a = a};
+    plot_axes(o, s, ns, a, equal, &pm.ax, &pm.ay);
+    cairo_save(cr);
+    cairo_set_source_rgb(cr, 1, 1, 1);
+    cairo_rectangle(cr, a.x, a.y, a.w, a.h);
+    cairo_fill(cr);
+    draw_grid(cr, &pm);
+    cairo_rectangle(cr, a.x, a.y, a.w, a.h);
+    cairo_clip(cr);
+    if (isfinite(o->hline) && (!o->logy || o->hline > 0)) draw_hline(cr, &pm, o->hline);
+    for (int k = 0; k < ns; k++) /* bands under every line */
+        if (s[k].lo && s[k].hi) draw_band(cr, &pm, o, &s[k], k);
+    cairo_set_line_join(cr, CAIRO_LINE_JOIN_ROUND);
+    cairo_set_line_cap(cr, CAIRO_LINE_CAP_ROUND);
+    for (int k = 0; k < ns; k++)
+        draw_series(cr, &pm, o, &s[k], k);
+    cairo_reset_clip(cr);
+    if (o->legend) draw_legend(cr, a, s, ns, isfinite(o->hline) ? o->hline_label : NULL);
+    draw_frame(cr, r, a, o);
     cairo_restore(cr);
 }
 
@@ -625,14 +696,10 @@ static void latent_2d(cairo_t *cr, gpdm_viz_rect r, const gpdm_viz_latent_panel 
     free(ser);
 }
 
-static void latent_3d(cairo_t *cr, gpdm_viz_rect r, const gpdm_viz_latent_panel *p,
-                      gpdm_viz_rect *area)
+/* the common scale of a 3-D panel: the centre c of the trajectories' box and the half
+ * width of its longest side (with a margin) */
+static double latent_cube(const gpdm_viz_latent_panel *p, double c[3])
 {
-    double top = r.y + (p->title ? 34 : 10);
-    gpdm_viz_rect a = {r.x + 10, top, r.w - 20, r.y + r.h - top - 10};
-    if (area) *area = a;
-    if (p->title) gpdm_viz_text(cr, r.x + r.w * 0.5, r.y + 22, 14, 1, 0.5, INK, p->title);
-    /* common scale: latent (d1, d2, d3) -> world (z, x, y): d1 runs across the view, d3 up */
     double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
     for (int k = 0; k < p->ntr; k++) {
         const gpdm_viz_traj *t = &p->tr[k];
@@ -645,14 +712,136 @@ static void latent_3d(cairo_t *cr, gpdm_viz_rect r, const gpdm_viz_latent_panel 
                 if (v > hi[d]) hi[d] = v;
             }
     }
-    double half = 0, c[3];
+    double half = 0;
     for (int d = 0; d < 3; d++) {
         if (!(hi[d] >= lo[d])) lo[d] = -1, hi[d] = 1;
         c[d] = 0.5 * (lo[d] + hi[d]);
         if (0.5 * (hi[d] - lo[d]) > half) half = 0.5 * (hi[d] - lo[d]);
     }
     if (!(half > 0)) half = 1;
-    half *= 1.08;
+    return half * 1.08;
+}
+
+/* the cube's back face across world axis axis_n (the side facing away from the viewer),
+ * with grid lines every step latent units (c, half: the cube's scale) */
+static void draw_back_face(cairo_t *cr, const gpdm_viz_camera *cam, int axis_n, const double c[3],
+                           double half, double step)
+{
+    double sgn = cam->w[axis_n] > 0 ? -1 : 1;
+    int e1 = (axis_n + 1) % 3, e2 = (axis_n + 2) % 3;
+    double q[4][3];
+    for (int m = 0; m < 4; m++) {
+        q[m][axis_n] = sgn;
+        q[m][e1] = (m == 1 || m == 2) ? 1 : -1;
+        q[m][e2] = (m >= 2) ? 1 : -1;
+    }
+    cairo_new_path(cr);
+    for (int m = 0; m < 4; m++) {
+        double x, y;
+        gpdm_viz_camera_project(cam, q[m], &x, &y, NULL);
+        if (m) cairo_line_to(cr, x, y);
+        else cairo_move_to(cr, x, y);
+    }
+    cairo_close_path(cr);
+    cairo_set_source_rgb(cr, 1, 1, 1);
+    cairo_fill_preserve(cr);
+    cairo_set_source_rgb(cr, FRAME.r, FRAME.g, FRAME.b);
+    cairo_stroke(cr);
+    cairo_set_source_rgb(cr, GRID.r, GRID.g, GRID.b);
+    for (int e = 0; e < 2; e++) {
+        int ea = e ? e2 : e1, eb = e ? e1 : e2;
+        /* world axis ea <-> latent dim: world x = d2, y = d3, z = d1 */
+        int dim = ea == 0 ? 1 : ea == 1 ? 2 : 0;
+        for (double v = ceil((c[dim] - half) / step) * step; v <= c[dim] + half; v += step) {
+            double u = (v - c[dim]) / half, p0[3], p1[3], x0, y0, x1, y1;
+            p0[axis_n] = p1[axis_n] = sgn;
+            p0[ea] = p1[ea] = u;
+            p0[eb] = -1;
+            p1[eb] = 1;
+            gpdm_viz_camera_project(cam, p0, &x0, &y0, NULL);
+            gpdm_viz_camera_project(cam, p1, &x1, &y1, NULL);
+            cairo_move_to(cr, x0, y0);
+            cairo_line_to(cr, x1, y1);
+        }
+        cairo_stroke(cr);
+    }
+}
+
+/* axis names at the middle of three outer edges on the floor / back */
+static void draw_axis_names(cairo_t *cr, const gpdm_viz_camera *cam)
+{
+    static const char *names[3] = {"x1", "x2", "x3"};
+    for (int d = 0; d < 3; d++) {
+        int wa = d == 0 ? 2 : d == 1 ? 0 : 1;
+        double p[3] = {cam->w[0] > 0 ? 1.15 : -1.15, -1.15, cam->w[2] > 0 ? 1.15 : -1.15};
+        p[wa] = 0;
+        if (wa == 1) { /* vertical axis: at the back-left corner */
+            p[0] = cam->w[0] > 0 ? -1.12 : 1.12;
+            p[2] = cam->w[2] > 0 ? 1.12 : -1.12;
+        }
+        double x, y;
+        gpdm_viz_camera_project(cam, p, &x, &y, NULL);
+        gpdm_viz_text(cr, x, y + 4, 12, 0, 0.5, INK, names[d]);
+    }
+}
+
+/* frame i of t in the cube's world coordinates w (latent (d1, d2, d3) -> world (z, x, y));
+ * 1 when all three are finite */
+static int cube_point(const gpdm_viz_traj *t, int i, const double c[3], double half, double w[3])
+{
+    w[0] = (tx(t, i, 1) - c[1]) / half;
+    w[1] = (tx(t, i, 2) - c[2]) / half;
+    w[2] = (tx(t, i, 0) - c[0]) / half;
+    return isfinite(w[0]) && isfinite(w[1]) && isfinite(w[2]);
+}
+
+/* trajectory t (number k) in the cube: a line per sequence, broken at non-finite frames,
+ * and its points */
+static void draw_traj_3d(cairo_t *cr, const gpdm_viz_camera *cam, const gpdm_viz_traj *t, int k,
+                         const double c[3], double half)
+{
+    gpdm_viz_rgb col = gpdm_viz_palette(gpdm_viz_color_index(t->color, k));
+    cairo_set_source_rgb(cr, col.r, col.g, col.b);
+    cairo_set_line_width(cr, t->color == GPDM_VIZ_COLOR_TRAIN ? 2.2 : 1.6);
+    double dash[2] = {6, 4};
+    cairo_set_dash(cr, dash, t->dashed ? 2 : 0, 0);
+    int sa, sb;
+    for (int s = 0; traj_seq(t, s, &sa, &sb); s++) {
+        int pen = 0;
+        for (int i = sa; i < sb; i++) {
+            double w[3], x, y;
+            if (!cube_point(t, i, c, half, w)) {
+                pen = 0;
+                continue;
+            }
+            gpdm_viz_camera_project(cam, w, &x, &y, NULL);
+            if (pen) cairo_line_to(cr, x, y);
+            else cairo_move_to(cr, x, y);
+            pen = 1;
+        }
+        cairo_stroke(cr);
+        if (t->points) {
+            for (int i = sa; i < sb; i++) {
+                double w[3], x, y;
+                if (!cube_point(t, i, c, half, w)) continue;
+                gpdm_viz_camera_project(cam, w, &x, &y, NULL);
+                cairo_new_sub_path(cr);
+                cairo_arc(cr, x, y, 2.0, 0, 2 * M_PI_VIZ);
+            }
+            cairo_fill(cr);
+        }
+    }
+    cairo_set_dash(cr, NULL, 0, 0);
+}
+
+static void latent_3d(cairo_t *cr, gpdm_viz_rect r, const gpdm_viz_latent_panel *p,
+                      gpdm_viz_rect *area)
+{
+    double top = r.y + (p->title ? 34 : 10);
+    gpdm_viz_rect a = {r.x + 10, top, r.w - 20, r.y + r.h - top - 10};
+    if (area) *area = a;
+    if (p->title) gpdm_viz_text(cr, r.x + r.w * 0.5, r.y + 22, 14, 1, 0.5, INK, p->title);
+    double c[3], half = latent_cube(p, c);
     double box[8 * 3];
     for (int m = 0; m < 8; m++) {
         box[3 * m] = (m & 1) ? 1 : -1;
@@ -665,105 +854,16 @@ static void latent_3d(cairo_t *cr, gpdm_viz_rect r, const gpdm_viz_latent_panel 
     cairo_save(cr);
     cairo_rectangle(cr, a.x, a.y, a.w, a.h);
     cairo_clip(cr);
-    /* back faces of the cube with a grid */
     double step = gpdm_viz_nice_step(half / 2.5);
     cairo_set_line_width(cr, 1);
-    for (int axis_n = 0; axis_n < 3; axis_n++) {
-        /* face normal along world axis axis_n; pick the side facing away from the viewer */
-        double sgn = cam.w[axis_n] > 0 ? -1 : 1;
-        int e1 = (axis_n + 1) % 3, e2 = (axis_n + 2) % 3;
-        double q[4][3];
-        for (int m = 0; m < 4; m++) {
-            q[m][axis_n] = sgn;
-            q[m][e1] = (m == 1 || m == 2) ? 1 : -1;
-            q[m][e2] = (m >= 2) ? 1 : -1;
-        }
-        cairo_new_path(cr);
-        for (int m = 0; m < 4; m++) {
-            double x, y;
-            gpdm_viz_camera_project(&cam, q[m], &x, &y, NULL);
-            if (m) cairo_line_to(cr, x, y);
-            else cairo_move_to(cr, x, y);
-        }
-        cairo_close_path(cr);
-        cairo_set_source_rgb(cr, 1, 1, 1);
-        cairo_fill_preserve(cr);
-        cairo_set_source_rgb(cr, FRAME.r, FRAME.g, FRAME.b);
-        cairo_stroke(cr);
-        cairo_set_source_rgb(cr, GRID.r, GRID.g, GRID.b);
-        for (int e = 0; e < 2; e++) {
-            int ea = e ? e2 : e1, eb = e ? e1 : e2;
-            /* world axis ea <-> latent dim: world x = d2, y = d3, z = d1 */
-            int dim = ea == 0 ? 1 : ea == 1 ? 2 : 0;
-            for (double v = ceil((c[dim] - half) / step) * step; v <= c[dim] + half; v += step) {
-                double u = (v - c[dim]) / half, p0[3], p1[3], x0, y0, x1, y1;
-                p0[axis_n] = p1[axis_n] = sgn;
-                p0[ea] = p1[ea] = u;
-                p0[eb] = -1;
-                p1[eb] = 1;
-                gpdm_viz_camera_project(&cam, p0, &x0, &y0, NULL);
-                gpdm_viz_camera_project(&cam, p1, &x1, &y1, NULL);
-                cairo_move_to(cr, x0, y0);
-                cairo_line_to(cr, x1, y1);
-            }
-            cairo_stroke(cr);
-        }
-    }
-    /* axis names at the middle of three outer edges on the floor / back */
-    static const char *names[3] = {"x1", "x2", "x3"};
-    for (int d = 0; d < 3; d++) {
-        int wa = d == 0 ? 2 : d == 1 ? 0 : 1;
-        double p[3] = {cam.w[0] > 0 ? 1.15 : -1.15, -1.15, cam.w[2] > 0 ? 1.15 : -1.15};
-        p[wa] = 0;
-        if (wa == 1) { /* vertical axis: at the back-left corner */
-            p[0] = cam.w[0] > 0 ? -1.12 : 1.12;
-            p[2] = cam.w[2] > 0 ? 1.12 : -1.12;
-        }
-        double x, y;
-        gpdm_viz_camera_project(&cam, p, &x, &y, NULL);
-        gpdm_viz_text(cr, x, y + 4, 12, 0, 0.5, INK, names[d]);
-    }
+    for (int axis_n = 0; axis_n < 3; axis_n++)
+        draw_back_face(cr, &cam, axis_n, c, half, step);
+    draw_axis_names(cr, &cam);
     /* trajectories, in list order (training first, samples over it) */
     cairo_set_line_join(cr, CAIRO_LINE_JOIN_ROUND);
     cairo_set_line_cap(cr, CAIRO_LINE_CAP_ROUND);
-    for (int k = 0; k < p->ntr; k++) {
-        const gpdm_viz_traj *t = &p->tr[k];
-        if (!traj_ok(t, 3)) continue;
-        gpdm_viz_rgb col = gpdm_viz_palette(gpdm_viz_color_index(t->color, k));
-        cairo_set_source_rgb(cr, col.r, col.g, col.b);
-        cairo_set_line_width(cr, t->color == GPDM_VIZ_COLOR_TRAIN ? 2.2 : 1.6);
-        double dash[2] = {6, 4};
-        cairo_set_dash(cr, dash, t->dashed ? 2 : 0, 0);
-        int sa, sb;
-        for (int s = 0; traj_seq(t, s, &sa, &sb); s++) {
-            int pen = 0;
-            for (int i = sa; i < sb; i++) {
-                double w[3] = {(tx(t, i, 1) - c[1]) / half, (tx(t, i, 2) - c[2]) / half,
-                               (tx(t, i, 0) - c[0]) / half}, x, y;
-                if (!isfinite(w[0]) || !isfinite(w[1]) || !isfinite(w[2])) {
-                    pen = 0;
-                    continue;
-                }
-                gpdm_viz_camera_project(&cam, w, &x, &y, NULL);
-                if (pen) cairo_line_to(cr, x, y);
-                else cairo_move_to(cr, x, y);
-                pen = 1;
-            }
-            cairo_stroke(cr);
-            if (t->points) {
-                for (int i = sa; i < sb; i++) {
-                    double w[3] = {(tx(t, i, 1) - c[1]) / half, (tx(t, i, 2) - c[2]) / half,
-                                   (tx(t, i, 0) - c[0]) / half}, x, y;
-                    if (!isfinite(w[0]) || !isfinite(w[1]) || !isfinite(w[2])) continue;
-                    gpdm_viz_camera_project(&cam, w, &x, &y, NULL);
-                    cairo_new_sub_path(cr);
-                    cairo_arc(cr, x, y, 2.0, 0, 2 * M_PI_VIZ);
-                }
-                cairo_fill(cr);
-            }
-        }
-        cairo_set_dash(cr, NULL, 0, 0);
-    }
+    for (int k = 0; k < p->ntr; k++)
+        if (traj_ok(&p->tr[k], 3)) draw_traj_3d(cr, &cam, &p->tr[k], k, c, half);
     cairo_restore(cr);
 }
 

@@ -227,50 +227,83 @@ static int jscalar(jscan *j, char *out, size_t n)
     return 1;
 }
 
+/* the bracket closing c when c opens an object or an array, else 0 */
+static char jclose_of(char c) { return c == '{' ? '}' : c == '[' ? ']' : 0; }
+
 static int jvalue(jscan *j, const char *key, int depth);
 
+/* one object member "k": value; its key path key.k names it while depth < 2 */
+static int jmember(jscan *j, const char *key, int depth)
+{
+    char k[128] = "", sub[160];
+    if (!jstr(j, k, sizeof k)) return 0;
+    jws(j);
+    if (j->i >= j->n || j->s[j->i] != ':') return 0;
+    j->i++;
+    jws(j);
+    snprintf(sub, sizeof sub, "%s%s%s", key, key[0] ? "." : "", k);
+    return jvalue(j, depth < 2 ? sub : "", depth + 1);
+}
+
+/* the text of an array's first 8 scalar values, and whether all its values are scalars */
+typedef struct jlist {
+    char text[200];
+    size_t len;
+    int all_scalar;
+} jlist;
+
+/* array element number count: a nested value (not listed), or a scalar listed in l */
+static int jelement(jscan *j, int depth, int count, jlist *l)
+{
+    jws(j);
+    if (j->i < j->n && jclose_of(j->s[j->i])) {
+        l->all_scalar = 0;
+        return jvalue(j, "", depth + 1);
+    }
+    char v[64];
+    if (j->i < j->n && j->s[j->i] == '"') {
+        char sv[60];
+        if (!jstr(j, sv, sizeof sv)) return 0;
+        snprintf(v, sizeof v, "\"%s\"", sv);
+    } else if (!jscalar(j, v, sizeof v)) return 0;
+    if (count < 8 && l->len + strlen(v) + 3 < sizeof l->text)
+        l->len += (size_t)snprintf(l->text + l->len, sizeof l->text - l->len, "%s%s",
+                                   count ? ", " : "", v);
+    return 1;
+}
+
+/* an array's one row (its first values: list, or how many), in place of its elements' rows
+ * (from saved on) */
+static void jarray_row(jscan *j, const char *key, int saved, int count, int all_scalar,
+                       const char *list)
+{
+    char v[240]; /* room for any count; the row keeps its first 199 characters (jadd) */
+    if (all_scalar && count <= 8) snprintf(v, sizeof v, "[%s]", list);
+    else if (all_scalar) snprintf(v, sizeof v, "[%s, ...] (%d values)", list, count);
+    else snprintf(v, sizeof v, "[%d items]", count);
+    j->nrows = saved;
+    jadd(j, key, v);
+}
+
+/* an object or array at j->i; rows for the key paths down to depth 2 */
 static int jcontainer(jscan *j, const char *key, int depth)
 {
-    char open = j->s[j->i], close = open == '{' ? '}' : ']';
+    char close = jclose_of(j->s[j->i]);
+    int obj = close == '}';
     j->i++;
-    int count = 0, all_scalar = 1;
-    char list[200] = "";
-    size_t ll = 0;
+    int count = 0;
+    jlist l = {.all_scalar = 1};
     int show = depth <= 2 && key[0];
     int saved = j->nrows;
     jws(j);
     if (j->i < j->n && j->s[j->i] == close) {
         j->i++;
-        if (show) jadd(j, key, open == '{' ? "{}" : "[]");
+        if (show) jadd(j, key, obj ? "{}" : "[]");
         return 1;
     }
     for (;;) {
         jws(j);
-        char k[128] = "", sub[160];
-        if (open == '{') {
-            if (!jstr(j, k, sizeof k)) return 0;
-            jws(j);
-            if (j->i >= j->n || j->s[j->i] != ':') return 0;
-            j->i++;
-            jws(j);
-            snprintf(sub, sizeof sub, "%s%s%s", key, key[0] ? "." : "", k);
-            if (!jvalue(j, depth < 2 ? sub : "", depth + 1)) return 0;
-        } else {
-            jws(j);
-            if (j->i < j->n && (j->s[j->i] == '{' || j->s[j->i] == '[')) {
-                all_scalar = 0;
-                if (!jvalue(j, "", depth + 1)) return 0;
-            } else {
-                char v[64];
-                if (j->i < j->n && j->s[j->i] == '"') {
-                    char sv[60];
-                    if (!jstr(j, sv, sizeof sv)) return 0;
-                    snprintf(v, sizeof v, "\"%s\"", sv);
-                } else if (!jscalar(j, v, sizeof v)) return 0;
-                if (count < 8 && ll + strlen(v) + 3 < sizeof list)
-                    ll += (size_t)snprintf(list + ll, sizeof list - ll, "%s%s", count ? ", " : "", v);
-            }
-        }
+        if (!(obj ? jmember(j, key, depth) : jelement(j, depth, count, &l))) return 0;
         count++;
         jws(j);
         if (j->i >= j->n) return 0;
@@ -284,14 +317,7 @@ static int jcontainer(jscan *j, const char *key, int depth)
         }
         return 0;
     }
-    if (open == '[' && show) {
-        char v[220];
-        if (all_scalar && count <= 8) snprintf(v, sizeof v, "[%s]", list);
-        else if (all_scalar) snprintf(v, sizeof v, "[%s, ...] (%d values)", list, count);
-        else snprintf(v, sizeof v, "[%d items]", count);
-        j->nrows = saved;
-        jadd(j, key, v);
-    }
+    if (!obj && show) jarray_row(j, key, saved, count, l.all_scalar, l.text);
     return 1;
 }
 
@@ -300,7 +326,7 @@ static int jvalue(jscan *j, const char *key, int depth)
     jws(j);
     if (j->i >= j->n || depth > 64) return 0;
     char c = j->s[j->i];
-    if (c == '{' || c == '[') return jcontainer(j, key, depth);
+    if (jclose_of(c)) return jcontainer(j, key, depth);
     char v[200];
     if (c == '"') {
         char sv[190];
@@ -383,24 +409,11 @@ static const char *CSS =
     "pre{background:#fff;border:1px solid #e0ded8;padding:8px;font-size:12px;overflow:auto;max-height:420px}"
     "p.note{color:#8a5a00;font-size:12px}ul{font-size:13px}a{color:#2f5f8f}";
 
-int gpdm_viz_report_write(const char *run_dir, const char *out_path, const char *title,
-                          gpdm_err *err)
+/* out_path's folder, canonical (odir, for relative links), and the page's absolute path */
+static int page_place(const char *out_path, char odir[PATH_MAX], char *oabs, size_t oabs_sz,
+                      gpdm_err *err)
 {
-    char root[PATH_MAX], outbuf[PATH_MAX + 16];
-    if (!run_dir || !realpath(run_dir, root))
-        return gpdm_err_set(err, GPDM_ERR_IO, "%s: cannot open folder: %s", run_dir ? run_dir : "(null)",
-                            strerror(errno));
-    struct stat sb;
-    if (stat(root, &sb) || !S_ISDIR(sb.st_mode))
-        return gpdm_err_set(err, GPDM_ERR_IO, "%s: not a folder", run_dir);
-    if (!out_path) {
-        snprintf(outbuf, sizeof outbuf, "%s/index.html", run_dir);
-        out_path = outbuf;
-    }
-    /* the page's folder, canonical, for relative links */
-    if (!(ext_is(out_path, "html") || ext_is(out_path, "htm")))
-        return gpdm_err_set(err, GPDM_ERR_INVALID, "%s: the report is an .html file", out_path);
-    char odir[PATH_MAX], oabs[PATH_MAX + 300], dir[PATH_MAX];
+    char dir[PATH_MAX];
     const char *sl = strrchr(out_path, '/'), *bname = sl ? sl + 1 : out_path;
     if (!sl) snprintf(dir, sizeof dir, ".");
     else if (sl == out_path) snprintf(dir, sizeof dir, "/");
@@ -408,28 +421,34 @@ int gpdm_viz_report_write(const char *run_dir, const char *out_path, const char 
     if (!realpath(dir, odir))
         return gpdm_err_set(err, GPDM_ERR_IO, "%s: cannot write into its folder: %s", out_path,
                             strerror(errno));
-    if (snprintf(oabs, sizeof oabs, "%s/%s", strcmp(odir, "/") ? odir : "", bname) >= (int)sizeof oabs)
+    if (snprintf(oabs, oabs_sz, "%s/%s", strcmp(odir, "/") ? odir : "", bname) >= (int)oabs_sz)
         return gpdm_err_set(err, GPDM_ERR_INVALID, "%s: path too long", out_path);
-    rlist L = {0};
-    int rc = list_dir(root, "", 0, oabs, &L, err);
-    if (rc) {
-        free(L.v);
-        return rc;
+    return GPDM_OK;
+}
+
+static int is_picture(const char *rel) { return ext_is(rel, "png") || ext_is(rel, "svg"); }
+
+/* how many files of each kind the page shows */
+typedef struct rcount {
+    int pic, vid, json, other;
+} rcount;
+
+static rcount count_kinds(const rlist *L)
+{
+    rcount k = {0, 0, 0, 0};
+    for (int i = 0; i < L->n; i++) {
+        const char *r = L->v[i].rel;
+        if (is_picture(r)) k.pic++;
+        else if (ext_is(r, "mp4")) k.vid++;
+        else if (ext_is(r, "json")) k.json++;
+        else k.other++;
     }
-    qsort(L.v, (size_t)L.n, sizeof *L.v, cmp_rel);
-    char prefix[PATH_MAX];
-    rel_dir(odir, root, prefix, sizeof prefix);
-    gpdm_afile af;
-    rc = gpdm_afile_open(&af, out_path, err);
-    if (rc) {
-        free(L.v);
-        return rc;
-    }
-    FILE *f = af.fp;
-    const char *base = strrchr(root, '/');
-    base = base && base[1] ? base + 1 : root;
-    char ttl[512];
-    snprintf(ttl, sizeof ttl, "%.500s", title ? title : base);
+    return k;
+}
+
+/* the page's head and its title line, then the line about the folder (made now) */
+static void put_head(FILE *f, const char *ttl, const char *root, rcount k)
+{
     fprintf(f, "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\n<title>");
     esc(f, ttl);
     fprintf(f, "</title>\n<style>%s</style></head><body>\n<h1>", CSS);
@@ -438,72 +457,124 @@ int gpdm_viz_report_write(const char *run_dir, const char *out_path, const char 
     char when[64] = "";
     struct tm tmv;
     if (localtime_r(&now, &tmv)) strftime(when, sizeof when, "%Y-%m-%d %H:%M", &tmv);
-    int npic = 0, nvid = 0, njson = 0, nother = 0;
-    for (int i = 0; i < L.n; i++) {
-        const char *r = L.v[i].rel;
-        if (ext_is(r, "png") || ext_is(r, "svg")) npic++;
-        else if (ext_is(r, "mp4")) nvid++;
-        else if (ext_is(r, "json")) njson++;
-        else nother++;
-    }
     fprintf(f, "</h1>\n<p class=\"meta\">run folder ");
     esc(f, root);
-    fprintf(f, " &middot; %d pictures, %d animations, %d JSON files, %d other files &middot; made %s</p>\n",
-            npic, nvid, njson, nother, when);
-    if (npic) {
-        fprintf(f, "<h2>Pictures</h2>\n<div class=\"grid\">\n");
-        for (int i = 0; i < L.n; i++) {
-            const char *r = L.v[i].rel;
-            if (!ext_is(r, "png") && !ext_is(r, "svg")) continue;
-            fprintf(f, "<figure><a href=\"");
-            put_url(f, prefix, r);
-            fprintf(f, "\"><img src=\"");
-            put_url(f, prefix, r);
-            fprintf(f, "\" alt=\"");
-            esc(f, r);
-            fprintf(f, "\" loading=\"lazy\"></a><figcaption>");
-            esc(f, r);
-            fprintf(f, "</figcaption></figure>\n");
-        }
-        fprintf(f, "</div>\n");
+    fprintf(f,
+            " &middot; %d pictures, %d animations, %d JSON files, %d other files &middot; made "
+            "%s</p>\n",
+            k.pic, k.vid, k.json, k.other, when);
+}
+
+static void put_pictures(FILE *f, const rlist *L, const char *prefix)
+{
+    fprintf(f, "<h2>Pictures</h2>\n<div class=\"grid\">\n");
+    for (int i = 0; i < L->n; i++) {
+        const char *r = L->v[i].rel;
+        if (!is_picture(r)) continue;
+        fprintf(f, "<figure><a href=\"");
+        put_url(f, prefix, r);
+        fprintf(f, "\"><img src=\"");
+        put_url(f, prefix, r);
+        fprintf(f, "\" alt=\"");
+        esc(f, r);
+        fprintf(f, "\" loading=\"lazy\"></a><figcaption>");
+        esc(f, r);
+        fprintf(f, "</figcaption></figure>\n");
     }
-    if (nvid) {
-        fprintf(f, "<h2>Animations</h2>\n<div class=\"grid\">\n");
-        for (int i = 0; i < L.n; i++) {
-            const char *r = L.v[i].rel;
-            if (!ext_is(r, "mp4")) continue;
-            fprintf(f, "<figure><video controls loop preload=\"metadata\" src=\"");
-            put_url(f, prefix, r);
-            fprintf(f, "\"></video><figcaption><a href=\"");
-            put_url(f, prefix, r);
-            fprintf(f, "\">");
-            esc(f, r);
-            fprintf(f, "</a></figcaption></figure>\n");
-        }
-        fprintf(f, "</div>\n");
+    fprintf(f, "</div>\n");
+}
+
+static void put_animations(FILE *f, const rlist *L, const char *prefix)
+{
+    fprintf(f, "<h2>Animations</h2>\n<div class=\"grid\">\n");
+    for (int i = 0; i < L->n; i++) {
+        const char *r = L->v[i].rel;
+        if (!ext_is(r, "mp4")) continue;
+        fprintf(f, "<figure><video controls loop preload=\"metadata\" src=\"");
+        put_url(f, prefix, r);
+        fprintf(f, "\"></video><figcaption><a href=\"");
+        put_url(f, prefix, r);
+        fprintf(f, "\">");
+        esc(f, r);
+        fprintf(f, "</a></figcaption></figure>\n");
     }
-    if (njson) {
-        fprintf(f, "<h2>Figures and numbers</h2>\n");
-        for (int i = 0; i < L.n; i++)
-            if (ext_is(L.v[i].rel, "json")) json_section(f, root, &L.v[i], prefix);
+    fprintf(f, "</div>\n");
+}
+
+static void put_jsons(FILE *f, const char *root, const rlist *L, const char *prefix)
+{
+    fprintf(f, "<h2>Figures and numbers</h2>\n");
+    for (int i = 0; i < L->n; i++)
+        if (ext_is(L->v[i].rel, "json")) json_section(f, root, &L->v[i], prefix);
+}
+
+static void put_others(FILE *f, const rlist *L, const char *prefix)
+{
+    fprintf(f, "<h2>Other files</h2>\n<ul>\n");
+    for (int i = 0; i < L->n; i++) {
+        const char *r = L->v[i].rel;
+        if (is_picture(r) || ext_is(r, "mp4") || ext_is(r, "json")) continue;
+        char hs[32];
+        human_size(L->v[i].size, hs, sizeof hs);
+        fprintf(f, "<li><a href=\"");
+        put_url(f, prefix, r);
+        fprintf(f, "\">");
+        esc(f, r);
+        fprintf(f, "</a> (%s)</li>\n", hs);
     }
-    if (nother) {
-        fprintf(f, "<h2>Other files</h2>\n<ul>\n");
-        for (int i = 0; i < L.n; i++) {
-            const char *r = L.v[i].rel;
-            if (ext_is(r, "png") || ext_is(r, "svg") || ext_is(r, "mp4") || ext_is(r, "json")) continue;
-            char hs[32];
-            human_size(L.v[i].size, hs, sizeof hs);
-            fprintf(f, "<li><a href=\"");
-            put_url(f, prefix, r);
-            fprintf(f, "\">");
-            esc(f, r);
-            fprintf(f, "</a> (%s)</li>\n", hs);
-        }
-        fprintf(f, "</ul>\n");
-    }
-    if (!L.n) fprintf(f, "<p class=\"note\">This folder holds no files yet.</p>\n");
+    fprintf(f, "</ul>\n");
+}
+
+/* the page at out_path (in folder odir) over the files L of the run folder root */
+static int write_page(const char *out_path, const char *odir, const char *root, const rlist *L,
+                      const char *title, gpdm_err *err)
+{
+    char prefix[PATH_MAX];
+    rel_dir(odir, root, prefix, sizeof prefix);
+    gpdm_afile af;
+    int rc = gpdm_afile_open(&af, out_path, err);
+    if (rc) return rc;
+    FILE *f = af.fp;
+    const char *base = strrchr(root, '/');
+    base = base && base[1] ? base + 1 : root;
+    char ttl[512];
+    snprintf(ttl, sizeof ttl, "%.500s", title ? title : base);
+    rcount k = count_kinds(L);
+    put_head(f, ttl, root, k);
+    if (k.pic) put_pictures(f, L, prefix);
+    if (k.vid) put_animations(f, L, prefix);
+    if (k.json) put_jsons(f, root, L, prefix);
+    if (k.other) put_others(f, L, prefix);
+    if (!L->n) fprintf(f, "<p class=\"note\">This folder holds no files yet.</p>\n");
     fprintf(f, "</body></html>\n");
-    free(L.v);
     return gpdm_afile_commit(&af, err);
+}
+
+int gpdm_viz_report_write(const char *run_dir, const char *out_path, const char *title,
+                          gpdm_err *err)
+{
+    char root[PATH_MAX], outbuf[PATH_MAX + 16];
+    if (!run_dir || !realpath(run_dir, root))
+        return gpdm_err_set(err, GPDM_ERR_IO, "%s: cannot open folder: %s",
+                            run_dir ? run_dir : "(null)", strerror(errno));
+    struct stat sb;
+    if (stat(root, &sb) || !S_ISDIR(sb.st_mode))
+        return gpdm_err_set(err, GPDM_ERR_IO, "%s: not a folder", run_dir);
+    if (!out_path) {
+        snprintf(outbuf, sizeof outbuf, "%s/index.html", run_dir);
+        out_path = outbuf;
+    }
+    if (!(ext_is(out_path, "html") || ext_is(out_path, "htm")))
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "%s: the report is an .html file", out_path);
+    char odir[PATH_MAX], oabs[PATH_MAX + 300];
+    int rc = page_place(out_path, odir, oabs, sizeof oabs, err);
+    if (rc) return rc;
+    rlist L = {0};
+    rc = list_dir(root, "", 0, oabs, &L, err);
+    if (!rc) {
+        qsort(L.v, (size_t)L.n, sizeof *L.v, cmp_rel);
+        rc = write_page(out_path, odir, root, &L, title, err);
+    }
+    free(L.v);
+    return rc;
 }

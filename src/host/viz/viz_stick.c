@@ -143,6 +143,100 @@ static void add3(double out[3], const double *p, const double *off)
     out[2] = p[2] + (off ? off[2] : 0);
 }
 
+/* frame f's joints (moved by offset) on screen: pxy (x, y per joint), vis (1: projected),
+ * ord: the bones, farthest first */
+static void project_joints(const gpdm_viz_camera *cam, const gpdm_viz_track *t, int f,
+                           const double offset[3], double *pxy, unsigned char *vis, bone_ord *ord)
+{
+    int nj = t->njoints;
+    for (int j = 0; j < nj; j++) {
+        double p[3], d;
+        add3(p, gpdm_viz_track_joint(t, f, j), offset);
+        vis[j] = (unsigned char)(isfinite(p[0]) && isfinite(p[1]) && isfinite(p[2]) &&
+                                 gpdm_viz_camera_project(cam, p, &pxy[2 * j], &pxy[2 * j + 1], &d));
+        ord[j].j = j;
+        ord[j].depth = 0;
+        int pa = t->parent[j];
+        if (pa >= 0) {
+            double q[3], d2;
+            add3(q, gpdm_viz_track_joint(t, f, pa), offset);
+            double mid[3] = {(p[0] + q[0]) * 0.5, (p[1] + q[1]) * 0.5, (p[2] + q[2]) * 0.5};
+            double xx, yy;
+            if (gpdm_viz_camera_project(cam, mid, &xx, &yy, &d2)) ord[j].depth = d2;
+        }
+    }
+    qsort(ord, (size_t)nj, sizeof *ord, cmp_far_first);
+}
+
+/* the bones in order ord, left side lighter, alpha a each */
+static void draw_bones(cairo_t *cr, const gpdm_viz_track *t, const bone_ord *ord, const double *pxy,
+                       const unsigned char *vis, gpdm_viz_rgb col, double a)
+{
+    gpdm_viz_rgb white = {1, 1, 1};
+    gpdm_viz_rgb left = gpdm_viz_mix(col, white, 0.45);
+    for (int k = 0; k < t->njoints; k++) {
+        int j = ord[k].j, pa = t->parent[j];
+        if (pa < 0 || !vis[j] || !vis[pa]) continue;
+        int sd = t->side[j] ? t->side[j] : t->side[pa];
+        gpdm_viz_rgb c = sd < 0 ? left : col;
+        cairo_set_source_rgba(cr, c.r, c.g, c.b, a);
+        cairo_move_to(cr, pxy[2 * pa], pxy[2 * pa + 1]);
+        cairo_line_to(cr, pxy[2 * j], pxy[2 * j + 1]);
+        cairo_stroke(cr);
+    }
+}
+
+/* dots of radius r where bones meet (joints 0..nj-1): leaves (end sites) keep their round
+ * line cap only */
+static void draw_joint_dots(cairo_t *cr, const gpdm_viz_track *t, int nj, const double *pxy,
+                            const unsigned char *vis, gpdm_viz_rgb col, double r, double a)
+{
+    gpdm_viz_rgb jc = gpdm_viz_joint_color(col);
+    cairo_set_source_rgba(cr, jc.r, jc.g, jc.b, a);
+    unsigned char *inner = calloc((size_t)nj, 1);
+    for (int j = 0; inner && j < nj; j++)
+        if (t->parent[j] >= 0) inner[t->parent[j]] = 1;
+    for (int j = 0; j < nj; j++) {
+        if (!vis[j] || j == t->head_b || (inner && !inner[j] && t->parent[j] >= 0)) continue;
+        cairo_new_sub_path(cr);
+        cairo_arc(cr, pxy[2 * j], pxy[2 * j + 1], r, 0, 2 * M_PI_VIZ);
+    }
+    cairo_fill(cr);
+    free(inner);
+}
+
+/* the head: a disc round the middle of the head bone (head_a, head_b), alpha a */
+static void draw_head(cairo_t *cr, const gpdm_viz_camera *cam, const gpdm_viz_track *t, int f,
+                      const double offset[3], gpdm_viz_rgb col, const gpdm_viz_stick_style *st,
+                      double a_each)
+{
+    const double *a = gpdm_viz_track_joint(t, f, t->head_a);
+    const double *b = gpdm_viz_track_joint(t, f, t->head_b);
+    double c3[3] = {(a[0] + b[0]) * 0.5, (a[1] + b[1]) * 0.5, (a[2] + b[2]) * 0.5}, c[3];
+    add3(c, c3, offset);
+    double len = sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
+                      (a[2] - b[2]) * (a[2] - b[2]));
+    double hx, hy, hx2, hy2;
+    if (!gpdm_viz_camera_project(cam, c, &hx, &hy, NULL)) return;
+    double r = st->head_r;
+    if (!(r > 0)) {
+        /* world radius 0.6 x head bone, in pixels at the head's depth */
+        double c2[3] = {c[0] + cam->u[0] * len * 0.6, c[1] + cam->u[1] * len * 0.6,
+                        c[2] + cam->u[2] * len * 0.6};
+        r = gpdm_viz_camera_project(cam, c2, &hx2, &hy2, NULL) ? hypot(hx2 - hx, hy2 - hy) : 5;
+        if (r < 4) r = 4;
+        if (r < 2 * st->joint_r) r = 2 * st->joint_r;
+    }
+    cairo_new_path(cr);
+    cairo_arc(cr, hx, hy, r, 0, 2 * M_PI_VIZ);
+    cairo_set_source_rgba(cr, col.r, col.g, col.b, a_each);
+    cairo_fill_preserve(cr);
+    gpdm_viz_rgb jc = gpdm_viz_joint_color(col);
+    cairo_set_source_rgba(cr, jc.r, jc.g, jc.b, a_each);
+    cairo_set_line_width(cr, 1.2);
+    cairo_stroke(cr);
+}
+
 void gpdm_viz_stick_draw(cairo_t *cr, const gpdm_viz_camera *cam, const gpdm_viz_track *t,
                          int f, const double offset[3], gpdm_viz_rgb col,
                          const gpdm_viz_stick_style *st)
@@ -163,23 +257,7 @@ void gpdm_viz_stick_draw(cairo_t *cr, const gpdm_viz_camera *cam, const gpdm_viz
     }
     unsigned char *vis = (unsigned char *)(px + 2 * nj); /* reuse the tail as flags */
     double *pxy = px;
-    for (int j = 0; j < nj; j++) {
-        double p[3], d;
-        add3(p, gpdm_viz_track_joint(t, f, j), offset);
-        vis[j] = (unsigned char)(isfinite(p[0]) && isfinite(p[1]) && isfinite(p[2]) &&
-                                 gpdm_viz_camera_project(cam, p, &pxy[2 * j], &pxy[2 * j + 1], &d));
-        ord[j].j = j;
-        ord[j].depth = 0;
-        int pa = t->parent[j];
-        if (pa >= 0) {
-            double q[3], d2;
-            add3(q, gpdm_viz_track_joint(t, f, pa), offset);
-            double mid[3] = {(p[0] + q[0]) * 0.5, (p[1] + q[1]) * 0.5, (p[2] + q[2]) * 0.5};
-            double xx, yy;
-            if (gpdm_viz_camera_project(cam, mid, &xx, &yy, &d2)) ord[j].depth = d2;
-        }
-    }
-    qsort(ord, (size_t)nj, sizeof *ord, cmp_far_first);
+    project_joints(cam, t, f, offset, pxy, vis, ord);
     /* translucent figures: composited as one group on image surfaces; vector targets get
      * per-stroke alpha instead (cairo 1.16's SVG backend leaks the group's snapshots) */
     double a_each = 1;
@@ -193,62 +271,10 @@ void gpdm_viz_stick_draw(cairo_t *cr, const gpdm_viz_camera *cam, const gpdm_viz
     cairo_set_line_cap(cr, CAIRO_LINE_CAP_ROUND);
     cairo_set_line_join(cr, CAIRO_LINE_JOIN_ROUND);
     cairo_set_line_width(cr, st->line_w);
-    gpdm_viz_rgb white = {1, 1, 1};
-    gpdm_viz_rgb left = gpdm_viz_mix(col, white, 0.45);
-    for (int k = 0; k < nj; k++) {
-        int j = ord[k].j, pa = t->parent[j];
-        if (pa < 0 || !vis[j] || !vis[pa]) continue;
-        int sd = t->side[j] ? t->side[j] : t->side[pa];
-        gpdm_viz_rgb c = sd < 0 ? left : col;
-        cairo_set_source_rgba(cr, c.r, c.g, c.b, a_each);
-        cairo_move_to(cr, pxy[2 * pa], pxy[2 * pa + 1]);
-        cairo_line_to(cr, pxy[2 * j], pxy[2 * j + 1]);
-        cairo_stroke(cr);
-    }
-    if (st->joint_r > 0) {
-        gpdm_viz_rgb jc = gpdm_viz_joint_color(col);
-        cairo_set_source_rgba(cr, jc.r, jc.g, jc.b, a_each);
-        /* dots where bones meet: leaves (end sites) keep their round line cap only */
-        unsigned char *inner = calloc((size_t)nj, 1);
-        for (int j = 0; inner && j < nj; j++)
-            if (t->parent[j] >= 0) inner[t->parent[j]] = 1;
-        for (int j = 0; j < nj; j++) {
-            if (!vis[j] || j == t->head_b || (inner && !inner[j] && t->parent[j] >= 0)) continue;
-            cairo_new_sub_path(cr);
-            cairo_arc(cr, pxy[2 * j], pxy[2 * j + 1], st->joint_r, 0, 2 * M_PI_VIZ);
-        }
-        cairo_fill(cr);
-        free(inner);
-    }
-    if (t->head_a >= 0 && t->head_b >= 0 && vis[t->head_a] && vis[t->head_b]) {
-        const double *a = gpdm_viz_track_joint(t, f, t->head_a);
-        const double *b = gpdm_viz_track_joint(t, f, t->head_b);
-        double c3[3] = {(a[0] + b[0]) * 0.5, (a[1] + b[1]) * 0.5, (a[2] + b[2]) * 0.5}, c[3];
-        add3(c, c3, offset);
-        double len = sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
-                          (a[2] - b[2]) * (a[2] - b[2]));
-        double hx, hy, hx2, hy2;
-        if (gpdm_viz_camera_project(cam, c, &hx, &hy, NULL)) {
-            double r = st->head_r;
-            if (!(r > 0)) {
-                /* world radius 0.6 x head bone, in pixels at the head's depth */
-                double c2[3] = {c[0] + cam->u[0] * len * 0.6, c[1] + cam->u[1] * len * 0.6,
-                                c[2] + cam->u[2] * len * 0.6};
-                r = gpdm_viz_camera_project(cam, c2, &hx2, &hy2, NULL)
-                        ? hypot(hx2 - hx, hy2 - hy) : 5;
-                if (r < 4) r = 4;
-                if (r < 2 * st->joint_r) r = 2 * st->joint_r;
-            }
-            cairo_new_path(cr);
-            cairo_arc(cr, hx, hy, r, 0, 2 * M_PI_VIZ);
-            cairo_set_source_rgba(cr, col.r, col.g, col.b, a_each);
-            cairo_fill_preserve(cr);
-            gpdm_viz_rgb jc = gpdm_viz_joint_color(col);
-            cairo_set_source_rgba(cr, jc.r, jc.g, jc.b, a_each);
-            cairo_set_line_width(cr, 1.2);
-            cairo_stroke(cr);
-        }
-    }
+    draw_bones(cr, t, ord, pxy, vis, col, a_each);
+    if (st->joint_r > 0) draw_joint_dots(cr, t, nj, pxy, vis, col, st->joint_r, a_each);
+    if (t->head_a >= 0 && t->head_b >= 0 && vis[t->head_a] && vis[t->head_b])
+        draw_head(cr, cam, t, f, offset, col, st, a_each);
     if (group) {
         cairo_pop_group_to_source(cr);
         cairo_paint_with_alpha(cr, st->alpha);
@@ -377,56 +403,84 @@ static double root_travel(const gpdm_viz_track *t)
     return isfinite(d) ? d : 0;
 }
 
-int gpdm_viz_filmstrip_write(const char *path, const gpdm_viz_track *tracks, int ntracks,
-                             const gpdm_viz_strip_opts *oin, gpdm_err *err)
+static const gpdm_viz_rgb STRIP_INK = {0.15, 0.15, 0.17}, STRIP_GREY = {0.45, 0.45, 0.47};
+
+/* a filmstrip's layout, pixels unless said */
+typedef struct strip_layout {
+    double height;         /* the first track's pose height (track units) */
+    double yaw;            /* of the view, degrees */
+    int rows, show_labels; /* a row per track (one when overlaid); motion names shown */
+    int ncells;            /* cells of a row (centred mode) */
+    double title_h, label_h, margin, H, fig_h;
+    double xmin, xmax;     /* the poses' horizontal extent at the fitted camera */
+    double flo[2], fhi[2]; /* their floor extent (x, z; track units) */
+    double cell_w;         /* a cell's width (centred mode) */
+    char info[160];        /* the title line's right part: frames and view */
+    double head_w;         /* the title line's width */
+    int W, Htot;           /* the picture */
+    double base_cx;        /* the camera's horizontal placement */
+} strip_layout;
+
+static int strip_check(const char *path, const gpdm_viz_track *tracks, int ntracks, gpdm_err *err)
 {
-    gpdm_viz_strip_opts o;
-    if (oin) o = *oin;
-    else gpdm_viz_strip_opts_init(&o);
     if (ntracks < 1 || !tracks)
         return gpdm_err_set(err, GPDM_ERR_INVALID, "%s: no motion to draw", path);
     for (int i = 0; i < ntracks; i++)
         if (!tracks[i].pos || tracks[i].nframes < 1)
             return gpdm_err_set(err, GPDM_ERR_INVALID, "%s: motion %d is empty", path, i + 1);
-    if (o.every < 1) o.every = 1;
-    if (o.height < 60) o.height = 60;
-    if (o.height > 4000) o.height = 4000;
+    return GPDM_OK;
+}
+
+/* settles o (every, height, centred, within limits) and L's rows, bands and cell count */
+static void strip_plan(gpdm_viz_strip_opts *o, const gpdm_viz_track *tracks, int ntracks,
+                       strip_layout *L)
+{
+    if (o->every < 1) o->every = 1;
+    if (o->height < 60) o->height = 60;
+    if (o->height > 4000) o->height = 4000;
     int maxf = 0;
     for (int i = 0; i < ntracks; i++)
         if (tracks[i].nframes > maxf) maxf = tracks[i].nframes;
     const gpdm_viz_track *t0 = &tracks[0];
-    double height = pose_height(t0);
-    if (o.centred < 0) o.centred = root_travel(t0) < 0.6 * height;
-    double yaw = o.yaw_deg;
-    if (!isfinite(yaw))
-        yaw = gpdm_viz_travel_yaw(t0->pos, t0->nframes, t0->njoints, 0.25 * height);
-    int rows = o.overlay ? 1 : ntracks;
-    int show_labels = ntracks > 1 || (t0->label[0] && !o.title);
-    double title_h = o.title ? 34 : 0, label_h = show_labels ? 22 : 0;
-    double foot_h = (o.centred && o.frame_labels) ? 20 : 8, margin = 14;
-    double H = o.height;
-    double fig_h = H - label_h - foot_h - 10;
-    /* every drawn pose, centred on its root when cells are used */
-    int ncells = (maxf + o.every - 1) / o.every;
-    while (o.centred && ncells * 0.3 * H > 16000) {
-        o.every *= 2;
-        ncells = (maxf + o.every - 1) / o.every;
+    L->height = pose_height(t0);
+    if (o->centred < 0) o->centred = root_travel(t0) < 0.6 * L->height;
+    L->yaw = o->yaw_deg;
+    if (!isfinite(L->yaw))
+        L->yaw = gpdm_viz_travel_yaw(t0->pos, t0->nframes, t0->njoints, 0.25 * L->height);
+    L->rows = o->overlay ? 1 : ntracks;
+    L->show_labels = ntracks > 1 || (t0->label[0] && !o->title);
+    L->title_h = o->title ? 34 : 0, L->label_h = L->show_labels ? 22 : 0;
+    double foot_h = (o->centred && o->frame_labels) ? 20 : 8;
+    L->margin = 14;
+    L->H = o->height;
+    L->fig_h = L->H - L->label_h - foot_h - 10;
+    L->ncells = (maxf + o->every - 1) / o->every;
+    while (o->centred && L->ncells * 0.3 * L->H > 16000) {
+        o->every *= 2;
+        L->ncells = (maxf + o->every - 1) / o->every;
     }
+}
+
+/* every drawn pose, centred on its root when cells are used, and a floor point: *k points
+ * (3 values each), NULL when out of memory */
+static double *strip_points(const gpdm_viz_track *tracks, int ntracks, const gpdm_viz_strip_opts *o,
+                            size_t *k_out)
+{
     size_t npts = 0;
     for (int i = 0; i < ntracks; i++)
-        npts += (size_t)((tracks[i].nframes + o.every - 1) / o.every) * (size_t)tracks[i].njoints;
+        npts += (size_t)((tracks[i].nframes + o->every - 1) / o->every) * (size_t)tracks[i].njoints;
     double *pts = malloc(sizeof(double) * 3 * (npts + 2));
-    if (!pts) return gpdm_err_set(err, GPDM_ERR_NOMEM, "%s: out of memory", path);
+    if (!pts) return NULL;
     size_t k = 0;
     for (int i = 0; i < ntracks; i++) {
         const gpdm_viz_track *t = &tracks[i];
-        for (int f = 0; f < t->nframes; f += o.every) {
+        for (int f = 0; f < t->nframes; f += o->every) {
             const double *r = gpdm_viz_track_joint(t, f, 0);
             for (int j = 0; j < t->njoints; j++, k++) {
                 const double *p = gpdm_viz_track_joint(t, f, j);
-                pts[3 * k] = p[0] - (o.centred ? r[0] : 0);
+                pts[3 * k] = p[0] - (o->centred ? r[0] : 0);
                 pts[3 * k + 1] = p[1];
-                pts[3 * k + 2] = p[2] - (o.centred ? r[2] : 0);
+                pts[3 * k + 2] = p[2] - (o->centred ? r[2] : 0);
             }
         }
     }
@@ -435,140 +489,202 @@ int gpdm_viz_filmstrip_write(const char *path, const gpdm_viz_track *tracks, int
     pts[3 * k + 1] = 0;
     pts[3 * k + 2] = pts[2];
     k++;
-    gpdm_viz_camera cam;
-    gpdm_viz_camera_init(&cam, o.view, yaw, o.perspective, 1, 1);
-    int rc = gpdm_viz_camera_fit(&cam, pts, k, 0, 0, 1e6, fig_h, 4);
-    if (rc) {
+    *k_out = k;
+    return pts;
+}
+
+/* cam fitted to every drawn pose (fig_h high); L's extents of the poses */
+static int strip_fit(const char *path, const gpdm_viz_track *tracks, int ntracks,
+                     const gpdm_viz_strip_opts *o, strip_layout *L, gpdm_viz_camera *cam,
+                     gpdm_err *err)
+{
+    size_t k;
+    double *pts = strip_points(tracks, ntracks, o, &k);
+    if (!pts) return gpdm_err_set(err, GPDM_ERR_NOMEM, "%s: out of memory", path);
+    gpdm_viz_camera_init(cam, o->view, L->yaw, o->perspective, 1, 1);
+    if (gpdm_viz_camera_fit(cam, pts, k, 0, 0, 1e6, L->fig_h, 4)) {
         free(pts);
         return gpdm_err_set(err, GPDM_ERR_INVALID, "%s: no finite joint position to draw", path);
     }
-    double xmin = INFINITY, xmax = -INFINITY;
-    double flo[2] = {INFINITY, INFINITY}, fhi[2] = {-INFINITY, -INFINITY};
+    L->xmin = INFINITY, L->xmax = -INFINITY;
+    L->flo[0] = L->flo[1] = INFINITY, L->fhi[0] = L->fhi[1] = -INFINITY;
     for (size_t i = 0; i < k; i++) {
         double x, y;
-        if (!gpdm_viz_camera_project(&cam, pts + 3 * i, &x, &y, NULL)) continue;
-        if (x < xmin) xmin = x;
-        if (x > xmax) xmax = x;
+        if (!gpdm_viz_camera_project(cam, pts + 3 * i, &x, &y, NULL)) continue;
+        if (x < L->xmin) L->xmin = x;
+        if (x > L->xmax) L->xmax = x;
         for (int a = 0; a < 2; a++) {
             double v = pts[3 * i + 2 * a];
-            if (v < flo[a]) flo[a] = v;
-            if (v > fhi[a]) fhi[a] = v;
+            if (v < L->flo[a]) L->flo[a] = v;
+            if (v > L->fhi[a]) L->fhi[a] = v;
         }
     }
     free(pts);
-    double span = xmax - xmin;
-    double cell_w = o.centred ? fmax(span + 16, 0.3 * H) : 0;
-    char info[160];
-    {
-        double dt = t0->fps > 0 ? o.every / t0->fps : 0;
-        if (dt > 0)
-            snprintf(info, sizeof info, "every %d frames (%.3g s), %s view", o.every, dt,
-                     gpdm_viz_view_name(o.view));
-        else snprintf(info, sizeof info, "every %d frames, %s view", o.every, gpdm_viz_view_name(o.view));
-    }
-    double head_w = o.title ? gpdm_viz_text_width(16, 1, o.title) + gpdm_viz_text_width(11, 0, info) +
-                                  3 * margin : 0;
-    int W = o.width;
+    return GPDM_OK;
+}
+
+/* L's picture size, cell width, title line and the camera's horizontal placement
+ * (advancing mode centres the path in the width) */
+static void strip_size(const gpdm_viz_strip_opts *o, const gpdm_viz_track *t0, double cam_cx,
+                       strip_layout *L)
+{
+    const double margin = L->margin, H = L->H;
+    double span = L->xmax - L->xmin;
+    L->cell_w = o->centred ? fmax(span + 16, 0.3 * H) : 0;
+    double dt = t0->fps > 0 ? o->every / t0->fps : 0;
+    if (dt > 0)
+        snprintf(L->info, sizeof L->info, "every %d frames (%.3g s), %s view", o->every, dt,
+                 gpdm_viz_view_name(o->view));
+    else
+        snprintf(L->info, sizeof L->info, "every %d frames, %s view", o->every,
+                 gpdm_viz_view_name(o->view));
+    L->head_w = o->title ? gpdm_viz_text_width(16, 1, o->title) +
+                               gpdm_viz_text_width(11, 0, L->info) + 3 * margin
+                         : 0;
+    int W = o->width;
     if (W <= 0) {
-        W = (int)ceil(o.centred ? 2 * margin + ncells * cell_w : 2 * margin + span + 8);
+        W = (int)ceil(o->centred ? 2 * margin + L->ncells * L->cell_w : 2 * margin + span + 8);
         if (W < (int)(0.6 * H)) W = (int)(0.6 * H);
-        if (W < (int)ceil(head_w)) W = (int)ceil(head_w);
-    } else if (o.centred) {
-        cell_w = (W - 2 * margin) / (double)ncells;
+        if (W < (int)ceil(L->head_w)) W = (int)ceil(L->head_w);
+    } else if (o->centred) {
+        L->cell_w = (W - 2 * margin) / (double)L->ncells;
     }
     if (W > 16384) W = 16384;
-    int Htot = (int)ceil(title_h + rows * H);
+    L->W = W;
+    L->Htot = (int)ceil(L->title_h + L->rows * H);
+    L->base_cx = o->centred ? cam_cx - (L->xmin + L->xmax) * 0.5 + margin + L->cell_w * 0.5
+                            : cam_cx - (L->xmin + L->xmax) * 0.5 + W * 0.5;
+}
+
+/* the ground of the row at y0: a patch per cell, or one under the whole path */
+static void row_ground(cairo_t *cr, const gpdm_viz_strip_opts *o, const strip_layout *L,
+                       const gpdm_viz_camera *rc_cam, double spacing, double y0)
+{
+    const double height = L->height;
+    if (o->centred) {
+        for (int c = 0; c < L->ncells; c++) {
+            gpdm_viz_camera cc = *rc_cam;
+            cc.cx = L->base_cx + c * L->cell_w;
+            cairo_save(cr);
+            cairo_rectangle(cr, L->margin + c * L->cell_w, y0, L->cell_w, L->H);
+            cairo_clip(cr);
+            double hw = height * 0.45;
+            gpdm_viz_ground_draw(cr, &cc, -hw, hw, -hw, hw, spacing * 0.5);
+            cairo_restore(cr);
+        }
+    } else {
+        gpdm_viz_ground_draw(cr, rc_cam, L->flo[0] - height * 0.3, L->fhi[0] + height * 0.3,
+                             L->flo[1] - height * 0.3, L->fhi[1] + height * 0.3, spacing);
+    }
+}
+
+/* track i's poses in the row at y0 (the first of the row, i == i0, labels the cells with
+ * their times) */
+static void row_poses(cairo_t *cr, const gpdm_viz_track *t, int i, int i0, int ntracks,
+                      const gpdm_viz_strip_opts *o, const strip_layout *L,
+                      const gpdm_viz_camera *rc_cam, gpdm_viz_stick_style *st, double y0)
+{
+    gpdm_viz_rgb col = gpdm_viz_palette(gpdm_viz_color_index(t->color, i));
+    int nd = (t->nframes + o->every - 1) / o->every, d = 0;
+    for (int f = 0; f < t->nframes; f += o->every, d++) {
+        gpdm_viz_camera fc = *rc_cam;
+        double off[3] = {0, 0, 0};
+        if (o->centred) {
+            const double *rt = gpdm_viz_track_joint(t, f, 0);
+            off[0] = -rt[0];
+            off[2] = -rt[2];
+            fc.cx = L->base_cx + d * L->cell_w;
+        }
+        st->alpha = o->overlay && ntracks > 1 ? 0.85
+                    : (!o->centred && nd > 1) ? 0.45 + 0.55 * d / (nd - 1) : 1;
+        gpdm_viz_stick_draw(cr, &fc, t, f, off, col, st);
+        if (o->centred && o->frame_labels && i == i0) {
+            char lab[32];
+            if (t->fps > 0) snprintf(lab, sizeof lab, "%.2f s", f / t->fps);
+            else snprintf(lab, sizeof lab, "frame %d", f);
+            gpdm_viz_text(cr, L->margin + (d + 0.5) * L->cell_w, y0 + L->H - 6, 10, 0, 0.5,
+                          STRIP_GREY, lab);
+        }
+    }
+}
+
+/* the names of tracks i0..i1-1, side by side at the top of the row at y0 */
+static void row_names(cairo_t *cr, const gpdm_viz_track *tracks, int i0, int i1, double margin,
+                      double y0)
+{
+    double lx = margin;
+    for (int i = i0; i < i1; i++) {
+        const gpdm_viz_track *t = &tracks[i];
+        gpdm_viz_rgb col = gpdm_viz_palette(gpdm_viz_color_index(t->color, i));
+        char lab[80];
+        if (t->label[0]) snprintf(lab, sizeof lab, "%s", t->label);
+        else snprintf(lab, sizeof lab, "motion %d", i + 1);
+        gpdm_viz_text(cr, lx, y0 + 16, 12, 1, 0, gpdm_viz_mix(col, STRIP_INK, 0.35), lab);
+        cairo_select_font_face(cr, "sans-serif", CAIRO_FONT_SLANT_NORMAL, CAIRO_FONT_WEIGHT_BOLD);
+        cairo_set_font_size(cr, 12);
+        cairo_text_extents_t e;
+        cairo_text_extents(cr, lab, &e);
+        lx += e.x_advance + 18;
+    }
+}
+
+/* row r: ground, poses and names, and a separator above it when not the first */
+static void strip_row(cairo_t *cr, const gpdm_viz_track *tracks, int ntracks,
+                      const gpdm_viz_strip_opts *o, const strip_layout *L,
+                      const gpdm_viz_camera *cam, double spacing, gpdm_viz_stick_style *st, int r)
+{
+    double y0 = L->title_h + r * L->H;
+    cairo_save(cr);
+    cairo_rectangle(cr, 0, y0, L->W, L->H);
+    cairo_clip(cr);
+    gpdm_viz_camera rc_cam = *cam;
+    rc_cam.cy = cam->cy + y0 + L->label_h + 4;
+    rc_cam.cx = L->base_cx;
+    rc_cam.width = L->W;
+    rc_cam.height = L->Htot;
+    row_ground(cr, o, L, &rc_cam, spacing, y0);
+    int i0 = o->overlay ? 0 : r, i1 = o->overlay ? ntracks : r + 1;
+    for (int i = i0; i < i1; i++)
+        row_poses(cr, &tracks[i], i, i0, ntracks, o, L, &rc_cam, st, y0);
+    if (L->show_labels) row_names(cr, tracks, i0, i1, L->margin, y0);
+    cairo_restore(cr);
+    if (r > 0) { /* separator */
+        cairo_set_source_rgb(cr, 0.82, 0.81, 0.78);
+        cairo_set_line_width(cr, 1);
+        cairo_move_to(cr, 0, y0 + 0.5);
+        cairo_line_to(cr, L->W, y0 + 0.5);
+        cairo_stroke(cr);
+    }
+}
+
+int gpdm_viz_filmstrip_write(const char *path, const gpdm_viz_track *tracks, int ntracks,
+                             const gpdm_viz_strip_opts *oin, gpdm_err *err)
+{
+    gpdm_viz_strip_opts o;
+    if (oin) o = *oin;
+    else gpdm_viz_strip_opts_init(&o);
+    int rc = strip_check(path, tracks, ntracks, err);
+    if (rc) return rc;
+    strip_layout L;
+    strip_plan(&o, tracks, ntracks, &L);
+    gpdm_viz_camera cam;
+    rc = strip_fit(path, tracks, ntracks, &o, &L, &cam, err);
+    if (rc) return rc;
+    const gpdm_viz_track *t0 = &tracks[0];
+    strip_size(&o, t0, cam.cx, &L);
     gpdm_viz_canvas cv;
-    rc = gpdm_viz_canvas_open(&cv, path, W, Htot, err);
+    rc = gpdm_viz_canvas_open(&cv, path, L.W, L.Htot, err);
     if (rc) return rc;
     cairo_t *cr = cv.cr;
-    gpdm_viz_rgb ink = {0.15, 0.15, 0.17}, grey = {0.45, 0.45, 0.47};
     if (o.title) {
-        gpdm_viz_text(cr, margin, 23, 16, 1, 0, ink, o.title);
-        if (head_w <= W) gpdm_viz_text(cr, W - margin, 23, 11, 0, 1, grey, info);
+        gpdm_viz_text(cr, L.margin, 23, 16, 1, 0, STRIP_INK, o.title);
+        if (L.head_w <= L.W) gpdm_viz_text(cr, L.W - L.margin, 23, 11, 0, 1, STRIP_GREY, L.info);
     }
-    /* the camera's horizontal placement: advancing mode centres the path in the width */
-    double base_cx = o.centred ? cam.cx - (xmin + xmax) * 0.5 + margin + cell_w * 0.5
-                               : cam.cx - (xmin + xmax) * 0.5 + W * 0.5;
-    double spacing = gpdm_viz_grid_spacing(t0->unit_m, height * 2);
+    double spacing = gpdm_viz_grid_spacing(t0->unit_m, L.height * 2);
     gpdm_viz_stick_style st;
     gpdm_viz_stick_style_init(&st);
-    if (H < 200) st.line_w = 2, st.joint_r = 2;
-    for (int r = 0; r < rows; r++) {
-        double y0 = title_h + r * H;
-        cairo_save(cr);
-        cairo_rectangle(cr, 0, y0, W, H);
-        cairo_clip(cr);
-        gpdm_viz_camera rc_cam = cam;
-        rc_cam.cy = cam.cy + y0 + label_h + 4;
-        rc_cam.cx = base_cx;
-        rc_cam.width = W;
-        rc_cam.height = Htot;
-        /* ground */
-        if (o.centred) {
-            for (int c = 0; c < ncells; c++) {
-                gpdm_viz_camera cc = rc_cam;
-                cc.cx = base_cx + c * cell_w;
-                cairo_save(cr);
-                cairo_rectangle(cr, margin + c * cell_w, y0, cell_w, H);
-                cairo_clip(cr);
-                double hw = height * 0.45;
-                gpdm_viz_ground_draw(cr, &cc, -hw, hw, -hw, hw, spacing * 0.5);
-                cairo_restore(cr);
-            }
-        } else {
-            gpdm_viz_ground_draw(cr, &rc_cam, flo[0] - height * 0.3, fhi[0] + height * 0.3,
-                                 flo[1] - height * 0.3, fhi[1] + height * 0.3, spacing);
-        }
-        int i0 = o.overlay ? 0 : r, i1 = o.overlay ? ntracks : r + 1;
-        for (int i = i0; i < i1; i++) {
-            const gpdm_viz_track *t = &tracks[i];
-            gpdm_viz_rgb col = gpdm_viz_palette(gpdm_viz_color_index(t->color, i));
-            int nd = (t->nframes + o.every - 1) / o.every, d = 0;
-            for (int f = 0; f < t->nframes; f += o.every, d++) {
-                gpdm_viz_camera fc = rc_cam;
-                double off[3] = {0, 0, 0};
-                if (o.centred) {
-                    const double *rt = gpdm_viz_track_joint(t, f, 0);
-                    off[0] = -rt[0];
-                    off[2] = -rt[2];
-                    fc.cx = base_cx + d * cell_w;
-                }
-                st.alpha = o.overlay && ntracks > 1 ? 0.85
-                           : (!o.centred && nd > 1) ? 0.45 + 0.55 * d / (nd - 1) : 1;
-                gpdm_viz_stick_draw(cr, &fc, t, f, off, col, &st);
-                if (o.centred && o.frame_labels && i == i0) {
-                    char lab[32];
-                    if (t->fps > 0) snprintf(lab, sizeof lab, "%.2f s", f / t->fps);
-                    else snprintf(lab, sizeof lab, "frame %d", f);
-                    gpdm_viz_text(cr, margin + (d + 0.5) * cell_w, y0 + H - 6, 10, 0, 0.5, grey, lab);
-                }
-            }
-        }
-        if (show_labels) {
-            double lx = margin;
-            for (int i = i0; i < i1; i++) {
-                const gpdm_viz_track *t = &tracks[i];
-                gpdm_viz_rgb col = gpdm_viz_palette(gpdm_viz_color_index(t->color, i));
-                char lab[80];
-                if (t->label[0]) snprintf(lab, sizeof lab, "%s", t->label);
-                else snprintf(lab, sizeof lab, "motion %d", i + 1);
-                gpdm_viz_text(cr, lx, y0 + 16, 12, 1, 0, gpdm_viz_mix(col, ink, 0.35), lab);
-                cairo_select_font_face(cr, "sans-serif", CAIRO_FONT_SLANT_NORMAL, CAIRO_FONT_WEIGHT_BOLD);
-                cairo_set_font_size(cr, 12);
-                cairo_text_extents_t e;
-                cairo_text_extents(cr, lab, &e);
-                lx += e.x_advance + 18;
-            }
-        }
-        cairo_restore(cr);
-        if (r > 0) { /* separator */
-            cairo_set_source_rgb(cr, 0.82, 0.81, 0.78);
-            cairo_set_line_width(cr, 1);
-            cairo_move_to(cr, 0, y0 + 0.5);
-            cairo_line_to(cr, W, y0 + 0.5);
-            cairo_stroke(cr);
-        }
-    }
+    if (L.H < 200) st.line_w = 2, st.joint_r = 2;
+    for (int r = 0; r < L.rows; r++)
+        strip_row(cr, tracks, ntracks, &o, &L, &cam, spacing, &st, r);
     return gpdm_viz_canvas_commit(&cv, err);
 }
