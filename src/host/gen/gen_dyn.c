@@ -344,8 +344,17 @@ static void chain_fail(gpdm_dyn_work *w, int c, int code, double *E, double *gra
     if (grad) memset(grad + (size_t)c * tq, 0, tq * sizeof *grad);
 }
 
-int gpdm_dyn_energy_batch(const gpdm_dyn *d, gpdm_dyn_mode mode, const double *Xh, int C,
-                          int T, double *E, double *grad, gpdm_dyn_work *w, gpdm_err *err)
+/* chain_fail with GPDM_ERR_NUMERIC, counted in *nfail; the batch's first failure records
+ * "gen_dyn: chain C: WHAT" in err. */
+static void batch_fail(gpdm_dyn_work *w, int c, const char *what, double *E, double *grad,
+                       size_t tq, int *nfail, gpdm_err *err)
+{
+    chain_fail(w, c, GPDM_ERR_NUMERIC, E, grad, tq);
+    if (!(*nfail)++) gpdm_err_set(err, GPDM_ERR_NUMERIC, "gen_dyn: chain %d: %s", c, what);
+}
+
+static int batch_check(const gpdm_dyn *d, gpdm_dyn_mode mode, const double *Xh, int C, int T,
+                       const double *E, const gpdm_dyn_work *w, gpdm_err *err)
 {
     int st = dyn_ok(d, err);
     if (st) return st;
@@ -357,57 +366,224 @@ int gpdm_dyn_energy_batch(const gpdm_dyn *d, gpdm_dyn_mode mode, const double *X
         return gpdm_err_set(err, GPDM_ERR_INVALID,
                             "gen_dyn: batch C=%d T=%d does not fit the workspace (C<=%d, T=%d)",
                             C, T, w->C, w->T);
-    const int Nd = d->Nd, q = d->q, q2 = 2 * q, M = w->M;
-    const size_t tq = (size_t)T * (size_t)q, CM = (size_t)C * (size_t)M;
+    return GPDM_OK;
+}
+
+/* The inputs u^_m = [x^_{m+1}; x^_m] of the trajectory xc into Uh (2q x M), and their
+ * kernel columns against the training inputs into Kr (RBF part) and Ks (full), Nd x M each;
+ * zeros instead when ok = 0 (xc is not finite). */
+static void chain_inputs(const gpdm_dyn *d, const double *xc, int ok, int M, double *Uh,
+                         double *Kr, double *Ks)
+{
+    const int Nd = d->Nd, q = d->q, q2 = 2 * q;
+    for (int m = 0; m < M; m++) {
+        double *u = Uh + IDX(0, m, q2), *kr = Kr + IDX(0, m, Nd), *ks = Ks + IDX(0, m, Nd);
+        memcpy(u, xc + IDX(0, m + 1, q), (size_t)q * sizeof *u);
+        memcpy(u + q, xc + IDX(0, m, q), (size_t)q * sizeof *u);
+        if (ok) {
+            kern_col(d, u, kr, ks);
+        } else {
+            memset(kr, 0, (size_t)Nd * sizeof *kr);
+            memset(ks, 0, (size_t)Nd * sizeof *ks);
+        }
+    }
+}
+
+/* R = X^_out - K_*^T A (M x q) of the trajectory xc with kernel columns Ks (Nd x M). */
+static void chain_resid(const gpdm_dyn *d, const double *xc, int M, const double *Ks, double *R)
+{
+    const int Nd = d->Nd, q = d->q;
+    for (int k = 0; k < q; k++)
+        for (int m = 0; m < M; m++) R[IDX(m, k, M)] = xc[IDX(k, m + 2, q)];
+    cblas_dgemm(CblasColMajor, CblasTrans, CblasNoTrans, M, q, Nd, -1.0, Ks, Nd, d->A, Nd, 1.0,
+                R, M);
+}
+
+/* K_** of the inputs Uh (2q x M) into Sm (M x M, both triangles; markov: the diagonal only),
+ * noise on the diagonal. */
+static void chain_kss(const gpdm_dyn *d, gpdm_dyn_mode mode, int M, const double *Uh, double *Sm)
+{
+    const int q2 = 2 * d->q;
     const double a1 = d->a[0], a2 = d->a[1], a3 = d->a[2], noise = 1.0 / d->a[3];
+    for (int j = 0; j < M; j++)
+        for (int i = j; i < (mode == GPDM_DYN_JOINT ? M : j + 1); i++) {
+            const double *ui = Uh + IDX(0, i, q2), *uj = Uh + IDX(0, j, q2);
+            double r2 = 0.0, dot = 0.0;
+            for (int k = 0; k < q2; k++) {
+                r2 += (ui[k] - uj[k]) * (ui[k] - uj[k]);
+                dot += ui[k] * uj[k];
+            }
+            Sm[IDX(i, j, M)] = Sm[IDX(j, i, M)] =
+                a1 * exp(-0.5 * a2 * r2) + a3 * dot + (i == j ? noise : 0.0);
+        }
+}
+
+/* Chain c of the batch Xh: status reset, inputs and kernel columns, and (M > 0) R and K_**
+ * in w. Returns 1 when its trajectory is finite. */
+static int chain_prepare(const gpdm_dyn *d, gpdm_dyn_mode mode, const double *Xh, int c,
+                         gpdm_dyn_work *w)
+{
+    const int Nd = d->Nd, q = d->q, q2 = 2 * q, M = w->M;
+    const size_t tq = (size_t)w->T * (size_t)q;
+    const double *xc = Xh + (size_t)c * tq;
+    double *Uh = w->Uh + (size_t)c * q2 * M;
+    double *Ks = w->Ks + IDX(0, (size_t)c * M, Nd);
+    w->chain_status[c] = GPDM_OK;
+    int ok = all_finite(xc, tq);
+    chain_inputs(d, xc, ok, M, Uh, w->Kr + IDX(0, (size_t)c * M, Nd), Ks);
+    if (!ok) return 0;
+    if (M == 0) return 1;
+    chain_resid(d, xc, M, Ks, w->R + (size_t)c * M * q);
+    chain_kss(d, mode, M, Uh, w->Sm + (size_t)c * M * M);
+    return 1;
+}
+
+/* The predictive covariance from V = L^-1 K_* (Nd x M): S = K_** - V^T V into Sm (lower
+ * triangle; markov: not touched) and its diagonal into Sd. */
+static void chain_schur(gpdm_dyn_mode mode, int Nd, int M, const double *V, double *Sm,
+                        double *Sd)
+{
+    if (mode == GPDM_DYN_JOINT) {
+        /* S = K_** - V^T V (lower triangle) */
+        cblas_dsyrk(CblasColMajor, CblasLower, CblasTrans, M, Nd, -1.0, V, Nd, 1.0, Sm, M);
+        for (int m = 0; m < M; m++) Sd[m] = Sm[IDX(m, m, M)];
+    } else {
+        for (int m = 0; m < M; m++) {
+            const double *v = V + IDX(0, m, Nd);
+            Sd[m] = Sm[IDX(m, m, M)] - cblas_ddot(Nd, v, 1, v, 1);
+        }
+    }
+}
+
+/* H = dE/dK_* = -2 P G - A Beta^T (Nd x M) from P = K_X^-1 K_*, Beta (B) and G = dE/dS
+ * (joint: full, in Sm; markov: its diagonal g). */
+static void chain_dkstar(const gpdm_dyn *d, gpdm_dyn_mode mode, int M, const double *P,
+                         const double *B, const double *Sm, const double *g, double *H)
+{
+    const int Nd = d->Nd, q = d->q;
+    cblas_dgemm(CblasColMajor, CblasNoTrans, CblasTrans, Nd, M, q, -1.0, d->A, Nd, B, M, 0.0, H,
+                Nd);
+    if (mode == GPDM_DYN_JOINT) {
+        cblas_dgemm(CblasColMajor, CblasNoTrans, CblasNoTrans, Nd, M, M, -2.0, P, Nd, Sm, M, 1.0,
+                    H, Nd);
+    } else {
+        for (int m = 0; m < M; m++)
+            cblas_daxpy(Nd, -2.0 * g[m], P + IDX(0, m, Nd), 1, H + IDX(0, m, Nd), 1);
+    }
+}
+
+/* dU (2q x M) = dE/dU^ through K_*: a3 U^T H + a2 U^T W - a2 u^_m colsum(W)_m with
+ * W = H .* K_rbf (written over Kr; cs: M values of scratch). */
+static void chain_du_kstar(const gpdm_dyn *d, int M, const double *Uh, const double *H,
+                           double *Kr, double *cs, double *dU)
+{
+    const int Nd = d->Nd, q2 = 2 * d->q;
+    const double a2 = d->a[1], a3 = d->a[2];
+    for (int m = 0; m < M; m++) {
+        double s = 0.0;
+        for (int i = 0; i < Nd; i++) {
+            double v = H[IDX(i, m, Nd)] * Kr[IDX(i, m, Nd)];
+            Kr[IDX(i, m, Nd)] = v;
+            s += v;
+        }
+        cs[m] = s;
+    }
+    cblas_dgemm(CblasColMajor, CblasTrans, CblasNoTrans, q2, M, Nd, a3, d->U, Nd, H, Nd, 0.0, dU,
+                q2);
+    cblas_dgemm(CblasColMajor, CblasTrans, CblasNoTrans, q2, M, Nd, a2, d->U, Nd, Kr, Nd, 1.0,
+                dU, q2);
+    for (int m = 0; m < M; m++)
+        for (int k = 0; k < q2; k++) dU[IDX(k, m, q2)] -= a2 * cs[m] * Uh[IDX(k, m, q2)];
+}
+
+/* Adds to dU the K_** terms: off-diagonal (joint only, G in Sm) and the diagonal's 2 a3 u
+ * (G's diagonal: Sm's, markov g). */
+static void chain_du_kss(const gpdm_dyn *d, gpdm_dyn_mode mode, int M, const double *Uh,
+                         const double *Sm, const double *g, double *dU)
+{
+    const int q2 = 2 * d->q;
+    const double a1 = d->a[0], a2 = d->a[1], a3 = d->a[2];
+    for (int m = 0; m < M; m++) {
+        const double *um = Uh + IDX(0, m, q2);
+        double gmm = mode == GPDM_DYN_JOINT ? Sm[IDX(m, m, M)] : g[m];
+        for (int k = 0; k < q2; k++) dU[IDX(k, m, q2)] += 2.0 * a3 * gmm * um[k];
+        if (mode != GPDM_DYN_JOINT) continue;
+        for (int s = m + 1; s < M; s++) {
+            const double *us = Uh + IDX(0, s, q2);
+            double r2 = 0.0;
+            for (int k = 0; k < q2; k++) r2 += (um[k] - us[k]) * (um[k] - us[k]);
+            double gs = 2.0 * Sm[IDX(s, m, M)], kr = a1 * exp(-0.5 * a2 * r2);
+            for (int k = 0; k < q2; k++) {
+                double df = -a2 * kr * (um[k] - us[k]);
+                dU[IDX(k, m, q2)] += gs * (df + a3 * us[k]);
+                dU[IDX(k, s, q2)] += gs * (-df + a3 * um[k]);
+            }
+        }
+    }
+}
+
+/* Onto the frames (gc: q x (M + 2), added to): x^_t is output of pair t-2, first half of
+ * pair t-1's input and second half of pair t's (0-based frames, pair m has output frame
+ * m + 2). */
+static void chain_to_frames(int q, int M, const double *B, const double *dU, double *gc)
+{
+    const int q2 = 2 * q;
+    for (int m = 0; m < M; m++) {
+        for (int k = 0; k < q; k++) gc[IDX(k, m + 2, q)] += B[IDX(m, k, M)];
+        if (m + 1 >= 2)
+            for (int k = 0; k < q; k++) gc[IDX(k, m + 1, q)] += dU[IDX(k, m, q2)];
+        if (m >= 2)
+            for (int k = 0; k < q; k++) gc[IDX(k, m, q)] += dU[IDX(q + k, m, q2)];
+    }
+}
+
+/* Chain c (prepared, S in w, K_* in w->Ks as P = K_X^-1 K_* when grad): E[c], and with grad
+ * its gradient into grad's chain c; a failure marks the chain (batch_fail). */
+static void chain_energy(const gpdm_dyn *d, gpdm_dyn_mode mode, int c, gpdm_dyn_work *w,
+                         double *E, double *grad, int *nfail, gpdm_err *err)
+{
+    const int Nd = d->Nd, q = d->q, q2 = 2 * q, M = w->M;
+    const size_t tq = (size_t)w->T * (size_t)q;
+    const double *R = w->R + (size_t)c * M * q, *Uh = w->Uh + (size_t)c * q2 * M;
+    double *B = w->B + (size_t)c * M * q, *Sm = w->Sm + (size_t)c * M * M;
+    double *g = w->tmp + (size_t)q2 * M; /* markov: diag of G */
+    double e = 0.0;
+    int bad = mode == GPDM_DYN_JOINT ? chain_joint(M, q, Sm, R, B, &e, grad != NULL)
+                                     : chain_markov(M, q, w->Sd + (size_t)c * M, R, B, &e, g);
+    if (bad || !isfinite(e)) {
+        batch_fail(w, c,
+                   mode == GPDM_DYN_JOINT ? "S is not positive definite"
+                                          : "a predictive variance is not > 0",
+                   E, grad, tq, nfail, err);
+        return;
+    }
+    E[c] = e;
+    if (!grad) return;
+
+    const double *P = w->Ks + IDX(0, (size_t)c * M, Nd);
+    double *H = w->H, *Kr = w->Kr + IDX(0, (size_t)c * M, Nd), *dU = w->dU;
+    chain_dkstar(d, mode, M, P, B, Sm, g, H);
+    chain_du_kstar(d, M, Uh, H, Kr, w->tmp, dU);
+    chain_du_kss(d, mode, M, Uh, Sm, g, dU);
+    double *gc = grad + (size_t)c * tq;
+    chain_to_frames(q, M, B, dU, gc);
+    if (!all_finite(gc, tq)) batch_fail(w, c, "gradient not finite", E, grad, tq, nfail, err);
+}
+
+int gpdm_dyn_energy_batch(const gpdm_dyn *d, gpdm_dyn_mode mode, const double *Xh, int C,
+                          int T, double *E, double *grad, gpdm_dyn_work *w, gpdm_err *err)
+{
+    int st = batch_check(d, mode, Xh, C, T, E, w, err);
+    if (st) return st;
+    const int Nd = d->Nd, q = d->q, M = w->M;
+    const size_t tq = (size_t)T * (size_t)q, CM = (size_t)C * (size_t)M;
     int nfail = 0;
     if (grad) memset(grad, 0, (size_t)C * tq * sizeof *grad);
 
-    /* inputs, K_* (Kr: RBF part, Ks: full) and R = X^_out - K_*^T A for every chain */
-    for (int c = 0; c < C; c++) {
-        const double *xc = Xh + (size_t)c * tq;
-        double *Uh = w->Uh + (size_t)c * q2 * M;
-        w->chain_status[c] = GPDM_OK;
-        int ok = all_finite(xc, tq);
-        for (int m = 0; m < M; m++) {
-            double *u = Uh + IDX(0, m, q2), *kr = w->Kr + IDX(0, (size_t)c * M + m, Nd),
-                   *ks = w->Ks + IDX(0, (size_t)c * M + m, Nd);
-            memcpy(u, xc + IDX(0, m + 1, q), (size_t)q * sizeof *u);
-            memcpy(u + q, xc + IDX(0, m, q), (size_t)q * sizeof *u);
-            if (ok) {
-                kern_col(d, u, kr, ks);
-            } else {
-                memset(kr, 0, (size_t)Nd * sizeof *kr);
-                memset(ks, 0, (size_t)Nd * sizeof *ks);
-            }
-        }
-        if (!ok) {
-            chain_fail(w, c, GPDM_ERR_NUMERIC, E, grad, tq);
-            if (!nfail++)
-                gpdm_err_set(err, GPDM_ERR_NUMERIC, "gen_dyn: chain %d: non-finite trajectory",
-                             c);
-            continue;
-        }
-        if (M == 0) continue;
-        double *R = w->R + (size_t)c * M * q;
-        for (int k = 0; k < q; k++)
-            for (int m = 0; m < M; m++) R[IDX(m, k, M)] = xc[IDX(k, m + 2, q)];
-        cblas_dgemm(CblasColMajor, CblasTrans, CblasNoTrans, M, q, Nd, -1.0,
-                    w->Ks + IDX(0, (size_t)c * M, Nd), Nd, d->A, Nd, 1.0, R, M);
-        /* K_** (both triangles; markov: the diagonal only), noise on the diagonal */
-        double *Sm = w->Sm + (size_t)c * M * M;
-        for (int j = 0; j < M; j++)
-            for (int i = j; i < (mode == GPDM_DYN_JOINT ? M : j + 1); i++) {
-                const double *ui = Uh + IDX(0, i, q2), *uj = Uh + IDX(0, j, q2);
-                double r2 = 0.0, dot = 0.0;
-                for (int k = 0; k < q2; k++) {
-                    r2 += (ui[k] - uj[k]) * (ui[k] - uj[k]);
-                    dot += ui[k] * uj[k];
-                }
-                Sm[IDX(i, j, M)] = Sm[IDX(j, i, M)] =
-                    a1 * exp(-0.5 * a2 * r2) + a3 * dot + (i == j ? noise : 0.0);
-            }
-    }
+    /* inputs, K_* (Kr: RBF part, Ks: full), R = X^_out - K_*^T A and K_** for every chain */
+    for (int c = 0; c < C; c++)
+        if (!chain_prepare(d, mode, Xh, c, w))
+            batch_fail(w, c, "non-finite trajectory", E, grad, tq, &nfail, err);
     if (M == 0) {
         for (int c = 0; c < C; c++)
             if (w->chain_status[c] == GPDM_OK) E[c] = 0.0;
@@ -417,109 +593,17 @@ int gpdm_dyn_energy_batch(const gpdm_dyn *d, gpdm_dyn_mode mode, const double *X
     /* V = L^-1 K_* over the whole batch at once */
     cblas_dtrsm(CblasColMajor, CblasLeft, CblasLower, CblasNoTrans, CblasNonUnit, Nd, (int)CM,
                 1.0, d->L, Nd, w->Ks, Nd);
-    for (int c = 0; c < C; c++) {
-        if (w->chain_status[c] != GPDM_OK) continue;
-        const double *V = w->Ks + IDX(0, (size_t)c * M, Nd);
-        double *Sm = w->Sm + (size_t)c * M * M, *Sd = w->Sd + (size_t)c * M;
-        if (mode == GPDM_DYN_JOINT) {
-            /* S = K_** - V^T V (lower triangle) */
-            cblas_dsyrk(CblasColMajor, CblasLower, CblasTrans, M, Nd, -1.0, V, Nd, 1.0, Sm, M);
-            for (int m = 0; m < M; m++) Sd[m] = Sm[IDX(m, m, M)];
-        } else {
-            for (int m = 0; m < M; m++) {
-                const double *v = V + IDX(0, m, Nd);
-                Sd[m] = Sm[IDX(m, m, M)] - cblas_ddot(Nd, v, 1, v, 1);
-            }
-        }
-    }
+    for (int c = 0; c < C; c++)
+        if (w->chain_status[c] == GPDM_OK)
+            chain_schur(mode, Nd, M, w->Ks + IDX(0, (size_t)c * M, Nd),
+                        w->Sm + (size_t)c * M * M, w->Sd + (size_t)c * M);
     /* P = L^-T V = K_X^-1 K_*, again for the whole batch */
     if (grad)
         cblas_dtrsm(CblasColMajor, CblasLeft, CblasLower, CblasTrans, CblasNonUnit, Nd, (int)CM,
                     1.0, d->L, Nd, w->Ks, Nd);
 
-    for (int c = 0; c < C; c++) {
-        if (w->chain_status[c] != GPDM_OK) continue;
-        const double *R = w->R + (size_t)c * M * q, *Uh = w->Uh + (size_t)c * q2 * M;
-        double *B = w->B + (size_t)c * M * q, *Sm = w->Sm + (size_t)c * M * M;
-        double *g = w->tmp + (size_t)q2 * M; /* markov: diag of G */
-        double e = 0.0;
-        int bad = mode == GPDM_DYN_JOINT ? chain_joint(M, q, Sm, R, B, &e, grad != NULL)
-                                         : chain_markov(M, q, w->Sd + (size_t)c * M, R, B, &e, g);
-        if (bad || !isfinite(e)) {
-            chain_fail(w, c, GPDM_ERR_NUMERIC, E, grad, tq);
-            if (!nfail++)
-                gpdm_err_set(err, GPDM_ERR_NUMERIC,
-                             "gen_dyn: chain %d: %s", c,
-                             mode == GPDM_DYN_JOINT ? "S is not positive definite"
-                                                    : "a predictive variance is not > 0");
-            continue;
-        }
-        E[c] = e;
-        if (!grad) continue;
-
-        /* H = dE/dK_* = -2 P G - A Beta^T */
-        const double *P = w->Ks + IDX(0, (size_t)c * M, Nd);
-        double *H = w->H, *Kr = w->Kr + IDX(0, (size_t)c * M, Nd), *dU = w->dU;
-        cblas_dgemm(CblasColMajor, CblasNoTrans, CblasTrans, Nd, M, q, -1.0, d->A, Nd, B, M, 0.0,
-                    H, Nd);
-        if (mode == GPDM_DYN_JOINT) {
-            cblas_dgemm(CblasColMajor, CblasNoTrans, CblasNoTrans, Nd, M, M, -2.0, P, Nd, Sm, M,
-                        1.0, H, Nd);
-        } else {
-            for (int m = 0; m < M; m++)
-                cblas_daxpy(Nd, -2.0 * g[m], P + IDX(0, m, Nd), 1, H + IDX(0, m, Nd), 1);
-        }
-        /* dU = a3 U^T H + a2 U^T W - a2 u^_m colsum(W)_m, W = H .* K_rbf (in Kr) */
-        double *cs = w->tmp;
-        for (int m = 0; m < M; m++) {
-            double s = 0.0;
-            for (int i = 0; i < Nd; i++) {
-                double v = H[IDX(i, m, Nd)] * Kr[IDX(i, m, Nd)];
-                Kr[IDX(i, m, Nd)] = v;
-                s += v;
-            }
-            cs[m] = s;
-        }
-        cblas_dgemm(CblasColMajor, CblasTrans, CblasNoTrans, q2, M, Nd, a3, d->U, Nd, H, Nd, 0.0,
-                    dU, q2);
-        cblas_dgemm(CblasColMajor, CblasTrans, CblasNoTrans, q2, M, Nd, a2, d->U, Nd, Kr, Nd,
-                    1.0, dU, q2);
-        for (int m = 0; m < M; m++)
-            for (int k = 0; k < q2; k++) dU[IDX(k, m, q2)] -= a2 * cs[m] * Uh[IDX(k, m, q2)];
-        /* K_** terms: off-diagonal (joint only) and the diagonal's 2 a3 u */
-        for (int m = 0; m < M; m++) {
-            const double *um = Uh + IDX(0, m, q2);
-            double gmm = mode == GPDM_DYN_JOINT ? Sm[IDX(m, m, M)] : g[m];
-            for (int k = 0; k < q2; k++) dU[IDX(k, m, q2)] += 2.0 * a3 * gmm * um[k];
-            if (mode != GPDM_DYN_JOINT) continue;
-            for (int s = m + 1; s < M; s++) {
-                const double *us = Uh + IDX(0, s, q2);
-                double r2 = 0.0;
-                for (int k = 0; k < q2; k++) r2 += (um[k] - us[k]) * (um[k] - us[k]);
-                double gs = 2.0 * Sm[IDX(s, m, M)], kr = a1 * exp(-0.5 * a2 * r2);
-                for (int k = 0; k < q2; k++) {
-                    double df = -a2 * kr * (um[k] - us[k]);
-                    dU[IDX(k, m, q2)] += gs * (df + a3 * us[k]);
-                    dU[IDX(k, s, q2)] += gs * (-df + a3 * um[k]);
-                }
-            }
-        }
-        /* onto the frames: x^_t is output of pair t-2, first half of pair t-1's input and
-         * second half of pair t's (0-based frames, pair m has output frame m + 2) */
-        double *gc = grad + (size_t)c * tq;
-        for (int m = 0; m < M; m++) {
-            for (int k = 0; k < q; k++) gc[IDX(k, m + 2, q)] += B[IDX(m, k, M)];
-            if (m + 1 >= 2)
-                for (int k = 0; k < q; k++) gc[IDX(k, m + 1, q)] += dU[IDX(k, m, q2)];
-            if (m >= 2)
-                for (int k = 0; k < q; k++) gc[IDX(k, m, q)] += dU[IDX(q + k, m, q2)];
-        }
-        if (!all_finite(gc, tq)) {
-            chain_fail(w, c, GPDM_ERR_NUMERIC, E, grad, tq);
-            if (!nfail++)
-                gpdm_err_set(err, GPDM_ERR_NUMERIC, "gen_dyn: chain %d: gradient not finite", c);
-        }
-    }
+    for (int c = 0; c < C; c++)
+        if (w->chain_status[c] == GPDM_OK) chain_energy(d, mode, c, w, E, grad, &nfail, err);
     return nfail ? GPDM_ERR_NUMERIC : GPDM_OK;
 }
 

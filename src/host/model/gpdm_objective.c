@@ -362,6 +362,266 @@ static int all_finite(const double *v, size_t n)
     return 1;
 }
 
+/* ---- the terms of L and their gradients ------------------------------------------------ */
+
+/* The reconstruction terms y_logdet, y_trace into t; leaves K_Y factored in w (build_ky). */
+static int y_terms(const gpdm_obj_problem *p, const double *X, const hyp *h, gpdm_obj_work *w,
+                   gpdm_obj_terms *t, gpdm_err *err)
+{
+    const int D = p->D;
+    double ldet;
+    int st = build_ky(p, X, h->b, w, &ldet, err);
+    if (st) return st;
+    t->y_logdet = 0.5 * D * ldet;
+    double tr = 0.0;
+    for (int k = 0; k < D; k++) tr += w->wv[k] * w->wv[k] * w->cy[k];
+    t->y_trace = 0.5 * tr;
+    return GPDM_OK;
+}
+
+/* Gradient of the reconstruction terms (with the b hyperpriors) from y_terms' state in w:
+ * adds dL/dX into grad[0 .. N q), writes dL/d ln b_j at grad[lay->ib[j]]. */
+static int y_grad(const gpdm_obj_problem *p, const gpdm_obj_layout *lay, const double *X,
+                  const hyp *h, gpdm_obj_work *w, double *grad, gpdm_err *err)
+{
+    const int N = p->N, D = p->D, q = p->q;
+    double *G = w->Gy, *R = w->Ry, *gX = grad;
+    int st = gpdm_linalg_chol_inverse(N, w->Ky, N, G, N, err);
+    if (st) return st;
+    for (int k = 0; k < D; k++) {
+        double wk = w->wv[k];
+        const double *bk = w->By + IDX(0, k, N);
+        double *o = w->BWy + IDX(0, k, N);
+        for (int i = 0; i < N; i++) o[i] = bk[i] * wk;
+    }
+    /* G_Y = D/2 K^-1 - 1/2 (K^-1 Y W)(K^-1 Y W)^T, lower triangle */
+    cblas_dsyrk(CblasColMajor, CblasLower, CblasNoTrans, N, D, -0.5, w->BWy, N, 0.5 * D, G, N);
+    const double b2 = h->b[1];
+    double sumM = 0.0, sumMr = 0.0, trG = 0.0;
+    for (int j = 0; j < N; j++) {
+        double gjj = G[IDX(j, j, N)];
+        trG += gjj;
+        sumM += gjj * R[IDX(j, j, N)];
+        for (int i = j + 1; i < N; i++) {
+            double m = G[IDX(i, j, N)] * R[IDX(i, j, N)];
+            double r2 = 0.0;
+            for (int d = 0; d < q; d++) {
+                double df = X[IDX(i, d, N)] - X[IDX(j, d, N)];
+                r2 += df * df;
+            }
+            sumM += 2.0 * m;
+            sumMr += 2.0 * m * r2;
+            double c = -2.0 * b2 * m;
+            for (int d = 0; d < q; d++) {
+                double df = c * (X[IDX(i, d, N)] - X[IDX(j, d, N)]);
+                gX[IDX(i, d, N)] += df;
+                gX[IDX(j, d, N)] -= df;
+            }
+        }
+    }
+    double gb[3] = {sumM + 1.0, -0.5 * b2 * sumMr + 1.0, -trG / h->b[2] + 1.0};
+    for (int j = 0; j < 3; j++)
+        if (lay->ib[j] >= 0) grad[lay->ib[j]] = h->act_b[j] * gb[j];
+    return GPDM_OK;
+}
+
+/* The dynamics pairs from X: w->pair_t (each pair's output frame), w->U (inputs
+ * u_t = [x_{t-1}; x_{t-2}]) and w->Xo (outputs x_t). */
+static void x_pairs(const gpdm_obj_problem *p, const double *X, gpdm_obj_work *w)
+{
+    const int N = p->N, q = p->q, S = p->S, Nd = w->Nd;
+    int np = 0;
+    for (int s = 0; s < S; s++) {
+        int end = s + 1 < S ? p->starts[s + 1] : N;
+        for (int tt = p->starts[s] + 2; tt < end; tt++) w->pair_t[np++] = tt;
+    }
+    /* np == Nd by the sequence rule */
+    double *U = w->U, *Xo = w->Xo;
+    for (int pi = 0; pi < Nd; pi++) {
+        int tt = w->pair_t[pi];
+        for (int d = 0; d < q; d++) {
+            U[IDX(pi, d, Nd)] = X[IDX(tt - 1, d, N)];
+            U[IDX(pi, q + d, Nd)] = X[IDX(tt - 2, d, N)];
+            Xo[IDX(pi, d, Nd)] = X[IDX(tt, d, N)];
+        }
+    }
+}
+
+/* K_X (Nd x Nd, into K) over the inputs U (Nd x q2) with hyperparameters a, and its RBF part
+ * (into R). */
+static void build_kx(int Nd, int q2, const double *U, const double a[4], double *K, double *R)
+{
+    const double a1 = a[0], a2 = a[1], a3 = a[2], a4 = a[3];
+    for (int j = 0; j < Nd; j++) {
+        for (int i = j; i < Nd; i++) {
+            double r2 = 0.0, dot = 0.0;
+            for (int d = 0; d < q2; d++) {
+                double ui = U[IDX(i, d, Nd)], uj = U[IDX(j, d, Nd)];
+                r2 += (ui - uj) * (ui - uj);
+                dot += ui * uj;
+            }
+            double k = a1 * exp(-0.5 * a2 * r2);
+            R[IDX(i, j, Nd)] = R[IDX(j, i, Nd)] = k;
+            K[IDX(i, j, Nd)] = K[IDX(j, i, Nd)] = k + a3 * dot + (i == j ? 1.0 / a4 : 0.0);
+        }
+    }
+}
+
+/* The dynamics terms x_logdet, x_trace into t from K_X in w->Kx: factors it and leaves
+ * K_X^-1 X_out in w->Bx. */
+static int x_terms(const gpdm_obj_problem *p, gpdm_obj_work *w, gpdm_obj_terms *t,
+                   gpdm_err *err)
+{
+    const int q = p->q, Nd = w->Nd;
+    const double lambda = p->lambda;
+    double *K = w->Kx, *Xo = w->Xo;
+    double ldx = 0.0, trx = 0.0;
+    if (Nd > 0) {
+        int st = gpdm_linalg_chol(Nd, K, Nd, GPDM_LINALG_JITTER_MAX_REL, w->scratch,
+                                  &w->jitter_x, err);
+        if (st) return prefix_err(err, st, "K_X");
+        ldx = gpdm_linalg_chol_logdet(Nd, K, Nd);
+        memcpy(w->Bx, Xo, (size_t)Nd * (size_t)q * sizeof(double));
+        if ((st = gpdm_linalg_chol_solve(Nd, q, K, Nd, w->Bx, Nd, err))) return st;
+        for (size_t i = 0; i < (size_t)Nd * (size_t)q; i++) trx += Xo[i] * w->Bx[i];
+    }
+    t->x_logdet = lambda * 0.5 * q * ldx;
+    t->x_trace = lambda * 0.5 * trx;
+    return GPDM_OK;
+}
+
+/* Contracts G_X (lower triangle, Nd x Nd) with the kernel's derivatives over the inputs U:
+ * dL/dU into dU (zeroed here) and the sums the a gradients need,
+ * s = {sum G.*K_rbf, sum G.*K_rbf.*r^2, sum G.*(U U^T), trace G}. */
+static void x_contract(int Nd, int q2, const double *U, const double *G, const double *R,
+                       double a2, double a3, double *dU, double s[4])
+{
+    memset(dU, 0, (size_t)Nd * (size_t)q2 * sizeof(double));
+    double sumM = 0.0, sumMr = 0.0, sumGL = 0.0, trG = 0.0;
+    for (int j = 0; j < Nd; j++) {
+        double gjj = G[IDX(j, j, Nd)], dj = 0.0;
+        for (int d = 0; d < q2; d++) {
+            double uj = U[IDX(j, d, Nd)];
+            dj += uj * uj;
+            dU[IDX(j, d, Nd)] += 2.0 * gjj * a3 * uj;
+        }
+        trG += gjj;
+        sumM += gjj * R[IDX(j, j, Nd)];
+        sumGL += gjj * dj;
+        for (int i = j + 1; i < Nd; i++) {
+            double g = G[IDX(i, j, Nd)];
+            double m = g * R[IDX(i, j, Nd)];
+            double r2 = 0.0, dot = 0.0;
+            double cr = -2.0 * a2 * m, cl = 2.0 * a3 * g;
+            for (int d = 0; d < q2; d++) {
+                double ui = U[IDX(i, d, Nd)], uj = U[IDX(j, d, Nd)];
+                double df = ui - uj;
+                r2 += df * df;
+                dot += ui * uj;
+                dU[IDX(i, d, Nd)] += cr * df + cl * uj;
+                dU[IDX(j, d, Nd)] += -cr * df + cl * ui;
+            }
+            sumM += 2.0 * m;
+            sumMr += 2.0 * m * r2;
+            sumGL += 2.0 * g * dot;
+        }
+    }
+    s[0] = sumM;
+    s[1] = sumMr;
+    s[2] = sumGL;
+    s[3] = trG;
+}
+
+/* Gradient of the dynamics terms from x_terms' state in w (Nd > 0): adds dL/dX into
+ * gX[0 .. N q), writes dL/d ln a_j (before the activity factor) into ga. */
+static int x_grad(const gpdm_obj_problem *p, const hyp *h, gpdm_obj_work *w, double *gX,
+                  double ga[4], gpdm_err *err)
+{
+    const int N = p->N, q = p->q, Nd = w->Nd, q2 = 2 * q;
+    const double lambda = p->lambda, a2 = h->a[1], a3 = h->a[2], a4 = h->a[3];
+    double *G = w->Gx, *dU = w->dU;
+    int st = gpdm_linalg_chol_inverse(Nd, w->Kx, Nd, G, Nd, err);
+    if (st) return st;
+    /* G_X = lambda (q/2 K^-1 - 1/2 B B^T), lower triangle */
+    cblas_dsyrk(CblasColMajor, CblasLower, CblasNoTrans, Nd, q, -0.5 * lambda, w->Bx, Nd,
+                0.5 * q * lambda, G, Nd);
+    double s[4];
+    x_contract(Nd, q2, w->U, G, w->Rx, a2, a3, dU, s);
+    ga[0] = s[0] + 1.0;
+    ga[1] = -0.5 * a2 * s[1] + 1.0;
+    ga[2] = a3 * s[2] + 1.0;
+    ga[3] = -s[3] / a4 + 1.0;
+    for (int pi = 0; pi < Nd; pi++) {
+        int tt = w->pair_t[pi];
+        for (int d = 0; d < q; d++) {
+            gX[IDX(tt - 1, d, N)] += dU[IDX(pi, d, Nd)];
+            gX[IDX(tt - 2, d, N)] += dU[IDX(pi, q + d, Nd)];
+            gX[IDX(tt, d, N)] += lambda * w->Bx[IDX(pi, d, Nd)];
+        }
+    }
+    return GPDM_OK;
+}
+
+/* The start priors 1/2 |x_1|^2 + 1/2 |x_2 - x_1|^2 summed over the sequences (before the
+ * lambda factor); with gX, adds their lambda-weighted gradient into it. */
+static double start_prior(const gpdm_obj_problem *p, const double *X, double *gX)
+{
+    const int N = p->N, q = p->q;
+    const double lambda = p->lambda;
+    double sp = 0.0;
+    for (int s = 0; s < p->S; s++) {
+        int t0 = p->starts[s];
+        for (int d = 0; d < q; d++) {
+            double x1 = X[IDX(t0, d, N)], x2 = X[IDX(t0 + 1, d, N)], dx = x2 - x1;
+            sp += 0.5 * (x1 * x1 + dx * dx);
+            if (gX) {
+                gX[IDX(t0, d, N)] += lambda * (x1 - dx);
+                gX[IDX(t0 + 1, d, N)] += lambda * dx;
+            }
+        }
+    }
+    return sp;
+}
+
+/* Everything of L that lambda > 0 brings in: x_logdet, x_trace, x_start into t; with grad,
+ * their gradient into it (X part added, ln a entries written). */
+static int dyn_terms(const gpdm_obj_problem *p, const gpdm_obj_layout *lay, const double *X,
+                     const hyp *h, gpdm_obj_work *w, double *grad, gpdm_obj_terms *t,
+                     gpdm_err *err)
+{
+    x_pairs(p, X, w);
+    build_kx(w->Nd, 2 * p->q, w->U, h->a, w->Kx, w->Rx);
+    int st = x_terms(p, w, t, err);
+    if (st) return st;
+    double ga[4] = {1.0, 1.0, 1.0, 1.0};
+    if (grad && w->Nd > 0 && (st = x_grad(p, h, w, grad, ga, err))) return st;
+    if (grad)
+        for (int j = 0; j < 4; j++)
+            if (lay->ia[j] >= 0) grad[lay->ia[j]] = h->act_a[j] * ga[j];
+    t->x_start = p->lambda * start_prior(p, X, grad);
+    return GPDM_OK;
+}
+
+/* The W terms w_logdet, w_prior and their constants (added to t->constant) into t; with
+ * grad, dL/d ln w_k at grad[lay->iw + k]. */
+static void w_terms(const gpdm_obj_problem *p, const gpdm_obj_layout *lay,
+                    const gpdm_obj_work *w, double *grad, gpdm_obj_terms *t)
+{
+    const int N = p->N, D = p->D;
+    const double kappa2 = eff_kappa2(p);
+    double sl = 0.0, s2 = 0.0;
+    for (int k = 0; k < D; k++) {
+        double wk = w->wv[k];
+        sl += log(wk);
+        s2 += wk * wk;
+        if (grad && lay->iw >= 0)
+            grad[lay->iw + k] = w->wact[k] * (wk * wk * w->cy[k] - (double)N + wk * wk / kappa2);
+    }
+    t->w_logdet = -(double)N * sl;
+    t->w_prior = s2 / (2.0 * kappa2);
+    t->constant += -D * log(2.0) + 0.5 * D * (LN_2PI + log(kappa2));
+}
+
 static int compute(const gpdm_obj_problem *p, const double *theta, double *grad,
                    gpdm_obj_terms *t, gpdm_obj_work *w, gpdm_err *err)
 {
@@ -374,8 +634,8 @@ static int compute(const gpdm_obj_problem *p, const double *theta, double *grad,
     if (!all_finite(theta, lay.n))
         return gpdm_err_set(err, GPDM_ERR_NUMERIC, "objective: non-finite parameter");
 
-    const int N = p->N, D = p->D, q = p->q, S = p->S, Nd = w->Nd, q2 = 2 * q;
-    const double lambda = p->lambda, kappa2 = eff_kappa2(p);
+    const int N = p->N, D = p->D, q = p->q, S = p->S, Nd = w->Nd;
+    const double lambda = p->lambda;
     const double *X = theta;
     hyp h;
     resolve_ab(p, &lay, theta, &h);
@@ -384,190 +644,22 @@ static int compute(const gpdm_obj_problem *p, const double *theta, double *grad,
     t->Nd = Nd;
     w->jitter_x = 0.0;
     if (grad) memset(grad, 0, lay.n * sizeof *grad);
-    double *gX = grad;
 
-    /* ---- reconstruction: K_Y ---- */
-    double ldet;
-    if ((st = build_ky(p, X, h.b, w, &ldet, err))) return st;
-    t->y_logdet = 0.5 * D * ldet;
-    double tr = 0.0;
-    for (int k = 0; k < D; k++) tr += w->wv[k] * w->wv[k] * w->cy[k];
-    t->y_trace = 0.5 * tr;
+    /* reconstruction: K_Y */
+    if ((st = y_terms(p, X, &h, w, t, err))) return st;
+    if (grad && (st = y_grad(p, &lay, X, &h, w, grad, err))) return st;
 
-    if (grad) {
-        double *G = w->Gy, *R = w->Ry;
-        if ((st = gpdm_linalg_chol_inverse(N, w->Ky, N, G, N, err))) return st;
-        for (int k = 0; k < D; k++) {
-            double wk = w->wv[k];
-            const double *bk = w->By + IDX(0, k, N);
-            double *o = w->BWy + IDX(0, k, N);
-            for (int i = 0; i < N; i++) o[i] = bk[i] * wk;
-        }
-        /* G_Y = D/2 K^-1 - 1/2 (K^-1 Y W)(K^-1 Y W)^T, lower triangle */
-        cblas_dsyrk(CblasColMajor, CblasLower, CblasNoTrans, N, D, -0.5, w->BWy, N, 0.5 * D, G,
-                    N);
-        const double b2 = h.b[1];
-        double sumM = 0.0, sumMr = 0.0, trG = 0.0;
-        for (int j = 0; j < N; j++) {
-            double gjj = G[IDX(j, j, N)];
-            trG += gjj;
-            sumM += gjj * R[IDX(j, j, N)];
-            for (int i = j + 1; i < N; i++) {
-                double m = G[IDX(i, j, N)] * R[IDX(i, j, N)];
-                double r2 = 0.0;
-                for (int d = 0; d < q; d++) {
-                    double df = X[IDX(i, d, N)] - X[IDX(j, d, N)];
-                    r2 += df * df;
-                }
-                sumM += 2.0 * m;
-                sumMr += 2.0 * m * r2;
-                double c = -2.0 * b2 * m;
-                for (int d = 0; d < q; d++) {
-                    double df = c * (X[IDX(i, d, N)] - X[IDX(j, d, N)]);
-                    gX[IDX(i, d, N)] += df;
-                    gX[IDX(j, d, N)] -= df;
-                }
-            }
-        }
-        double gb[3] = {sumM + 1.0, -0.5 * b2 * sumMr + 1.0, -trG / h.b[2] + 1.0};
-        for (int j = 0; j < 3; j++)
-            if (lay.ib[j] >= 0) grad[lay.ib[j]] = h.act_b[j] * gb[j];
-    }
-
-    /* ---- dynamics: K_X over u_t = [x_{t-1}; x_{t-2}] ---- */
+    /* dynamics: K_X over u_t = [x_{t-1}; x_{t-2}], and the start priors */
     if (lambda > 0.0) {
-        int np = 0;
-        for (int s = 0; s < S; s++) {
-            int end = s + 1 < S ? p->starts[s + 1] : N;
-            for (int tt = p->starts[s] + 2; tt < end; tt++) w->pair_t[np++] = tt;
-        }
-        /* np == Nd by the sequence rule */
-        double *U = w->U, *Xo = w->Xo;
-        for (int pi = 0; pi < Nd; pi++) {
-            int tt = w->pair_t[pi];
-            for (int d = 0; d < q; d++) {
-                U[IDX(pi, d, Nd)] = X[IDX(tt - 1, d, N)];
-                U[IDX(pi, q + d, Nd)] = X[IDX(tt - 2, d, N)];
-                Xo[IDX(pi, d, Nd)] = X[IDX(tt, d, N)];
-            }
-        }
-        const double a1 = h.a[0], a2 = h.a[1], a3 = h.a[2], a4 = h.a[3];
-        double *K = w->Kx, *R = w->Rx;
-        for (int j = 0; j < Nd; j++) {
-            for (int i = j; i < Nd; i++) {
-                double r2 = 0.0, dot = 0.0;
-                for (int d = 0; d < q2; d++) {
-                    double ui = U[IDX(i, d, Nd)], uj = U[IDX(j, d, Nd)];
-                    r2 += (ui - uj) * (ui - uj);
-                    dot += ui * uj;
-                }
-                double k = a1 * exp(-0.5 * a2 * r2);
-                R[IDX(i, j, Nd)] = R[IDX(j, i, Nd)] = k;
-                K[IDX(i, j, Nd)] = K[IDX(j, i, Nd)] = k + a3 * dot + (i == j ? 1.0 / a4 : 0.0);
-            }
-        }
-        double ldx = 0.0, trx = 0.0;
-        if (Nd > 0) {
-            st = gpdm_linalg_chol(Nd, K, Nd, GPDM_LINALG_JITTER_MAX_REL, w->scratch,
-                                  &w->jitter_x, err);
-            if (st) return prefix_err(err, st, "K_X");
-            ldx = gpdm_linalg_chol_logdet(Nd, K, Nd);
-            memcpy(w->Bx, Xo, (size_t)Nd * (size_t)q * sizeof(double));
-            if ((st = gpdm_linalg_chol_solve(Nd, q, K, Nd, w->Bx, Nd, err))) return st;
-            for (size_t i = 0; i < (size_t)Nd * (size_t)q; i++) trx += Xo[i] * w->Bx[i];
-        }
-        t->x_logdet = lambda * 0.5 * q * ldx;
-        t->x_trace = lambda * 0.5 * trx;
-
-        double ga[4] = {1.0, 1.0, 1.0, 1.0};
-        if (grad && Nd > 0) {
-            double *G = w->Gx, *dU = w->dU;
-            if ((st = gpdm_linalg_chol_inverse(Nd, K, Nd, G, Nd, err))) return st;
-            /* G_X = lambda (q/2 K^-1 - 1/2 B B^T), lower triangle */
-            cblas_dsyrk(CblasColMajor, CblasLower, CblasNoTrans, Nd, q, -0.5 * lambda, w->Bx,
-                        Nd, 0.5 * q * lambda, G, Nd);
-            memset(dU, 0, (size_t)Nd * (size_t)q2 * sizeof(double));
-            double sumM = 0.0, sumMr = 0.0, sumGL = 0.0, trG = 0.0;
-            for (int j = 0; j < Nd; j++) {
-                double gjj = G[IDX(j, j, Nd)], dj = 0.0;
-                for (int d = 0; d < q2; d++) {
-                    double uj = U[IDX(j, d, Nd)];
-                    dj += uj * uj;
-                    dU[IDX(j, d, Nd)] += 2.0 * gjj * a3 * uj;
-                }
-                trG += gjj;
-                sumM += gjj * R[IDX(j, j, Nd)];
-                sumGL += gjj * dj;
-                for (int i = j + 1; i < Nd; i++) {
-                    double g = G[IDX(i, j, Nd)];
-                    double m = g * R[IDX(i, j, Nd)];
-                    double r2 = 0.0, dot = 0.0;
-                    double cr = -2.0 * a2 * m, cl = 2.0 * a3 * g;
-                    for (int d = 0; d < q2; d++) {
-                        double ui = U[IDX(i, d, Nd)], uj = U[IDX(j, d, Nd)];
-                        double df = ui - uj;
-                        r2 += df * df;
-                        dot += ui * uj;
-                        dU[IDX(i, d, Nd)] += cr * df + cl * uj;
-                        dU[IDX(j, d, Nd)] += -cr * df + cl * ui;
-                    }
-                    sumM += 2.0 * m;
-                    sumMr += 2.0 * m * r2;
-                    sumGL += 2.0 * g * dot;
-                }
-            }
-            ga[0] = sumM + 1.0;
-            ga[1] = -0.5 * a2 * sumMr + 1.0;
-            ga[2] = a3 * sumGL + 1.0;
-            ga[3] = -trG / a4 + 1.0;
-            for (int pi = 0; pi < Nd; pi++) {
-                int tt = w->pair_t[pi];
-                for (int d = 0; d < q; d++) {
-                    gX[IDX(tt - 1, d, N)] += dU[IDX(pi, d, Nd)];
-                    gX[IDX(tt - 2, d, N)] += dU[IDX(pi, q + d, Nd)];
-                    gX[IDX(tt, d, N)] += lambda * w->Bx[IDX(pi, d, Nd)];
-                }
-            }
-        }
-        if (grad)
-            for (int j = 0; j < 4; j++)
-                if (lay.ia[j] >= 0) grad[lay.ia[j]] = h.act_a[j] * ga[j];
-
-        /* start priors: 1/2 |x_1|^2 + 1/2 |x_2 - x_1|^2 per sequence */
-        double sp = 0.0;
-        for (int s = 0; s < S; s++) {
-            int t0 = p->starts[s];
-            for (int d = 0; d < q; d++) {
-                double x1 = X[IDX(t0, d, N)], x2 = X[IDX(t0 + 1, d, N)], dx = x2 - x1;
-                sp += 0.5 * (x1 * x1 + dx * dx);
-                if (grad) {
-                    gX[IDX(t0, d, N)] += lambda * (x1 - dx);
-                    gX[IDX(t0 + 1, d, N)] += lambda * dx;
-                }
-            }
-        }
-        t->x_start = lambda * sp;
+        if ((st = dyn_terms(p, &lay, X, &h, w, grad, t, err))) return st;
     } else if (grad) {
         for (int j = 0; j < 4; j++)
             if (lay.ia[j] >= 0) grad[lay.ia[j]] = h.act_a[j];
     }
 
-    /* ---- W terms, hyperpriors, constants ---- */
+    /* W terms, hyperpriors, constants */
     t->constant = (0.5 * N * D + lambda * (0.5 * Nd * q + (double)S * q)) * LN_2PI;
-    if (p->w_mode != GPDM_OBJ_W_OFF) {
-        double sl = 0.0, s2 = 0.0;
-        for (int k = 0; k < D; k++) {
-            double wk = w->wv[k];
-            sl += log(wk);
-            s2 += wk * wk;
-            if (grad && lay.iw >= 0)
-                grad[lay.iw + k] =
-                    w->wact[k] * (wk * wk * w->cy[k] - (double)N + wk * wk / kappa2);
-        }
-        t->w_logdet = -(double)N * sl;
-        t->w_prior = s2 / (2.0 * kappa2);
-        t->constant += -D * log(2.0) + 0.5 * D * (LN_2PI + log(kappa2));
-    }
+    if (p->w_mode != GPDM_OBJ_W_OFF) w_terms(p, &lay, w, grad, t);
     for (int j = 0; j < 4; j++) t->hyp_a += log(h.a[j]);
     for (int j = 0; j < 3; j++) t->hyp_b += log(h.b[j]);
     t->jitter_y = w->jitter_y;

@@ -455,6 +455,249 @@ int gpdm_learn_run(gpdm_model *m, gpdm_learn_progress progress, void *ctx, gpdm_
     return gpdm_learn_run_hooked(m, NULL, progress, ctx, res, err);
 }
 
+/* X of m degenerate: starts it again from PCA of Y; an error when that is degenerate too. */
+static int reinit_x(gpdm_model *m, gpdm_err *err)
+{
+    double *var = malloc((size_t)m->q * sizeof *var);
+    if (!var) return gpdm_err_set(err, GPDM_ERR_NOMEM, "out of memory");
+    int rc = gpdm_pca_init(m->Y, m->N, m->D, m->N, m->q, m->X, var, err);
+    free(var);
+    if (rc) return rc;
+    if (x_degenerate(m))
+        return gpdm_err_set(err, GPDM_ERR_NUMERIC,
+                            "learn: the latent trajectory is degenerate (all %d points "
+                            "equal) and PCA of the poses cannot spread it",
+                            m->N);
+    return GPDM_OK;
+}
+
+/* The run's buffers: theta and its gradient g (n each), a saved W (D), the optimiser's
+ * workspace, and the reference workspace for the W update (W_FIXED only). */
+typedef struct run_bufs {
+    double *theta, *g, *wsave, *opt;
+    gpdm_obj_work ww;
+} run_bufs;
+
+/* Fills c for a run of m on p (all else zero). */
+static void run_ctx_init(run_ctx *c, gpdm_model *m, const gpdm_obj_problem *p,
+                         const gpdm_learn_hooks *hooks, gpdm_learn_progress progress, void *ctx)
+{
+    memset(c, 0, sizeof *c);
+    c->progress = progress;
+    c->ctx = ctx;
+    c->hk = hooks;
+    c->m = m;
+    c->p = p;
+    c->best_f = c->best_g = HUGE_VAL;
+    c->rms = -2; /* none computed yet */
+    c->plateau_k = m->settings.plateau_k;
+    c->plateau_tol = m->settings.plateau_tol;
+}
+
+/* Allocates b (zeroed first, so run_free can always release it) and c's buffers, creates
+ * the backend, and fills b->theta from the model. */
+static int run_setup(run_ctx *c, run_bufs *b, int n, int use_lbfgs, gpdm_err *err)
+{
+    const gpdm_model *m = c->m;
+    const gpdm_learn_settings *set = &m->settings;
+    size_t np = (size_t)n;
+    memset(b, 0, sizeof *b);
+    b->theta = malloc(np * sizeof *b->theta);
+    b->g = malloc(np * sizeof *b->g);
+    b->wsave = malloc((size_t)m->D * sizeof *b->wsave);
+    size_t nwork = use_lbfgs ? gpdm_opt_lbfgs_work_size(n, NULL) : gpdm_opt_scg_work_size(n);
+    b->opt = malloc(nwork * sizeof *b->opt);
+    if (c->plateau_k > 0) c->plateau_f = malloc(((size_t)c->plateau_k + 1) * sizeof *c->plateau_f);
+    c->rms_work = malloc(gpdm_model_recon_rms_work_size(m) * sizeof *c->rms_work);
+    if (!b->theta || !b->g || !b->wsave || !b->opt || (c->plateau_k > 0 && !c->plateau_f) ||
+        !c->rms_work)
+        return gpdm_err_set(err, GPDM_ERR_NOMEM, "learn: out of memory (%d parameters)", n);
+    gpdm_backend_opts bo = {set->device[0] ? set->device : NULL, 0};
+    int rc = gpdm_obj_backend_create(set->backend, c->p, &bo, &c->be, err);
+    if (rc) return rc;
+    if (m->w_mode == GPDM_OBJ_W_FIXED) {
+        rc = gpdm_obj_work_init(&b->ww, c->p, err);
+        if (rc) return rc;
+    }
+    rc = gpdm_model_theta(m, c->p, b->theta, err);
+    if (rc) return rc;
+    c->theta = b->theta;
+    return GPDM_OK;
+}
+
+static void run_free(run_ctx *c, run_bufs *b)
+{
+    gpdm_obj_backend_free(&c->be);
+    gpdm_obj_work_free(&b->ww);
+    free(b->theta);
+    free(b->g);
+    free(b->wsave);
+    free(b->opt);
+    free(c->plateau_f);
+    free(c->rms_work);
+}
+
+/* Evaluates the start point into *f, b->g and r (f_init, gnorm_inf, status), and starts the
+ * curve: a fresh run at iteration 0 (this point); a resumed one goes on from the loaded
+ * curve, whose rows past the saved state (none normally) are dropped. */
+static int run_start(run_ctx *c, run_bufs *b, int resume, int n, double *f,
+                     gpdm_learn_result *r, gpdm_err *err)
+{
+    gpdm_model *m = c->m;
+    int rc = run_eval(c, b->theta, f, b->g, n);
+    if (rc)
+        return gpdm_err_set(err, GPDM_ERR_NUMERIC,
+                            "learn: the objective cannot be evaluated at the "
+                            "start point: %s",
+                            c->last_fail.msg[0] ? c->last_fail.msg : gpdm_strerror(rc));
+    r->f_init = *f;
+    r->gnorm_inf = inf_norm(b->g, (size_t)n);
+    const int it0 = resume ? m->iterations : 0;
+    if (!resume || r->x_reinit) gpdm_model_curve_clear(m);
+    while (m->curve_n > 0 && m->curve[(size_t)(m->curve_n - 1) * GPDM_MODEL_CURVE_COLS] > it0)
+        m->curve_n--;
+    int have = m->curve_n > 0 && m->curve[(size_t)(m->curve_n - 1) * GPDM_MODEL_CURVE_COLS] == it0;
+    if (!have) curve_row(c, it0, *f, r->gnorm_inf, curve_rms(c, b->theta, *f), 0);
+    r->status = GPDM_OPT_MAX_ITER;
+    if (m->settings.max_iter > 0 && r->gnorm_inf <= m->settings.gtol)
+        r->status = GPDM_OPT_CONVERGED_GRAD;
+    return GPDM_OK;
+}
+
+/* One optimiser call over at most chunk iterations from done_iter (b->theta, *f in and out);
+ * adds its counts to r. Returns the optimiser's status, a plateau stop mapped to GPDM_OK
+ * (then ores->status says so). */
+static int run_chunk(run_ctx *c, run_bufs *b, int n, int use_lbfgs, int chunk, int done_iter,
+                     int first, double *f, gpdm_opt_result *ores, gpdm_learn_result *r)
+{
+    const gpdm_learn_settings *set = &c->m->settings;
+    const gpdm_learn_hooks *hooks = c->hk;
+    gpdm_opt_params op;
+    gpdm_opt_params_init(&op);
+    op.max_iter = set->max_iter - done_iter < chunk ? set->max_iter - done_iter : chunk;
+    op.gtol = set->gtol;
+    op.ftol = set->ftol;
+    if (first && !use_lbfgs && hooks && hooks->beta_init > 0 && hooks->beta_init <= 1e100)
+        op.beta_init = hooks->beta_init;
+    c->offset = done_iter;
+    c->eval0 = r->n_eval;
+    c->fail0 = r->n_failed;
+    c->best_f = c->best_g = HUGE_VAL; /* SCG's best point starts again with each call */
+    int orc = use_lbfgs ? gpdm_opt_lbfgs_work(n, b->theta, f, run_eval, run_progress, c, &op,
+                                              ores, b->opt)
+                        : gpdm_opt_scg_work(n, b->theta, f, run_eval, run_progress, c, &op, ores,
+                                            b->opt);
+    if (orc == GPDM_ERR_CANCELLED && c->plateau_hit && !c->user_stop) {
+        orc = GPDM_OK; /* the plateau rule stopped it, not the caller */
+        ores->status = GPDM_OPT_CONVERGED_PLATEAU;
+    }
+    r->n_eval += ores->n_eval;
+    r->n_failed += ores->n_failed;
+    return orc;
+}
+
+/* The closed-form W update at b->theta after chunk ending at done_iter, kept only when L
+ * does not rise (then *f, r->gnorm_inf, the W update count and the curve's row follow it). */
+static void run_w_update(run_ctx *c, run_bufs *b, int n, int done_iter, double *f,
+                         gpdm_learn_result *r)
+{
+    gpdm_model *m = c->m;
+    gpdm_err e;
+    gpdm_err_clear(&e);
+    memcpy(b->wsave, m->w, (size_t)m->D * sizeof *b->wsave);
+    double f2 = *f;
+    int wrc = gpdm_obj_w_update(c->p, b->theta, m->w, &b->ww, &e);
+    if (!wrc) wrc = run_eval(c, b->theta, &f2, b->g, n);
+    if (!wrc && f2 <= *f) {
+        c->w_updates = ++r->w_updates;
+        *f = f2;
+        r->gnorm_inf = inf_norm(b->g, (size_t)n);
+        /* the curve's row of this iteration: L with the new W */
+        c->rms = -2;
+        curve_row(c, done_iter, *f, r->gnorm_inf, curve_rms(c, b->theta, *f), 1);
+    } else {
+        memcpy(m->w, b->wsave, (size_t)m->D * sizeof *b->wsave);
+    }
+}
+
+/* The optimisation from the evaluated start: optimiser chunks (one, or w_every iterations
+ * each with a closed-form W update after each) until a stopping rule or the cap;
+ * *done_iter counts the iterations in all, *f the final L, r the rest. */
+static int run_chunks(run_ctx *c, run_bufs *b, int n, int use_lbfgs, int *done_iter, double *f,
+                      gpdm_learn_result *r, gpdm_err *err)
+{
+    gpdm_model *m = c->m;
+    const gpdm_learn_settings *set = &m->settings;
+    int chunk = (m->w_mode == GPDM_OBJ_W_FIXED) ? set->w_every : set->max_iter;
+    int first = 1;
+    while (*done_iter < set->max_iter && r->status != GPDM_OPT_CONVERGED_GRAD) {
+        double f_before = *f;
+        gpdm_opt_result ores;
+        int orc = run_chunk(c, b, n, use_lbfgs, chunk, *done_iter, first, f, &ores, r);
+        first = 0;
+        *done_iter += ores.iterations;
+        if (orc == GPDM_ERR_INVALID || orc == GPDM_ERR_NOMEM)
+            return gpdm_err_set(err, orc, "learn: optimiser refused (%s)",
+                                gpdm_opt_strstatus(ores.status));
+        if (ores.status == GPDM_OPT_START_FAILED) /* cannot happen after our own check */
+            return gpdm_err_set(err, GPDM_ERR_NUMERIC, "learn: evaluation failed: %s",
+                                c->last_fail.msg);
+        r->gnorm_inf = ores.gnorm_inf;
+        r->status = ores.status;
+        gpdm_model_set_theta(m, c->p, b->theta);
+        if (orc == GPDM_ERR_CANCELLED || ores.status == GPDM_OPT_EVAL_FAILED ||
+            ores.status == GPDM_OPT_CONVERGED_PLATEAU)
+            break;
+        if (ores.iterations == 0) break;
+        if (m->w_mode != GPDM_OBJ_W_FIXED) break; /* one SCG run does it all */
+        run_w_update(c, b, n, *done_iter, f, r);
+        /* stopping rule over the chunk, W update included */
+        if (r->gnorm_inf <= set->gtol) {
+            r->status = GPDM_OPT_CONVERGED_GRAD;
+            break;
+        }
+        if (f_before - *f <= set->ftol * fmax(1.0, fabs(*f))) {
+            r->status = GPDM_OPT_CONVERGED_F;
+            break;
+        }
+        r->status = GPDM_OPT_MAX_ITER; /* unless another chunk stops it */
+    }
+    return GPDM_OK;
+}
+
+/* Records the end of the run (done_iter iterations, final L f) in r and m; the cancel
+ * error when it was cancelled. */
+static int run_finish(run_ctx *c, const run_bufs *b, int done_iter, double f,
+                      gpdm_learn_result *r, gpdm_err *err)
+{
+    gpdm_model *m = c->m;
+    if (r->status == GPDM_OPT_RUNNING) r->status = GPDM_OPT_MAX_ITER;
+    r->iterations = done_iter;
+    r->f_final = f;
+    r->w_updates = c->w_updates;
+    r->jitter_y = c->jy;
+    r->jitter_x = c->jx;
+    r->beta = c->beta;
+    m->objective = f;
+    m->gnorm_inf = r->gnorm_inf;
+    m->iterations = done_iter;
+    /* the last row is the saved state (the optimiser keeps its best point, which can lie a
+     * hair below its last report when a curvature probe was the best) */
+    if (m->curve_n > 0 &&
+        m->curve[(size_t)(m->curve_n - 1) * GPDM_MODEL_CURVE_COLS] == done_iter) {
+        c->rms = -2;
+        curve_row(c, done_iter, f, r->gnorm_inf, curve_rms(c, b->theta, f), 1);
+    }
+    m->jitter_y = c->jy;
+    m->jitter_x = c->jx;
+    snprintf(m->stop_reason, sizeof m->stop_reason, "%s", gpdm_opt_strstatus(r->status));
+    return r->status == GPDM_OPT_CANCELLED ? gpdm_err_set(err, GPDM_ERR_CANCELLED,
+                                                          "learning cancelled "
+                                                          "after %d iterations",
+                                                          done_iter)
+                                           : GPDM_OK;
+}
+
 int gpdm_learn_run_hooked(gpdm_model *m, const gpdm_learn_hooks *hooks, gpdm_learn_progress progress,
                           void *ctx, gpdm_learn_result *res, gpdm_err *err)
 {
@@ -466,22 +709,12 @@ int gpdm_learn_run_hooked(gpdm_model *m, const gpdm_learn_hooks *hooks, gpdm_lea
     if (resume && (m->iterations < 0 || hooks->w_updates < 0))
         return gpdm_err_set(err, GPDM_ERR_INVALID, "learn: resume from iteration %d, %d W updates",
                             m->iterations, hooks->w_updates);
-    const gpdm_learn_settings *set = &m->settings;
     gpdm_obj_problem p;
     gpdm_model_problem(m, &p);
     rc = gpdm_obj_problem_check(&p, err);
     if (rc) return rc;
     if (m->N > 1 && x_degenerate(m)) { /* recover: start again from PCA of Y */
-        double *var = malloc((size_t)m->q * sizeof *var);
-        if (!var) return gpdm_err_set(err, GPDM_ERR_NOMEM, "out of memory");
-        rc = gpdm_pca_init(m->Y, m->N, m->D, m->N, m->q, m->X, var, err);
-        free(var);
-        if (rc) return rc;
-        if (x_degenerate(m))
-            return gpdm_err_set(err, GPDM_ERR_NUMERIC,
-                                "learn: the latent trajectory is degenerate (all %d points "
-                                "equal) and PCA of the poses cannot spread it",
-                                m->N);
+        if ((rc = reinit_x(m, err))) return rc;
         r.x_reinit = 1;
     }
     size_t np = gpdm_obj_nparams(&p);
@@ -491,181 +724,23 @@ int gpdm_learn_run_hooked(gpdm_model *m, const gpdm_learn_hooks *hooks, gpdm_lea
     double t0 = now_s();
 
     run_ctx c;
-    memset(&c, 0, sizeof c);
-    c.progress = progress;
-    c.ctx = ctx;
-    c.hk = hooks;
-    c.m = m;
-    c.p = &p;
-    c.best_f = c.best_g = HUGE_VAL;
-    c.rms = -2; /* none computed yet */
+    run_ctx_init(&c, m, &p, hooks, progress, ctx);
     if (resume) c.w_updates = r.w_updates = hooks->w_updates;
-    gpdm_obj_work ww; /* reference workspace for the W update */
-    memset(&ww, 0, sizeof ww);
-    double *theta = malloc(np * sizeof *theta);
-    double *g = malloc(np * sizeof *g);
-    double *wsave = malloc((size_t)m->D * sizeof *wsave);
-    int use_lbfgs = !strcmp(set->optimizer, "lbfgs");
-    size_t nwork = use_lbfgs ? gpdm_opt_lbfgs_work_size(n, NULL) : gpdm_opt_scg_work_size(n);
-    double *scg = malloc(nwork * sizeof *scg); /* the optimiser's workspace */
-    c.plateau_k = set->plateau_k;
-    c.plateau_tol = set->plateau_tol;
-    if (c.plateau_k > 0) c.plateau_f = malloc(((size_t)c.plateau_k + 1) * sizeof *c.plateau_f);
-    c.rms_work = malloc(gpdm_model_recon_rms_work_size(m) * sizeof *c.rms_work);
-    if (!theta || !g || !wsave || !scg || (c.plateau_k > 0 && !c.plateau_f) || !c.rms_work) {
-        rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "learn: out of memory (%d parameters)", n);
-        goto done;
-    }
-    gpdm_backend_opts bo = {set->device[0] ? set->device : NULL, 0};
-    rc = gpdm_obj_backend_create(set->backend, &p, &bo, &c.be, err);
-    if (rc) goto done;
-    if (m->w_mode == GPDM_OBJ_W_FIXED) {
-        rc = gpdm_obj_work_init(&ww, &p, err);
-        if (rc) goto done;
-    }
-    rc = gpdm_model_theta(m, &p, theta, err);
-    if (rc) goto done;
-    c.theta = theta;
+    int use_lbfgs = !strcmp(m->settings.optimizer, "lbfgs");
+    run_bufs b;
     double f;
-    rc = run_eval(&c, theta, &f, g, n);
-    if (rc) {
-        rc = gpdm_err_set(err, GPDM_ERR_NUMERIC,
-                          "learn: the objective cannot be evaluated at the "
-                          "start point: %s",
-                          c.last_fail.msg[0] ? c.last_fail.msg : gpdm_strerror(rc));
-        goto done;
-    }
-    r.f_init = f;
-    r.gnorm_inf = inf_norm(g, np);
-    /* the curve: a fresh run starts it at iteration 0 (this point); a resumed one goes on
-     * from the loaded curve, whose rows past the saved state (none normally) are dropped */
-    {
-        const int it0 = resume ? m->iterations : 0;
-        if (!resume || r.x_reinit) gpdm_model_curve_clear(m);
-        while (m->curve_n > 0 && m->curve[(size_t)(m->curve_n - 1) * GPDM_MODEL_CURVE_COLS] > it0)
-            m->curve_n--;
-        int have = m->curve_n > 0 &&
-                   m->curve[(size_t)(m->curve_n - 1) * GPDM_MODEL_CURVE_COLS] == it0;
-        if (!have) curve_row(&c, it0, f, r.gnorm_inf, curve_rms(&c, theta, f), 0);
-    }
-    r.status = GPDM_OPT_MAX_ITER;
-    if (set->max_iter > 0 && r.gnorm_inf <= set->gtol) r.status = GPDM_OPT_CONVERGED_GRAD;
-
-    int chunk = (m->w_mode == GPDM_OBJ_W_FIXED) ? set->w_every : set->max_iter;
     int done_iter = resume ? m->iterations : 0;
-    int first = 1;
-    while (done_iter < set->max_iter && r.status != GPDM_OPT_CONVERGED_GRAD) {
-        gpdm_opt_params op;
-        gpdm_opt_params_init(&op);
-        op.max_iter = set->max_iter - done_iter < chunk ? set->max_iter - done_iter : chunk;
-        op.gtol = set->gtol;
-        op.ftol = set->ftol;
-        if (first && !use_lbfgs && hooks && hooks->beta_init > 0 && hooks->beta_init <= 1e100)
-            op.beta_init = hooks->beta_init;
-        first = 0;
-        gpdm_opt_result or ;
-        double f_before = f;
-        c.offset = done_iter;
-        c.eval0 = r.n_eval;
-        c.fail0 = r.n_failed;
-        c.best_f = c.best_g = HUGE_VAL; /* SCG's best point starts again with each call */
-        int orc = use_lbfgs
-                      ? gpdm_opt_lbfgs_work(n, theta, &f, run_eval, run_progress, &c, &op, &or, scg)
-                      : gpdm_opt_scg_work(n, theta, &f, run_eval, run_progress, &c, &op, &or, scg);
-        if (orc == GPDM_ERR_CANCELLED && c.plateau_hit && !c.user_stop) {
-            orc = GPDM_OK; /* the plateau rule stopped it, not the caller */
-            or.status = GPDM_OPT_CONVERGED_PLATEAU;
-        }
-        done_iter += or.iterations;
-        r.n_eval += or.n_eval;
-        r.n_failed += or.n_failed;
-        if (orc == GPDM_ERR_INVALID || orc == GPDM_ERR_NOMEM) {
-            rc = gpdm_err_set(err, orc, "learn: optimiser refused (%s)",
-                              gpdm_opt_strstatus(or.status));
-            goto done;
-        }
-        if (or.status == GPDM_OPT_START_FAILED) { /* cannot happen after our own check */
-            rc = gpdm_err_set(err, GPDM_ERR_NUMERIC, "learn: evaluation failed: %s",
-                              c.last_fail.msg);
-            goto done;
-        }
-        r.gnorm_inf = or.gnorm_inf;
-        r.status = or.status;
-        gpdm_model_set_theta(m, &p, theta);
-        if (orc == GPDM_ERR_CANCELLED || or.status == GPDM_OPT_EVAL_FAILED ||
-            or.status == GPDM_OPT_CONVERGED_PLATEAU)
-            break;
-        if (or.iterations == 0) break;
-        if (m->w_mode != GPDM_OBJ_W_FIXED) break; /* one SCG run does it all */
-        /* closed-form W update, kept only when L does not rise */
-        gpdm_err e;
-        gpdm_err_clear(&e);
-        memcpy(wsave, m->w, (size_t)m->D * sizeof *wsave);
-        double f2 = f;
-        int wrc = gpdm_obj_w_update(&p, theta, m->w, &ww, &e);
-        if (!wrc) wrc = run_eval(&c, theta, &f2, g, n);
-        if (!wrc && f2 <= f) {
-            c.w_updates = ++r.w_updates;
-            f = f2;
-            r.gnorm_inf = inf_norm(g, np);
-            /* the curve's row of this iteration: L with the new W */
-            c.rms = -2;
-            curve_row(&c, done_iter, f, r.gnorm_inf, curve_rms(&c, theta, f), 1);
-        } else {
-            memcpy(m->w, wsave, (size_t)m->D * sizeof *wsave);
-        }
-        /* stopping rule over the chunk, W update included */
-        if (r.gnorm_inf <= set->gtol) {
-            r.status = GPDM_OPT_CONVERGED_GRAD;
-            break;
-        }
-        if (f_before - f <= set->ftol * fmax(1.0, fabs(f))) {
-            r.status = GPDM_OPT_CONVERGED_F;
-            break;
-        }
-        r.status = GPDM_OPT_MAX_ITER; /* unless another chunk stops it */
-    }
-    if (r.status == GPDM_OPT_RUNNING) r.status = GPDM_OPT_MAX_ITER;
-    r.iterations = done_iter;
-    r.f_final = f;
-    r.w_updates = c.w_updates;
-    r.jitter_y = c.jy;
-    r.jitter_x = c.jx;
-    r.beta = c.beta;
-    m->objective = f;
-    m->gnorm_inf = r.gnorm_inf;
-    m->iterations = done_iter;
-    /* the last row is the saved state (the optimiser keeps its best point, which can lie a
-     * hair below its last report when a curvature probe was the best) */
-    if (m->curve_n > 0 &&
-        m->curve[(size_t)(m->curve_n - 1) * GPDM_MODEL_CURVE_COLS] == done_iter) {
-        c.rms = -2;
-        curve_row(&c, done_iter, f, r.gnorm_inf, curve_rms(&c, theta, f), 1);
-    }
-    m->jitter_y = c.jy;
-    m->jitter_x = c.jx;
-    snprintf(m->stop_reason, sizeof m->stop_reason, "%s", gpdm_opt_strstatus(r.status));
-    rc = r.status == GPDM_OPT_CANCELLED ? gpdm_err_set(err, GPDM_ERR_CANCELLED,
-                                                       "learning cancelled "
-                                                       "after %d iterations",
-                                                       done_iter)
-                                        : GPDM_OK;
-done:
+    rc = run_setup(&c, &b, n, use_lbfgs, err);
+    if (!rc) rc = run_start(&c, &b, resume, n, &f, &r, err);
+    if (!rc) rc = run_chunks(&c, &b, n, use_lbfgs, &done_iter, &f, &r, err);
+    if (!rc) rc = run_finish(&c, &b, done_iter, f, &r, err);
+
     r.seconds = now_s() - t0;
-    {
-        size_t len = strnlen(c.last_fail.msg, sizeof r.last_fail - 1); /* cut: msg is longer */
-        memcpy(r.last_fail, c.last_fail.msg, len);
-        r.last_fail[len] = '\0';
-    }
+    size_t len = strnlen(c.last_fail.msg, sizeof r.last_fail - 1); /* cut: msg is longer */
+    memcpy(r.last_fail, c.last_fail.msg, len);
+    r.last_fail[len] = '\0';
     if (res) *res = r;
-    gpdm_obj_backend_free(&c.be);
-    gpdm_obj_work_free(&ww);
-    free(theta);
-    free(g);
-    free(wsave);
-    free(scg);
-    free(c.plateau_f);
-    free(c.rms_work);
+    run_free(&c, &b);
     return rc;
 }
 

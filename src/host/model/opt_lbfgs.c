@@ -252,6 +252,197 @@ static void diag_update(int n, double *bd, int *have, const double *s, const dou
     }
 }
 
+/* The correction pairs (s, y) in the rings S, Y (m columns of n, rho = 1 / s^T y, al: the
+ * two-loop's scratch) and the initial inverse Hessian: gamma I, or diag(bd)^-1 once have_bd. */
+typedef struct lb_hist {
+    int n, m;
+    double *S, *Y, *rho, *al, *bd;
+    int npair, head; /* pairs stored; next slot to write */
+    double gamma;
+    int have_bd; /* bd holds a diagonal B0 (diagonal mode, after the first pair) */
+} lb_hist;
+
+/* Drops the pairs (and the initial Hessian they gave). */
+static void hist_reset(lb_hist *h)
+{
+    h->npair = h->head = 0;
+    h->gamma = 1.0;
+    h->have_bd = 0;
+}
+
+/* d = -H g by the two-loop recursion, newest pair first. */
+static void two_loop(lb_hist *h, const double *g, double *d)
+{
+    const int n = h->n, m = h->m;
+    const size_t N = (size_t)n;
+    for (int i = 0; i < n; i++) d[i] = -g[i];
+    for (int k = 0; k < h->npair; k++) {
+        int j = (h->head - 1 - k + m) % m;
+        h->al[j] = h->rho[j] * dot(n, h->S + (size_t)j * N, d);
+        double *yj = h->Y + (size_t)j * N;
+        for (int i = 0; i < n; i++) d[i] -= h->al[j] * yj[i];
+    }
+    if (h->have_bd)
+        for (int i = 0; i < n; i++) d[i] /= h->bd[i];
+    else
+        for (int i = 0; i < n; i++) d[i] *= h->gamma;
+    for (int k = h->npair - 1; k >= 0; k--) {
+        int j = (h->head - 1 - k + m) % m;
+        double b = h->rho[j] * dot(n, h->Y + (size_t)j * N, d);
+        double *sj = h->S + (size_t)j * N;
+        for (int i = 0; i < n; i++) d[i] += (h->al[j] - b) * sj[i];
+    }
+}
+
+/* Writes the pair s = xl - xc, y = gl - gc into slot head and keeps it when its curvature
+ * s^T y is safely positive (then gamma, bd and the ring move on). */
+static void hist_push(lb_hist *h, const lb_cfg *cfg, const double *xl, const double *xc,
+                      const double *gl, const double *gc)
+{
+    const int n = h->n;
+    double *sj = h->S + (size_t)h->head * (size_t)n, *yj = h->Y + (size_t)h->head * (size_t)n;
+    for (int i = 0; i < n; i++) {
+        sj[i] = xl[i] - xc[i];
+        yj[i] = gl[i] - gc[i];
+    }
+    double sy = dot(n, sj, yj), yy = dot(n, yj, yj), ss = dot(n, sj, sj);
+    if (sy > 1e-12 * sqrt(ss * yy) && isfinite(sy) && yy > 0 && isfinite(yy)) {
+        h->rho[h->head] = 1.0 / sy;
+        h->gamma = sy / yy;
+        if (cfg->diag) diag_update(n, h->bd, &h->have_bd, sj, yj, sy, yy);
+        h->head = (h->head + 1) % h->m;
+        if (h->npair < h->m) h->npair++;
+    }
+}
+
+/* 1 when the arguments can start a run (x finite); fills cfg. */
+static int args_valid(int n, const double *x, gpdm_opt_evaluate evaluate, const double *work,
+                      const gpdm_opt_params *p, lb_cfg *cfg)
+{
+    if (n < 1 || !x || !evaluate || !work || !params_valid(p) || !cfg_of(p, cfg)) return 0;
+    for (int i = 0; i < n; i++)
+        if (!isfinite(x[i])) return 0;
+    return 1;
+}
+
+/* The evaluation at the start xc: 1 ok (finite f, g into *fc, gc). */
+static int start_ok(int n, gpdm_opt_evaluate evaluate, void *instance, const double *xc,
+                    double *fc, double *gc)
+{
+    int rc = evaluate(instance, xc, fc, gc, n);
+    int ok = rc == 0 && isfinite(*fc);
+    for (int i = 0; ok && i < n; i++)
+        if (!isfinite(gc[i])) ok = 0;
+    return ok;
+}
+
+/* The status after a rejected iteration (line-search outcome ls; npair pairs were stored):
+ * GPDM_OPT_RUNNING when the run goes on (along -g). */
+static int rejected_status(int ls, int npair)
+{
+    if (ls == LS_FAILED_NONE) return GPDM_OPT_EVAL_FAILED;
+    if (ls == LS_MAXEVAL_NONE) return GPDM_OPT_MAX_EVAL;
+    if (ls == LS_TINY && npair == 0)
+        return GPDM_OPT_CONVERGED_X; /* no decrease along -g at this resolution */
+    return GPDM_OPT_RUNNING;
+}
+
+/* The status after an accepted step from fold to fc (|g|_inf gnorm, length step). */
+static int accepted_status(const gpdm_opt_params *p, double fold, double fc, double gnorm,
+                           double step, double xtol_abs)
+{
+    if (gnorm <= p->gtol) return GPDM_OPT_CONVERGED_GRAD;
+    if (fabs(fold - fc) < p->ftol * fmax(1.0, fabs(fold))) return GPDM_OPT_CONVERGED_F;
+    if (step < xtol_abs) return GPDM_OPT_CONVERGED_X;
+    return GPDM_OPT_RUNNING;
+}
+
+/* Calls progress with iteration iter's report; 1 when it asks to cancel. */
+static int lb_report(gpdm_opt_progress progress, void *instance, const gpdm_opt_result *res,
+                     int iter, double fc, double gnorm, double alpha, double step, double gamma,
+                     int accepted)
+{
+    gpdm_opt_report rp;
+    rp.iteration = iter;
+    rp.f = fc;
+    rp.gnorm_inf = gnorm;
+    rp.alpha = alpha;
+    rp.step_inf = step;
+    rp.beta = gamma;
+    rp.accepted = accepted;
+    rp.n_eval = res->n_eval;
+    rp.n_rejected = res->n_rejected;
+    rp.n_failed = res->n_failed;
+    return progress(instance, &rp) != 0;
+}
+
+/* The search direction d from gc (two-loop; -g after dropping the pairs when that is not a
+ * descent direction): *dg0 = d.g, *dinf = |d|_inf. 0 when no descent is left (g numerically
+ * zero or overflowing). */
+static int lb_direction(lb_hist *h, const double *gc, double *d, double *dg0, double *dinf)
+{
+    const int n = h->n;
+    two_loop(h, gc, d);
+    *dg0 = dot(n, d, gc);
+    if (!(*dg0 < 0) || !isfinite(*dg0)) { /* not a descent direction: drop the pairs */
+        hist_reset(h);
+        for (int i = 0; i < n; i++) d[i] = -gc[i];
+        *dg0 = dot(n, d, gc);
+    }
+    *dinf = norm_inf(n, d);
+    return (*dg0 < 0) && isfinite(*dg0) && (*dinf > 0);
+}
+
+/* The current point xc (fc, gc, gnorm) and the line search's buffers: trial point xt, gt,
+ * accepted point xl, gl, and the direction d. */
+typedef struct lb_pts {
+    double *xc, *gc, *xt, *gt, *xl, *gl, *d;
+    double fc, gnorm;
+} lb_pts;
+
+/* One iteration from pt->xc: direction, line search, then an accepted step (pair stored,
+ * pt->xc moved on, the stopping rules checked) or a rejected one (history dropped, the next
+ * first trial capped by *a0_cap). *alpha, *step: the step length tried and |alpha d|_inf.
+ * Returns 1 accepted, 0 rejected, -1 when no descent direction is left (status set). */
+static int lb_step(lb_run *run, const lb_cfg *cfg, lb_hist *h, lb_pts *pt, double *a0_cap,
+                   double *alpha, double *step)
+{
+    const int n = run->n;
+    const gpdm_opt_params *p = run->p;
+    gpdm_opt_result *res = run->res;
+    double dg0, dinf;
+    if (!lb_direction(h, pt->gc, pt->d, &dg0, &dinf)) {
+        res->status = GPDM_OPT_CONVERGED_GRAD; /* g numerically zero or overflowing */
+        return -1;
+    }
+    double a0 = h->npair > 0 ? 1.0 : fmin(1.0, 1.0 / sqrt(-dg0));
+    if (*a0_cap > 0 && a0 > *a0_cap) a0 = *a0_cap;
+    double xtol_abs = p->xtol * fmax(1.0, norm_inf(n, pt->xc));
+    double fl = pt->fc, a_acc = 0, a_last = 0;
+    int ls = line_search(run, cfg, pt->xc, pt->fc, dg0, pt->d, a0, pt->xt, pt->gt, pt->xl,
+                         pt->gl, &fl, &a_acc, &a_last, dinf, xtol_abs);
+    int accepted = ls == LS_WOLFE || ls == LS_ARMIJO;
+    *alpha = accepted ? a_acc : a_last;
+    *step = *alpha * dinf;
+    double fold = pt->fc;
+    if (accepted) {
+        res->n_accepted++;
+        *a0_cap = 0;
+        hist_push(h, cfg, pt->xl, pt->xc, pt->gl, pt->gc);
+        double *t = pt->xc; pt->xc = pt->xl; pt->xl = t;
+        t = pt->gc; pt->gc = pt->gl; pt->gl = t;
+        pt->fc = fl;
+        pt->gnorm = norm_inf(n, pt->gc);
+        res->status = accepted_status(p, fold, pt->fc, pt->gnorm, *step, xtol_abs);
+    } else {
+        res->n_rejected++;
+        res->status = rejected_status(ls, h->npair);
+        hist_reset(h);
+        *a0_cap = LB_FAIL_SHRINK * a_last;
+    }
+    return accepted;
+}
+
 int gpdm_opt_lbfgs_work(int n, double *x, double *f_out, gpdm_opt_evaluate evaluate,
                         gpdm_opt_progress progress, void *instance,
                         const gpdm_opt_params *params, gpdm_opt_result *result, double *work)
@@ -266,53 +457,40 @@ int gpdm_opt_lbfgs_work(int n, double *x, double *f_out, gpdm_opt_evaluate evalu
         params = &defaults;
     }
     lb_cfg cfg;
-    if (n < 1 || !x || !evaluate || !work || !params_valid(params) || !cfg_of(params, &cfg)) {
+    if (!args_valid(n, x, evaluate, work, params, &cfg)) {
         res.status = GPDM_OPT_INVALID;
         goto done;
     }
-    for (int i = 0; i < n; i++)
-        if (!isfinite(x[i])) {
-            res.status = GPDM_OPT_INVALID;
-            goto done;
-        }
 
     const gpdm_opt_params *p = params;
-    size_t N = (size_t)n;
-    int m = cfg.m;
-    double *xc = work, *gc = work + N, *xt = work + 2 * N, *gt = work + 3 * N;
-    double *xl = work + 4 * N, *gl = work + 5 * N, *d = work + 6 * N;
-    double *bd = work + 7 * N; /* diagonal of the initial Hessian approximation B0 */
-    double *S = work + 8 * N, *Y = S + (size_t)m * N;
-    double *rho = Y + (size_t)m * N, *al = rho + m;
+    const size_t N = (size_t)n;
+    const int m = cfg.m;
+    lb_pts pt = {work, work + N, work + 2 * N, work + 3 * N, work + 4 * N, work + 5 * N,
+                 work + 6 * N, 0, 0};
+    lb_hist h = {n, m, NULL, NULL, NULL, NULL, NULL, 0, 0, 1.0, 0};
+    h.bd = work + 7 * N; /* diagonal of the initial Hessian approximation B0 */
+    h.S = work + 8 * N;
+    h.Y = h.S + (size_t)m * N;
+    h.rho = h.Y + (size_t)m * N;
+    h.al = h.rho + m;
     lb_run run = {n, evaluate, instance, p, &res, x, 0};
 
-    memcpy(xc, x, N * sizeof *xc);
-    double fc;
+    memcpy(pt.xc, x, N * sizeof *pt.xc);
     res.n_eval = 1;
-    {
-        int rc = evaluate(instance, xc, &fc, gc, n);
-        int ok = rc == 0 && isfinite(fc);
-        for (int i = 0; ok && i < n; i++)
-            if (!isfinite(gc[i])) ok = 0;
-        if (!ok) {
-            res.n_failed = 1;
-            res.status = GPDM_OPT_START_FAILED;
-            goto done;
-        }
+    if (!start_ok(n, evaluate, instance, pt.xc, &pt.fc, pt.gc)) {
+        res.n_failed = 1;
+        res.status = GPDM_OPT_START_FAILED;
+        goto done;
     }
-    double gnorm = norm_inf(n, gc);
-    res.f = fc;
-    res.gnorm_inf = gnorm;
-    if (gnorm <= p->gtol) {
+    pt.gnorm = norm_inf(n, pt.gc);
+    res.f = pt.fc;
+    res.gnorm_inf = pt.gnorm;
+    if (pt.gnorm <= p->gtol) {
         res.status = GPDM_OPT_CONVERGED_GRAD;
         goto done;
     }
 
-    int npair = 0, head = 0; /* pairs stored; next slot to write */
-    double gamma = 1.0;
-    int have_bd = 0; /* bd holds a diagonal B0 (diagonal mode, after the first pair) */
     double a0_cap = 0; /* after a rejected iteration: the next first trial is at most this */
-
     for (int iter = 1; res.status == GPDM_OPT_RUNNING; iter++) {
         if (iter > p->max_iter) {
             res.status = GPDM_OPT_MAX_ITER;
@@ -322,103 +500,16 @@ int gpdm_opt_lbfgs_work(int n, double *x, double *f_out, gpdm_opt_evaluate evalu
             res.status = GPDM_OPT_MAX_EVAL;
             break;
         }
-        /* d = -H g (two-loop recursion), newest pair first */
-        for (int i = 0; i < n; i++) d[i] = -gc[i];
-        for (int k = 0; k < npair; k++) {
-            int j = (head - 1 - k + m) % m;
-            al[j] = rho[j] * dot(n, S + (size_t)j * N, d);
-            double *yj = Y + (size_t)j * N;
-            for (int i = 0; i < n; i++) d[i] -= al[j] * yj[i];
-        }
-        if (have_bd)
-            for (int i = 0; i < n; i++) d[i] /= bd[i];
-        else
-            for (int i = 0; i < n; i++) d[i] *= gamma;
-        for (int k = npair - 1; k >= 0; k--) {
-            int j = (head - 1 - k + m) % m;
-            double b = rho[j] * dot(n, Y + (size_t)j * N, d);
-            double *sj = S + (size_t)j * N;
-            for (int i = 0; i < n; i++) d[i] += (al[j] - b) * sj[i];
-        }
-        double dg0 = dot(n, d, gc);
-        if (!(dg0 < 0) || !isfinite(dg0)) { /* not a descent direction: drop the pairs */
-            npair = head = 0;
-            gamma = 1.0;
-            have_bd = 0;
-            for (int i = 0; i < n; i++) d[i] = -gc[i];
-            dg0 = dot(n, d, gc);
-        }
-        double dinf = norm_inf(n, d);
-        if (!(dg0 < 0) || !isfinite(dg0) || !(dinf > 0)) {
-            res.status = GPDM_OPT_CONVERGED_GRAD; /* g numerically zero or overflowing */
-            break;
-        }
-        double a0 = npair > 0 ? 1.0 : fmin(1.0, 1.0 / sqrt(-dg0));
-        if (a0_cap > 0 && a0 > a0_cap) a0 = a0_cap;
-        double xtol_abs = p->xtol * fmax(1.0, norm_inf(n, xc));
-        double fl = fc, a_acc = 0, a_last = 0;
-        int ls = line_search(&run, &cfg, xc, fc, dg0, d, a0, xt, gt, xl, gl, &fl, &a_acc,
-                             &a_last, dinf, xtol_abs);
-        int accepted = ls == LS_WOLFE || ls == LS_ARMIJO;
-        double step = (accepted ? a_acc : a_last) * dinf;
-        double fold = fc;
-        if (accepted) {
-            res.n_accepted++;
-            a0_cap = 0;
-            /* pair s = xl - xc, y = gl - gc into slot head */
-            double *sj = S + (size_t)head * N, *yj = Y + (size_t)head * N;
-            for (int i = 0; i < n; i++) {
-                sj[i] = xl[i] - xc[i];
-                yj[i] = gl[i] - gc[i];
-            }
-            double sy = dot(n, sj, yj), yy = dot(n, yj, yj), ss = dot(n, sj, sj);
-            if (sy > 1e-12 * sqrt(ss * yy) && isfinite(sy) && yy > 0 && isfinite(yy)) {
-                rho[head] = 1.0 / sy;
-                gamma = sy / yy;
-                if (cfg.diag) diag_update(n, bd, &have_bd, sj, yj, sy, yy);
-                head = (head + 1) % m;
-                if (npair < m) npair++;
-            }
-            double *t = xc; xc = xl; xl = t;
-            t = gc; gc = gl; gl = t;
-            fc = fl;
-            gnorm = norm_inf(n, gc);
-            if (gnorm <= p->gtol)
-                res.status = GPDM_OPT_CONVERGED_GRAD;
-            else if (fabs(fold - fc) < p->ftol * fmax(1.0, fabs(fold)))
-                res.status = GPDM_OPT_CONVERGED_F;
-            else if (step < xtol_abs)
-                res.status = GPDM_OPT_CONVERGED_X;
-        } else {
-            res.n_rejected++;
-            if (ls == LS_FAILED_NONE)
-                res.status = GPDM_OPT_EVAL_FAILED;
-            else if (ls == LS_MAXEVAL_NONE)
-                res.status = GPDM_OPT_MAX_EVAL;
-            else if (ls == LS_TINY && npair == 0)
-                res.status = GPDM_OPT_CONVERGED_X; /* no decrease along -g at this resolution */
-            npair = head = 0;
-            gamma = 1.0;
-            have_bd = 0;
-            a0_cap = LB_FAIL_SHRINK * a_last;
-        }
+        double alpha, step;
+        int accepted = lb_step(&run, &cfg, &h, &pt, &a0_cap, &alpha, &step);
+        if (accepted < 0) break;
 
         res.iterations = iter;
-        if (progress) {
-            gpdm_opt_report rp;
-            rp.iteration = iter;
-            rp.f = fc;
-            rp.gnorm_inf = gnorm;
-            rp.alpha = accepted ? a_acc : a_last;
-            rp.step_inf = step;
-            rp.beta = gamma;
-            rp.accepted = accepted;
-            rp.n_eval = res.n_eval;
-            rp.n_rejected = res.n_rejected;
-            rp.n_failed = res.n_failed;
-            if (progress(instance, &rp) != 0 && res.status == GPDM_OPT_RUNNING)
-                res.status = GPDM_OPT_CANCELLED;
-        }
+        if (progress &&
+            lb_report(progress, instance, &res, iter, pt.fc, pt.gnorm, alpha, step, h.gamma,
+                      accepted) &&
+            res.status == GPDM_OPT_RUNNING)
+            res.status = GPDM_OPT_CANCELLED;
         if (res.status == GPDM_OPT_RUNNING && run.fail_run >= p->max_fail)
             res.status = GPDM_OPT_EVAL_FAILED;
         if (res.status == GPDM_OPT_RUNNING && p->max_eval > 0 && res.n_eval >= p->max_eval)

@@ -127,6 +127,216 @@ static int params_valid(const gpdm_opt_params *p)
            p->beta_init <= SCG_BETA_MAX;
 }
 
+/* One SCG run: the callbacks, the best point (the caller's x, described by res), the current
+ * point xc (fc, gc, gnorm), the trial buffers xt, gt, the direction d, and Moller's
+ * quantities: mu = d.g, kappa = |d|^2, theta = d^T H d (from the probe), scale beta. */
+typedef struct scg_run {
+    int n;
+    const gpdm_opt_params *p;
+    gpdm_opt_evaluate evaluate;
+    void *instance;
+    double *x;
+    gpdm_opt_result *res;
+    double *xc, *xt, *gc, *gt, *d;
+    double fc, gnorm;
+    double beta, mu, kappa, theta;
+    int need_probe, nsuccess, fail_run;
+    double probe_scale; /* sigma multiplier for probe retries: 1, -1, 0.1, -0.1, ... */
+} scg_run;
+
+/* 1 when the arguments can start a run (x finite). */
+static int args_valid(int n, const double *x, gpdm_opt_evaluate evaluate, const double *work,
+                      const gpdm_opt_params *p)
+{
+    if (n < 1 || !x || !evaluate || !work || !params_valid(p)) return 0;
+    for (int i = 0; i < n; i++)
+        if (!isfinite(x[i])) return 0;
+    return 1;
+}
+
+/* The curvature probe along d at xc + sigma d: theta = d^T H d, or a failure (the next probe
+ * retries with another sigma). Restarts d with -g first when it is not a descent direction.
+ * Returns 1 when the run stops here (s->res->status set). */
+static int scg_probe(scg_run *s)
+{
+    const int n = s->n;
+    const gpdm_opt_params *p = s->p;
+    double *d = s->d, *xt = s->xt, *gt = s->gt;
+    const double *gc = s->gc;
+    s->mu = dot(n, d, gc);
+    if (!(s->mu < 0)) { /* not a descent direction: restart with steepest descent */
+        for (int i = 0; i < n; i++) d[i] = -gc[i];
+        s->nsuccess = 0;
+        s->mu = dot(n, d, gc);
+    }
+    s->kappa = dot(n, d, d);
+    if (!(s->kappa > 0) || !isfinite(s->kappa) || !(s->mu < 0)) {
+        /* d = -g with g (numerically) zero or overflowing: nothing left to do */
+        s->res->status = GPDM_OPT_CONVERGED_GRAD;
+        return 1;
+    }
+    if (p->max_eval > 0 && s->res->n_eval >= p->max_eval) {
+        s->res->status = GPDM_OPT_MAX_EVAL;
+        return 1;
+    }
+    double sigma = s->probe_scale * p->sigma0 / sqrt(s->kappa);
+    for (int i = 0; i < n; i++) xt[i] = s->xc[i] + sigma * d[i];
+    s->res->n_eval++;
+    double ft;
+    if (eval_ok(s->evaluate, s->instance, xt, &ft, gt, n)) {
+        double sum = 0;
+        for (int i = 0; i < n; i++) sum += d[i] * (gt[i] - gc[i]);
+        s->theta = sum / sigma;
+        s->need_probe = 0;
+        s->fail_run = 0;
+        s->probe_scale = 1.0;
+        keep_best(n, s->x, s->res, xt, ft, gt);
+    } else {
+        s->res->n_failed++;
+        s->fail_run++;
+        s->probe_scale = s->probe_scale > 0 ? -s->probe_scale : -s->probe_scale * 0.1;
+    }
+    return 0;
+}
+
+/* After an accepted step: the next conjugate direction (Polak-Ribiere type, gt holding the
+ * old gradient), or -g every n successes; a probe is due. */
+static void scg_direction(scg_run *s)
+{
+    const int n = s->n;
+    double *d = s->d;
+    const double *gc = s->gc, *gt = s->gt;
+    if (s->nsuccess >= n) {
+        for (int i = 0; i < n; i++) d[i] = -gc[i];
+        s->nsuccess = 0;
+    } else {
+        double gamma = 0;
+        for (int i = 0; i < n; i++) gamma += (gt[i] - gc[i]) * gc[i];
+        gamma /= s->mu;
+        for (int i = 0; i < n; i++) d[i] = gamma * d[i] - gc[i];
+    }
+    s->need_probe = 1;
+}
+
+/* The trial point xt (ft, gt) of step alpha (length step) evaluated fine: accepts it when the
+ * comparison ratio Delta >= 0, adapts beta, checks the stopping rules, and after an accepted
+ * step sets the next direction. Returns 1 when the step was accepted. */
+static int scg_judge(scg_run *s, double ft, double alpha, double step)
+{
+    const int n = s->n;
+    const gpdm_opt_params *p = s->p;
+    gpdm_opt_result *res = s->res;
+    int accepted = 0;
+    s->fail_run = 0;
+    keep_best(n, s->x, res, s->xt, ft, s->gt);
+    double am = alpha * s->mu;
+    double Delta = am < 0 ? 2.0 * (ft - s->fc) / am : (ft <= s->fc ? 0.0 : -1.0);
+    double fold = s->fc;
+    if (Delta >= 0) {
+        accepted = 1;
+        res->n_accepted++;
+        s->nsuccess++;
+        double *tmp = s->xc; s->xc = s->xt; s->xt = tmp;
+        tmp = s->gc; s->gc = s->gt; s->gt = tmp; /* gt now holds the old gradient */
+        s->fc = ft;
+        s->gnorm = norm_inf(n, s->gc);
+    } else {
+        res->n_rejected++;
+    }
+    if (Delta < 0.25) s->beta = fmin(4.0 * s->beta, SCG_BETA_MAX);
+    if (Delta > 0.75) s->beta = fmax(0.5 * s->beta, SCG_BETA_MIN);
+
+    if (accepted && s->gnorm <= p->gtol)
+        res->status = GPDM_OPT_CONVERGED_GRAD;
+    else if (accepted && fabs(fold - s->fc) < p->ftol * fmax(1.0, fabs(fold)))
+        res->status = GPDM_OPT_CONVERGED_F;
+    else if (step < p->xtol * fmax(1.0, norm_inf(n, s->xc)))
+        res->status = GPDM_OPT_CONVERGED_X;
+
+    if (accepted) scg_direction(s);
+    return accepted;
+}
+
+/* The trial step xc + alpha d with alpha = -mu / delta, delta = theta + beta kappa (made
+ * positive); *alpha, *step (|alpha d|_inf) and *accepted describe it. A failed evaluation
+ * raises beta so that the next step is at most a quarter as long. Returns 1 when the run
+ * stops before the step (max_eval). */
+static int scg_trial(scg_run *s, double *alpha, double *step, int *accepted)
+{
+    const int n = s->n;
+    const gpdm_opt_params *p = s->p;
+    double delta = s->theta + s->beta * s->kappa;
+    if (delta <= 0) { /* make the local model positive definite (Netlab's rule) */
+        delta = s->beta * s->kappa;
+        s->beta = s->beta - s->theta / s->kappa;
+        if (s->beta > SCG_BETA_MAX) s->beta = SCG_BETA_MAX;
+    }
+    *alpha = -s->mu / delta;
+    if (p->max_eval > 0 && s->res->n_eval >= p->max_eval) {
+        s->res->status = GPDM_OPT_MAX_EVAL;
+        return 1;
+    }
+    for (int i = 0; i < n; i++) s->xt[i] = s->xc[i] + *alpha * s->d[i];
+    *step = fabs(*alpha) * norm_inf(n, s->d);
+    s->res->n_eval++;
+    double ft;
+    if (!eval_ok(s->evaluate, s->instance, s->xt, &ft, s->gt, n)) {
+        s->res->n_failed++;
+        s->fail_run++;
+        /* next delta >= 4 * this delta, so the next step is <= alpha / 4 */
+        double b4 = (4.0 * delta - s->theta) / s->kappa;
+        s->beta = fmax(4.0 * s->beta, b4);
+        if (!(s->beta <= SCG_BETA_MAX)) s->beta = SCG_BETA_MAX;
+    } else {
+        *accepted = scg_judge(s, ft, *alpha, *step);
+    }
+    return 0;
+}
+
+/* Calls progress with iteration iter's report; 1 when it asks to cancel. */
+static int scg_report(const scg_run *s, gpdm_opt_progress progress, int iter, double alpha,
+                      double step, int accepted)
+{
+    gpdm_opt_report r;
+    r.iteration = iter;
+    r.f = s->fc;
+    r.gnorm_inf = s->gnorm;
+    r.alpha = alpha;
+    r.step_inf = step;
+    r.beta = s->beta;
+    r.accepted = accepted;
+    r.n_eval = s->res->n_eval;
+    r.n_rejected = s->res->n_rejected;
+    r.n_failed = s->res->n_failed;
+    return progress(s->instance, &r) != 0;
+}
+
+/* The iterations from the evaluated start in s until a stopping rule sets res->status. */
+static void scg_iterate(scg_run *s, gpdm_opt_progress progress)
+{
+    const gpdm_opt_params *p = s->p;
+    gpdm_opt_result *res = s->res;
+    for (int iter = 1; res->status == GPDM_OPT_RUNNING; iter++) {
+        if (iter > p->max_iter) {
+            res->status = GPDM_OPT_MAX_ITER;
+            break;
+        }
+        double alpha = 0, step = 0;
+        int accepted = 0;
+        if (s->need_probe && scg_probe(s)) break;
+        if (!s->need_probe && scg_trial(s, &alpha, &step, &accepted)) break;
+
+        res->iterations = iter;
+        if (progress && scg_report(s, progress, iter, alpha, step, accepted) &&
+            res->status == GPDM_OPT_RUNNING)
+            res->status = GPDM_OPT_CANCELLED;
+        if (res->status == GPDM_OPT_RUNNING && s->fail_run >= p->max_fail)
+            res->status = GPDM_OPT_EVAL_FAILED;
+        if (res->status == GPDM_OPT_RUNNING && p->max_eval > 0 && res->n_eval >= p->max_eval)
+            res->status = GPDM_OPT_MAX_EVAL;
+    }
+}
+
 int gpdm_opt_scg_work(int n, double *x, double *f_out, gpdm_opt_evaluate evaluate,
                       gpdm_opt_progress progress, void *instance,
                       const gpdm_opt_params *params, gpdm_opt_result *result, double *work)
@@ -140,171 +350,46 @@ int gpdm_opt_scg_work(int n, double *x, double *f_out, gpdm_opt_evaluate evaluat
         gpdm_opt_params_init(&defaults);
         params = &defaults;
     }
-    if (n < 1 || !x || !evaluate || !work || !params_valid(params)) {
+    if (!args_valid(n, x, evaluate, work, params)) {
         res.status = GPDM_OPT_INVALID;
         goto done;
     }
-    for (int i = 0; i < n; i++)
-        if (!isfinite(x[i])) {
-            res.status = GPDM_OPT_INVALID;
-            goto done;
-        }
 
-    const gpdm_opt_params *p = params;
-    double *xc = work, *xt = work + n, *gc = work + 2 * (size_t)n, *gt = work + 3 * (size_t)n;
-    double *d = work + 4 * (size_t)n;
-    double fc, ft;
+    scg_run s;
+    memset(&s, 0, sizeof s);
+    s.n = n;
+    s.p = params;
+    s.evaluate = evaluate;
+    s.instance = instance;
+    s.x = x;
+    s.res = &res;
+    s.xc = work;
+    s.xt = work + n;
+    s.gc = work + 2 * (size_t)n;
+    s.gt = work + 3 * (size_t)n;
+    s.d = work + 4 * (size_t)n;
 
-    memcpy(xc, x, (size_t)n * sizeof *xc);
+    memcpy(s.xc, x, (size_t)n * sizeof *s.xc);
     res.n_eval = 1;
-    if (!eval_ok(evaluate, instance, xc, &fc, gc, n)) {
+    if (!eval_ok(evaluate, instance, s.xc, &s.fc, s.gc, n)) {
         res.n_failed = 1;
         res.status = GPDM_OPT_START_FAILED;
         goto done;
     }
     /* x holds the best point from here on; res.f / res.gnorm_inf describe it. */
-    double gnorm = norm_inf(n, gc);
-    res.f = fc;
-    res.gnorm_inf = gnorm;
-    if (gnorm <= p->gtol) {
+    s.gnorm = norm_inf(n, s.gc);
+    res.f = s.fc;
+    res.gnorm_inf = s.gnorm;
+    if (s.gnorm <= params->gtol) {
         res.status = GPDM_OPT_CONVERGED_GRAD;
         goto done;
     }
 
-    for (int i = 0; i < n; i++) d[i] = -gc[i];
-    double beta = p->beta_init;
-    double mu = 0, kappa = 0, theta = 0;
-    int need_probe = 1, nsuccess = 0, fail_run = 0;
-    double probe_scale = 1.0; /* sigma multiplier for probe retries: 1, -1, 0.1, -0.1, ... */
-
-    for (int iter = 1; res.status == GPDM_OPT_RUNNING; iter++) {
-        if (iter > p->max_iter) {
-            res.status = GPDM_OPT_MAX_ITER;
-            break;
-        }
-        double alpha = 0, step = 0;
-        int accepted = 0;
-
-        if (need_probe) {
-            mu = dot(n, d, gc);
-            if (!(mu < 0)) { /* not a descent direction: restart with steepest descent */
-                for (int i = 0; i < n; i++) d[i] = -gc[i];
-                nsuccess = 0;
-                mu = dot(n, d, gc);
-            }
-            kappa = dot(n, d, d);
-            if (!(kappa > 0) || !isfinite(kappa) || !(mu < 0)) {
-                /* d = -g with g (numerically) zero or overflowing: nothing left to do */
-                res.status = GPDM_OPT_CONVERGED_GRAD;
-                break;
-            }
-            if (p->max_eval > 0 && res.n_eval >= p->max_eval) {
-                res.status = GPDM_OPT_MAX_EVAL;
-                break;
-            }
-            double sigma = probe_scale * p->sigma0 / sqrt(kappa);
-            for (int i = 0; i < n; i++) xt[i] = xc[i] + sigma * d[i];
-            res.n_eval++;
-            if (eval_ok(evaluate, instance, xt, &ft, gt, n)) {
-                double s = 0;
-                for (int i = 0; i < n; i++) s += d[i] * (gt[i] - gc[i]);
-                theta = s / sigma;
-                need_probe = 0;
-                fail_run = 0;
-                probe_scale = 1.0;
-                keep_best(n, x, &res, xt, ft, gt);
-            } else {
-                res.n_failed++;
-                fail_run++;
-                probe_scale = probe_scale > 0 ? -probe_scale : -probe_scale * 0.1;
-            }
-        }
-
-        if (!need_probe) {
-            double delta = theta + beta * kappa;
-            if (delta <= 0) { /* make the local model positive definite (Netlab's rule) */
-                delta = beta * kappa;
-                beta = beta - theta / kappa;
-                if (beta > SCG_BETA_MAX) beta = SCG_BETA_MAX;
-            }
-            alpha = -mu / delta;
-            if (p->max_eval > 0 && res.n_eval >= p->max_eval) {
-                res.status = GPDM_OPT_MAX_EVAL;
-                break;
-            }
-            for (int i = 0; i < n; i++) xt[i] = xc[i] + alpha * d[i];
-            step = fabs(alpha) * norm_inf(n, d);
-            res.n_eval++;
-            if (!eval_ok(evaluate, instance, xt, &ft, gt, n)) {
-                res.n_failed++;
-                fail_run++;
-                /* next delta >= 4 * this delta, so the next step is <= alpha / 4 */
-                double b4 = (4.0 * delta - theta) / kappa;
-                beta = fmax(4.0 * beta, b4);
-                if (!(beta <= SCG_BETA_MAX)) beta = SCG_BETA_MAX;
-            } else {
-                fail_run = 0;
-                keep_best(n, x, &res, xt, ft, gt);
-                double am = alpha * mu;
-                double Delta = am < 0 ? 2.0 * (ft - fc) / am : (ft <= fc ? 0.0 : -1.0);
-                double fold = fc;
-                if (Delta >= 0) {
-                    accepted = 1;
-                    res.n_accepted++;
-                    nsuccess++;
-                    double *tmp = xc; xc = xt; xt = tmp;
-                    tmp = gc; gc = gt; gt = tmp; /* gt now holds the old gradient */
-                    fc = ft;
-                    gnorm = norm_inf(n, gc);
-                } else {
-                    res.n_rejected++;
-                }
-                if (Delta < 0.25) beta = fmin(4.0 * beta, SCG_BETA_MAX);
-                if (Delta > 0.75) beta = fmax(0.5 * beta, SCG_BETA_MIN);
-
-                if (accepted && gnorm <= p->gtol)
-                    res.status = GPDM_OPT_CONVERGED_GRAD;
-                else if (accepted && fabs(fold - fc) < p->ftol * fmax(1.0, fabs(fold)))
-                    res.status = GPDM_OPT_CONVERGED_F;
-                else if (step < p->xtol * fmax(1.0, norm_inf(n, xc)))
-                    res.status = GPDM_OPT_CONVERGED_X;
-
-                if (accepted) {
-                    if (nsuccess >= n) {
-                        for (int i = 0; i < n; i++) d[i] = -gc[i];
-                        nsuccess = 0;
-                    } else {
-                        double gamma = 0;
-                        for (int i = 0; i < n; i++) gamma += (gt[i] - gc[i]) * gc[i];
-                        gamma /= mu;
-                        for (int i = 0; i < n; i++) d[i] = gamma * d[i] - gc[i];
-                    }
-                    need_probe = 1;
-                }
-            }
-        }
-
-        res.iterations = iter;
-        if (progress) {
-            gpdm_opt_report r;
-            r.iteration = iter;
-            r.f = fc;
-            r.gnorm_inf = gnorm;
-            r.alpha = alpha;
-            r.step_inf = step;
-            r.beta = beta;
-            r.accepted = accepted;
-            r.n_eval = res.n_eval;
-            r.n_rejected = res.n_rejected;
-            r.n_failed = res.n_failed;
-            if (progress(instance, &r) != 0 && res.status == GPDM_OPT_RUNNING)
-                res.status = GPDM_OPT_CANCELLED;
-        }
-        if (res.status == GPDM_OPT_RUNNING && fail_run >= p->max_fail)
-            res.status = GPDM_OPT_EVAL_FAILED;
-        if (res.status == GPDM_OPT_RUNNING && p->max_eval > 0 && res.n_eval >= p->max_eval)
-            res.status = GPDM_OPT_MAX_EVAL;
-    }
+    for (int i = 0; i < n; i++) s.d[i] = -s.gc[i];
+    s.beta = params->beta_init;
+    s.need_probe = 1;
+    s.probe_scale = 1.0;
+    scg_iterate(&s, progress);
 
 done:
     if (f_out) *f_out = res.f;
