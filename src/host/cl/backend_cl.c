@@ -286,11 +286,11 @@ fail:
 }
 
 /* ---- evaluation -------------------------------------------------------------------------- */
-static int cl_eval(gpdm_obj_backend *b, const double *theta, double *f, double *grad,
-                   gpdm_err *err)
+/* The checks before an evaluation: the problem, its sizes against the backend's, theta given
+ * and finite. lay: theta's layout (OUT). */
+static int eval_check(const clb *s, const gpdm_obj_problem *p, const double *theta,
+                      gpdm_obj_layout *lay, gpdm_err *err)
 {
-    clb *s = b->state;
-    const gpdm_obj_problem *p = b->p;
     int status = gpdm_obj_problem_check(p, err);
     if (status) return status;
     if (p->N != s->N || p->D != s->D || p->q != s->q || p->S != s->S)
@@ -298,118 +298,413 @@ static int cl_eval(gpdm_obj_backend *b, const double *theta, double *f, double *
                             "objective (cl): backend was not built for this problem's sizes");
     if (!theta)
         return gpdm_err_set(err, GPDM_ERR_INVALID, "objective (cl): no parameter vector");
-    gpdm_obj_layout lay;
-    gpdm_obj_layout_get(p, &lay);
-    if (!all_finite(theta, lay.n))
+    gpdm_obj_layout_get(p, lay);
+    if (!all_finite(theta, lay->n))
         return gpdm_err_set(err, GPDM_ERR_NUMERIC, "objective (cl): non-finite parameter");
+    return GPDM_OK;
+}
 
-    const double t_start = now_ms();
-    const int N = s->N, D = s->D, q = s->q, S = s->S, Nd = s->Nd, q2 = 2 * q;
-    const double lambda = p->lambda;
-    const double kappa2 = p->kappa2 > 0.0 ? p->kappa2 : GPDM_OBJ_KAPPA2_DEFAULT;
-    const int dyn = lambda > 0.0, xk = dyn && Nd > 0;
+/* K_Y = RBF(X, X) + I / b3 (kern_rbf.cl) from dX into dKy. */
+static int enqueue_build_ky(clb *s, const hyp *h, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    const int N = s->N, q = s->q;
+    const size_t szN = (size_t)N;
+    cl_kernel k = s->k_rbf;
+    const cl_int cn = N, cq = q, cld = N;
+    const cl_double b1 = h->b[0], b2 = h->b[1], noise = 1.0 / h->b[2];
+    ARG(k, 0, cn);
+    ARG(k, 1, cn);
+    ARG(k, 2, cq);
+    ARG(k, 3, s->dX);
+    ARG(k, 4, cld);
+    ARG(k, 5, s->dX);
+    ARG(k, 6, cld);
+    ARG(k, 7, b1);
+    ARG(k, 8, b2);
+    ARG(k, 9, noise);
+    ARG(k, 10, s->dKy);
+    ARG(k, 11, cld);
+    status = launch2(s, k, szN, szN, ST_BUILD_KY, err);
+fail:
+    return status;
+}
+
+/* U = [x_{t-1}; x_{t-2}] and X_out gathered from dX by the pair table (dU, dXo), then
+ * K_X = linear + RBF(U, U) + I / a4 into dKx and its RBF part into dRx (kern_linrbf.cl). */
+static int enqueue_build_kx(clb *s, const hyp *h, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    const int N = s->N, Nd = s->Nd, q = s->q, q2 = 2 * q;
+    const size_t szNd = (size_t)Nd, szq = (size_t)q;
+    cl_kernel k = s->k_gather;
+    const cl_int cn = N, cnd = Nd, cq = q, cq2 = q2;
+    ARG(k, 0, cn);
+    ARG(k, 1, cnd);
+    ARG(k, 2, cq);
+    ARG(k, 3, s->dX);
+    ARG(k, 4, s->dpt);
+    ARG(k, 5, s->dU);
+    ARG(k, 6, s->dXo);
+    if ((status = launch1(s, k, szNd * szq, s->l_rows, ST_BUILD_KX, err))) goto fail;
+    k = s->k_xbuild;
+    const cl_double a1 = h->a[0], a2 = h->a[1], a3 = h->a[2], noise = 1.0 / h->a[3];
+    ARG(k, 0, cnd);
+    ARG(k, 1, cq2);
+    ARG(k, 2, s->dU);
+    ARG(k, 3, a1);
+    ARG(k, 4, a2);
+    ARG(k, 5, a3);
+    ARG(k, 6, noise);
+    ARG(k, 7, s->dKx);
+    ARG(k, 8, s->dRx);
+    status = launch2(s, k, szNd, szNd, ST_BUILD_KX, err);
+fail:
+    return status;
+}
+
+/* Stage 1: X (theta's first N q values) up, K_Y and (xk) K_X built, their reads into hKy,
+ * hKx enqueued with events, the queue flushed. *ev_ky_out, *ev_kx_out: the reads' events,
+ * NULL where not enqueued; set on failure too, for the caller to release. */
+static int enqueue_builds(clb *s, const double *theta, const hyp *h, int xk, cl_event *ev_ky_out,
+                          cl_event *ev_kx_out, gpdm_err *err)
+{
+    int status = GPDM_OK;
     cl_command_queue Q = s->ctx.queue;
     cl_event ev_ky = NULL, ev_kx = NULL;
-    hyp h;
-    resolve(p, &lay, theta, &h, s->hwv, s->hwact);
-    for (int k = 0; k < D; k++) s->hw2[k] = s->hwv[k] * s->hwv[k];
-    b->jitter_y = b->jitter_x = 0.0;
-    double jy = 0.0, jx = 0.0, ldet_y = 0.0, ldet_x = 0.0;
-    const size_t szN = (size_t)N, szNd = (size_t)Nd, szq = (size_t)q;
+    const size_t szN = (size_t)s->N, szNd = (size_t)s->Nd, szq = (size_t)s->q;
     const size_t dsz = sizeof(double);
-
-    /* 1. X up, K_Y and K_X built and read back (events on the two reads) */
     status = write_buf(s, s->dX, szN * szq * dsz, theta, ST_UPLOAD, err);
     if (status) goto fail;
-    {
-        cl_kernel k = s->k_rbf;
-        const cl_int cn = N, cq = q, cld = N;
-        const cl_double b1 = h.b[0], b2 = h.b[1], noise = 1.0 / h.b[2];
-        ARG(k, 0, cn);
-        ARG(k, 1, cn);
-        ARG(k, 2, cq);
-        ARG(k, 3, s->dX);
-        ARG(k, 4, cld);
-        ARG(k, 5, s->dX);
-        ARG(k, 6, cld);
-        ARG(k, 7, b1);
-        ARG(k, 8, b2);
-        ARG(k, 9, noise);
-        ARG(k, 10, s->dKy);
-        ARG(k, 11, cld);
-        if ((status = launch2(s, k, szN, szN, ST_BUILD_KY, err))) goto fail;
-    }
+    if ((status = enqueue_build_ky(s, h, err))) goto fail;
     GPDM_CL_TRY(clEnqueueReadBuffer(Q, s->dKy, CL_FALSE, 0, szN * szN * dsz, s->hKy, 0, NULL,
                                     &ev_ky));
     if (xk) {
-        cl_kernel k = s->k_gather;
-        const cl_int cn = N, cnd = Nd, cq = q, cq2 = q2;
-        ARG(k, 0, cn);
-        ARG(k, 1, cnd);
-        ARG(k, 2, cq);
-        ARG(k, 3, s->dX);
-        ARG(k, 4, s->dpt);
-        ARG(k, 5, s->dU);
-        ARG(k, 6, s->dXo);
-        if ((status = launch1(s, k, szNd * szq, s->l_rows, ST_BUILD_KX, err))) goto fail;
-        k = s->k_xbuild;
-        const cl_double a1 = h.a[0], a2 = h.a[1], a3 = h.a[2], noise = 1.0 / h.a[3];
-        ARG(k, 0, cnd);
-        ARG(k, 1, cq2);
-        ARG(k, 2, s->dU);
-        ARG(k, 3, a1);
-        ARG(k, 4, a2);
-        ARG(k, 5, a3);
-        ARG(k, 6, noise);
-        ARG(k, 7, s->dKx);
-        ARG(k, 8, s->dRx);
-        if ((status = launch2(s, k, szNd, szNd, ST_BUILD_KX, err))) goto fail;
+        if ((status = enqueue_build_kx(s, h, err))) goto fail;
         GPDM_CL_TRY(clEnqueueReadBuffer(Q, s->dKx, CL_FALSE, 0, szNd * szNd * dsz, s->hKx, 0,
                                         NULL, &ev_kx));
     }
     GPDM_CL_TRY(clFlush(Q));
+fail:
+    *ev_ky_out = ev_ky;
+    *ev_kx_out = ev_kx;
+    return status;
+}
 
-    /* 2. K_Y factor on the host (while the device builds K_X), K_Y^-1 up, Y-side products */
-    GPDM_CL_TRY(clWaitForEvents(1, s->serialize && ev_kx ? &ev_kx : &ev_ky));
-    double t0 = now_ms();
-    status = gpdm_linalg_chol(N, s->hKy, N, GPDM_LINALG_JITTER_MAX_REL, s->hscr, &jy, err);
-    if (status) {
-        status = prefix_err(err, status, "K_Y");
-        goto fail;
-    }
-    ldet_y = gpdm_linalg_chol_logdet(N, s->hKy, N);
-    if ((status = gpdm_linalg_chol_inverse(N, s->hKy, N, s->hKy, N, err))) goto fail;
+/* Host: K (n x n, ld n, read back) factored with the reference's jitter escalation (jitter:
+ * OUT), ldet = ln|K| (OUT) from the factor, then K^-1 in place; timed into `stage`.
+ * what ("K_Y", "K_X") prefixes a factorisation failure. */
+static int host_factor_inverse(clb *s, int n, double *K, const char *what, int stage,
+                               double *jitter, double *ldet, gpdm_err *err)
+{
+    const double t0 = now_ms();
+    int status = gpdm_linalg_chol(n, K, n, GPDM_LINALG_JITTER_MAX_REL, s->hscr, jitter, err);
+    if (status) return prefix_err(err, status, what);
+    *ldet = gpdm_linalg_chol_logdet(n, K, n);
+    if ((status = gpdm_linalg_chol_inverse(n, K, n, K, n, err))) return status;
     if (s->prof) {
-        s->ms[ST_HOST_Y] += now_ms() - t0;
-        s->cnt[ST_HOST_Y]++;
+        s->ms[stage] += now_ms() - t0;
+        s->cnt[stage]++;
     }
+    return GPDM_OK;
+}
+
+/* G_Y contracted with K_Y's derivatives (objective.cl): dL/dX from K_Y into dgXy, per-row
+ * partial sums for b1, b2, b3 into dPy. */
+static int enqueue_contract_y(clb *s, const hyp *h, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    const int N = s->N, q = s->q;
+    cl_kernel k = s->k_cy;
+    const cl_int cn = N, cq = q;
+    const cl_double b1 = h->b[0], b2 = h->b[1];
+    ARG(k, 0, cn);
+    ARG(k, 1, cq);
+    ARG(k, 2, s->dX);
+    ARG(k, 3, s->dKy);
+    ARG(k, 4, s->dGy);
+    ARG(k, 5, b1);
+    ARG(k, 6, b2);
+    ARG(k, 7, s->dgXy);
+    ARG(k, 8, s->dPy);
+    status = launch1(s, k, (size_t)N, s->l_row_rbf, ST_CONTRACT_Y, err);
+fail:
+    return status;
+}
+
+/* Stage 2, device (K_Y^-1 in hKy): K_Y^-1 up, B_Y = K_Y^-1 Y, diag(Y^T B_Y) into the
+ * results; with the gradient also W^2 up, G_Y = D/2 K_Y^-1 - 1/2 B_Y W^2 B_Y^T, its
+ * contraction and the partials' sums; the queue flushed. */
+static int enqueue_y_side(clb *s, const hyp *h, int with_grad, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    cl_command_queue Q = s->ctx.queue;
+    const int N = s->N, D = s->D;
+    const size_t szN = (size_t)N, dsz = sizeof(double);
     if ((status = write_buf(s, s->dKyi, szN * szN * dsz, s->hKy, ST_UPLOAD_KINV, err)))
         goto fail;
     if ((status = gemm(s, ST_GEMM_BY, N, D, N, 1.0, s->dKyi, N, s->dY, N, 0, NULL, 0.0, NULL, N,
                        s->dBy, N, err)))
         goto fail;
     if ((status = coldot(s, N, D, s->dY, N, s->dBy, N, s->dres, s->r_cy, err))) goto fail;
-    if (grad) {
+    if (with_grad) {
         if ((status = write_buf(s, s->dw2, (size_t)D * dsz, s->hw2, ST_UPLOAD, err))) goto fail;
         if ((status = gemm(s, ST_GEMM_GY, N, N, D, -0.5, s->dBy, N, s->dBy, N, 1, s->dw2,
                            0.5 * D, s->dKyi, N, s->dGy, N, err)))
             goto fail;
-        cl_kernel k = s->k_cy;
-        const cl_int cn = N, cq = q;
-        const cl_double b1 = h.b[0], b2 = h.b[1];
-        ARG(k, 0, cn);
-        ARG(k, 1, cq);
-        ARG(k, 2, s->dX);
-        ARG(k, 3, s->dKy);
-        ARG(k, 4, s->dGy);
-        ARG(k, 5, b1);
-        ARG(k, 6, b2);
-        ARG(k, 7, s->dgXy);
-        ARG(k, 8, s->dPy);
-        if ((status = launch1(s, k, szN, s->l_row_rbf, ST_CONTRACT_Y, err))) goto fail;
+        if ((status = enqueue_contract_y(s, h, err))) goto fail;
         if ((status = coldot(s, N, 3, s->dPy, N, NULL, N, s->dres, s->r_sy, err))) goto fail;
     }
     GPDM_CL_TRY(clFlush(Q));
+fail:
+    return status;
+}
+
+/* G_X contracted with K_X's derivatives (kern_linrbf.cl): dL/dU into ddU, per-row partial
+ * sums for a1 .. a4 into dPx. */
+static int enqueue_contract_x(clb *s, const hyp *h, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    const int Nd = s->Nd, q2 = 2 * s->q;
+    cl_kernel k = s->k_cx;
+    const cl_int cnd = Nd, cq2 = q2;
+    const cl_double a2 = h->a[1], a3 = h->a[2];
+    ARG(k, 0, cnd);
+    ARG(k, 1, cq2);
+    ARG(k, 2, s->dU);
+    ARG(k, 3, s->dGx);
+    ARG(k, 4, s->dRx);
+    ARG(k, 5, a2);
+    ARG(k, 6, a3);
+    ARG(k, 7, s->ddU);
+    ARG(k, 8, s->dPx);
+    status = launch1(s, k, (size_t)Nd, s->l_rows, ST_CONTRACT_X, err);
+fail:
+    return status;
+}
+
+/* Stage 3, device (K_X^-1 in hKx): K_X^-1 up, B_X = K_X^-1 X_out, sum(X_out .* B_X) into the
+ * results; with the gradient also G_X = lambda (q/2 K_X^-1 - 1/2 B_X B_X^T), its
+ * contraction and the partials' sums. */
+static int enqueue_x_side(clb *s, const hyp *h, double lambda, int with_grad, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    const int Nd = s->Nd, q = s->q;
+    const size_t szNd = (size_t)Nd, dsz = sizeof(double);
+    if ((status = write_buf(s, s->dKxi, szNd * szNd * dsz, s->hKx, ST_UPLOAD_KINV, err)))
+        return status;
+    if ((status = gemm(s, ST_GEMM_BX, Nd, q, Nd, 1.0, s->dKxi, Nd, s->dXo, Nd, 0, NULL, 0.0, NULL,
+                       Nd, s->dBx, Nd, err)))
+        return status;
+    if ((status = coldot(s, Nd, q, s->dXo, Nd, s->dBx, Nd, s->dres, s->r_trx, err))) return status;
+    if (!with_grad) return GPDM_OK;
+    if ((status = gemm(s, ST_GEMM_GX, Nd, Nd, q, -0.5 * lambda, s->dBx, Nd, s->dBx, Nd, 1, NULL,
+                       0.5 * q * lambda, s->dKxi, Nd, s->dGx, Nd, err)))
+        return status;
+    if ((status = enqueue_contract_x(s, h, err))) return status;
+    return coldot(s, Nd, 4, s->dPx, Nd, NULL, Nd, s->dres, s->r_sx, err);
+}
+
+/* The final dL/dX into the results (objective.cl): dL/dX from K_Y, the split of dL/dU onto
+ * x_{t-1}, x_{t-2}, the direct lambda K_X^-1 X_out term and the start priors (dyn). */
+static int enqueue_assemble(clb *s, double lambda, int dyn, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    const int N = s->N, q = s->q, Nd = s->Nd;
+    cl_kernel k = s->k_asm;
+    const cl_int cn = N, cq = q, cnd = Nd, cdyn = dyn; /* pof is all -1 when Nd = 0 */
+    const cl_double cl = lambda;
+    ARG(k, 0, cn);
+    ARG(k, 1, cq);
+    ARG(k, 2, cnd);
+    ARG(k, 3, cdyn);
+    ARG(k, 4, cl);
+    ARG(k, 5, s->dX);
+    ARG(k, 6, s->dgXy);
+    ARG(k, 7, s->ddU);
+    ARG(k, 8, s->dBx);
+    ARG(k, 9, s->dpof);
+    ARG(k, 10, s->drole);
+    ARG(k, 11, s->dres);
+    status = launch1(s, k, (size_t)N * (size_t)q, s->l_rows, ST_ASSEMBLE, err);
+fail:
+    return status;
+}
+
+/* Stage 4: one blocking read into hres: dL/dX and the scalars (only the scalars without a
+ * gradient). */
+static int read_results(clb *s, int with_grad, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    cl_command_queue Q = s->ctx.queue;
+    const size_t dsz = sizeof(double);
+    const size_t off = with_grad ? 0 : s->r_cy;
+    GPDM_CL_TRY(clEnqueueReadBuffer(Q, s->dres, CL_TRUE, off * dsz, (s->r_n - off) * dsz,
+                                    s->hres + off, 0, NULL, evp(s, ST_READ_RES)));
+fail:
+    return status;
+}
+
+/* Profiling: the device time of the two K reads (their own events, NULL if absent) into
+ * ST_READ_K, then every other command's into its stage. */
+static void profile_collect(clb *s, cl_event ev_ky, cl_event ev_kx)
+{
+    const cl_event pe[2] = {ev_ky, ev_kx};
+    for (int i = 0; i < 2; i++) {
+        cl_ulong a = 0, z = 0;
+        if (pe[i] &&
+            clGetEventProfilingInfo(pe[i], CL_PROFILING_COMMAND_START, sizeof a, &a, NULL) ==
+                CL_SUCCESS &&
+            clGetEventProfilingInfo(pe[i], CL_PROFILING_COMMAND_END, sizeof z, &z, NULL) ==
+                CL_SUCCESS &&
+            z >= a) {
+            s->ms[ST_READ_K] += 1e-6 * (double)(z - a);
+            s->cnt[ST_READ_K]++;
+        }
+    }
+    collect_events(s);
+}
+
+/* The K_Y terms of L from ldet_y = ln|K_Y| and the read-back diag(Y^T B_Y); with the
+ * gradient (grad != NULL) grad zeroed, dL/dX copied in and the b entries set. */
+static void terms_y(const clb *s, const gpdm_obj_layout *lay, const hyp *h, double ldet_y,
+                    double *grad, gpdm_obj_terms *t)
+{
+    const int D = s->D;
+    const size_t szN = (size_t)s->N, szq = (size_t)s->q, dsz = sizeof(double);
+    const double *cy = s->hres + s->r_cy, *sy = s->hres + s->r_sy;
+    t->y_logdet = 0.5 * D * ldet_y;
+    double tr = 0.0;
+    for (int k = 0; k < D; k++)
+        tr += s->hwv[k] * s->hwv[k] * cy[k];
+    t->y_trace = 0.5 * tr;
+    if (grad) {
+        memset(grad, 0, lay->n * sizeof *grad);
+        memcpy(grad, s->hres, szN * szq * dsz);
+        const double b2 = h->b[1];
+        const double gb[3] = {sy[0] + 1.0, -0.5 * b2 * sy[1] + 1.0, -sy[2] / h->b[2] + 1.0};
+        for (int j = 0; j < 3; j++)
+            if (lay->ib[j] >= 0) grad[lay->ib[j]] = h->act_b[j] * gb[j];
+    }
+}
+
+/* The dynamics terms of L (lambda > 0) from ldet_x = ln|K_X| and the read-back
+ * sum(X_out .* B_X), and the start priors from theta's X; with the gradient the a entries. */
+static void terms_x(const clb *s, const gpdm_obj_problem *p, const gpdm_obj_layout *lay,
+                    const double *theta, const hyp *h, double ldet_x, double *grad,
+                    gpdm_obj_terms *t)
+{
+    const int q = s->q, S = s->S, xk = s->Nd > 0;
+    const double lambda = p->lambda;
+    const size_t szN = (size_t)s->N;
+    const double *sx = s->hres + s->r_sx;
+    double trx = 0.0;
+    if (xk)
+        for (int d = 0; d < q; d++)
+            trx += s->hres[s->r_trx + (size_t)d];
+    t->x_logdet = lambda * 0.5 * q * ldet_x;
+    t->x_trace = lambda * 0.5 * trx;
+    double ga[4] = {1.0, 1.0, 1.0, 1.0};
+    if (grad && xk) {
+        ga[0] = sx[0] + 1.0;
+        ga[1] = -0.5 * h->a[1] * sx[1] + 1.0;
+        ga[2] = h->a[2] * sx[2] + 1.0;
+        ga[3] = -sx[3] / h->a[3] + 1.0;
+    }
+    if (grad)
+        for (int j = 0; j < 4; j++)
+            if (lay->ia[j] >= 0) grad[lay->ia[j]] = h->act_a[j] * ga[j];
+    double sp = 0.0;
+    for (int sq = 0; sq < S; sq++) {
+        const int t0f = p->starts[sq];
+        for (int d = 0; d < q; d++) {
+            const double x1 = theta[(size_t)t0f + (size_t)d * szN];
+            const double x2 = theta[(size_t)t0f + 1 + (size_t)d * szN], dx = x2 - x1;
+            sp += 0.5 * (x1 * x1 + dx * dx);
+        }
+    }
+    t->x_start = lambda * sp;
+}
+
+/* The W terms of L (w_mode != OFF) and their constant's part; with the gradient the w
+ * entries (W_LEARN). */
+static void terms_w(const clb *s, const gpdm_obj_problem *p, const gpdm_obj_layout *lay,
+                    double *grad, gpdm_obj_terms *t)
+{
+    const int N = s->N, D = s->D;
+    const double kappa2 = p->kappa2 > 0.0 ? p->kappa2 : GPDM_OBJ_KAPPA2_DEFAULT;
+    const double *cy = s->hres + s->r_cy;
+    double sl = 0.0, s2 = 0.0;
+    for (int k = 0; k < D; k++) {
+        const double wk = s->hwv[k];
+        sl += log(wk);
+        s2 += wk * wk;
+        if (grad && lay->iw >= 0)
+            grad[lay->iw + k] = s->hwact[k] * (wk * wk * cy[k] - (double)N + wk * wk / kappa2);
+    }
+    t->w_logdet = -(double)N * sl;
+    t->w_prior = s2 / (2.0 * kappa2);
+    t->constant += -D * log(2.0) + 0.5 * D * (LN_2PI + log(kappa2));
+}
+
+/* Stage 5, host: the terms of L (t, OUT) from the read-back results and the log-dets, and
+ * (grad != NULL) the hyperparameter and W gradient entries after dL/dX, in the reference's
+ * order. */
+static void eval_terms(const clb *s, const gpdm_obj_problem *p, const gpdm_obj_layout *lay,
+                       const double *theta, const hyp *h, double ldet_y, double ldet_x,
+                       double *grad, gpdm_obj_terms *t)
+{
+    const int N = s->N, D = s->D, q = s->q, S = s->S, Nd = s->Nd;
+    const double lambda = p->lambda;
+    memset(t, 0, sizeof *t);
+    terms_y(s, lay, h, ldet_y, grad, t);
+    if (lambda > 0.0) {
+        terms_x(s, p, lay, theta, h, ldet_x, grad, t);
+    } else if (grad) {
+        for (int j = 0; j < 4; j++)
+            if (lay->ia[j] >= 0) grad[lay->ia[j]] = h->act_a[j];
+    }
+    t->constant = (0.5 * N * D + lambda * (0.5 * Nd * q + (double)S * q)) * LN_2PI;
+    if (p->w_mode != GPDM_OBJ_W_OFF) terms_w(s, p, lay, grad, t);
+    for (int j = 0; j < 4; j++)
+        t->hyp_a += log(h->a[j]);
+    for (int j = 0; j < 3; j++)
+        t->hyp_b += log(h->b[j]);
+    t->total = t->y_logdet + t->y_trace + t->w_logdet + t->w_prior + t->x_logdet + t->x_trace +
+               t->x_start + t->hyp_a + t->hyp_b + t->constant;
+}
+
+/* The evaluation in the order of the header comment: device builds, host factorisations
+ * overlapped (or not, s->serialize) with the device's products, one read, host terms. */
+static int cl_eval(gpdm_obj_backend *b, const double *theta, double *f, double *grad, gpdm_err *err)
+{
+    clb *s = b->state;
+    const gpdm_obj_problem *p = b->p;
+    gpdm_obj_layout lay;
+    int status = eval_check(s, p, theta, &lay, err);
+    if (status) return status;
+
+    const double t_start = now_ms();
+    const int D = s->D, Nd = s->Nd;
+    const double lambda = p->lambda;
+    const int dyn = lambda > 0.0, xk = dyn && Nd > 0;
+    cl_command_queue Q = s->ctx.queue;
+    cl_event ev_ky = NULL, ev_kx = NULL;
+    hyp h;
+    resolve(p, &lay, theta, &h, s->hwv, s->hwact);
+    for (int k = 0; k < D; k++)
+        s->hw2[k] = s->hwv[k] * s->hwv[k];
+    b->jitter_y = b->jitter_x = 0.0;
+    double jy = 0.0, jx = 0.0, ldet_y = 0.0, ldet_x = 0.0;
+
+    /* 1. X up, K_Y and K_X built and read back (events on the two reads) */
+    if ((status = enqueue_builds(s, theta, &h, xk, &ev_ky, &ev_kx, err))) goto fail;
+
+    /* 2. K_Y factor on the host (while the device builds K_X), K_Y^-1 up, Y-side products */
+    GPDM_CL_TRY(clWaitForEvents(1, s->serialize && ev_kx ? &ev_kx : &ev_ky));
+    if ((status = host_factor_inverse(s, s->N, s->hKy, "K_Y", ST_HOST_Y, &jy, &ldet_y, err)))
+        goto fail;
+    if ((status = enqueue_y_side(s, &h, grad != NULL, err))) goto fail;
 
     /* 3. K_X factor on the host (while the device runs the Y side), X-side products */
     if (xk) {
@@ -417,87 +712,15 @@ static int cl_eval(gpdm_obj_backend *b, const double *theta, double *f, double *
             GPDM_CL_TRY(clFinish(Q));
         else
             GPDM_CL_TRY(clWaitForEvents(1, &ev_kx));
-        t0 = now_ms();
-        status = gpdm_linalg_chol(Nd, s->hKx, Nd, GPDM_LINALG_JITTER_MAX_REL, s->hscr, &jx, err);
-        if (status) {
-            status = prefix_err(err, status, "K_X");
+        if ((status = host_factor_inverse(s, Nd, s->hKx, "K_X", ST_HOST_X, &jx, &ldet_x, err)))
             goto fail;
-        }
-        ldet_x = gpdm_linalg_chol_logdet(Nd, s->hKx, Nd);
-        if ((status = gpdm_linalg_chol_inverse(Nd, s->hKx, Nd, s->hKx, Nd, err))) goto fail;
-        if (s->prof) {
-            s->ms[ST_HOST_X] += now_ms() - t0;
-            s->cnt[ST_HOST_X]++;
-        }
-        if ((status = write_buf(s, s->dKxi, szNd * szNd * dsz, s->hKx, ST_UPLOAD_KINV, err)))
-            goto fail;
-        if ((status = gemm(s, ST_GEMM_BX, Nd, q, Nd, 1.0, s->dKxi, Nd, s->dXo, Nd, 0, NULL, 0.0,
-                           NULL, Nd, s->dBx, Nd, err)))
-            goto fail;
-        if ((status = coldot(s, Nd, q, s->dXo, Nd, s->dBx, Nd, s->dres, s->r_trx, err)))
-            goto fail;
-        if (grad) {
-            if ((status = gemm(s, ST_GEMM_GX, Nd, Nd, q, -0.5 * lambda, s->dBx, Nd, s->dBx, Nd, 1,
-                               NULL, 0.5 * q * lambda, s->dKxi, Nd, s->dGx, Nd, err)))
-                goto fail;
-            cl_kernel k = s->k_cx;
-            const cl_int cnd = Nd, cq2 = q2;
-            const cl_double a2 = h.a[1], a3 = h.a[2];
-            ARG(k, 0, cnd);
-            ARG(k, 1, cq2);
-            ARG(k, 2, s->dU);
-            ARG(k, 3, s->dGx);
-            ARG(k, 4, s->dRx);
-            ARG(k, 5, a2);
-            ARG(k, 6, a3);
-            ARG(k, 7, s->ddU);
-            ARG(k, 8, s->dPx);
-            if ((status = launch1(s, k, szNd, s->l_rows, ST_CONTRACT_X, err))) goto fail;
-            if ((status = coldot(s, Nd, 4, s->dPx, Nd, NULL, Nd, s->dres, s->r_sx, err)))
-                goto fail;
-        }
+        if ((status = enqueue_x_side(s, &h, lambda, grad != NULL, err))) goto fail;
     }
-    if (grad) {
-        cl_kernel k = s->k_asm;
-        const cl_int cn = N, cq = q, cnd = Nd, cdyn = dyn; /* pof is all -1 when Nd = 0 */
-        const cl_double cl = lambda;
-        ARG(k, 0, cn);
-        ARG(k, 1, cq);
-        ARG(k, 2, cnd);
-        ARG(k, 3, cdyn);
-        ARG(k, 4, cl);
-        ARG(k, 5, s->dX);
-        ARG(k, 6, s->dgXy);
-        ARG(k, 7, s->ddU);
-        ARG(k, 8, s->dBx);
-        ARG(k, 9, s->dpof);
-        ARG(k, 10, s->drole);
-        ARG(k, 11, s->dres);
-        if ((status = launch1(s, k, szN * szq, s->l_rows, ST_ASSEMBLE, err))) goto fail;
-    }
+    if (grad && (status = enqueue_assemble(s, lambda, dyn, err))) goto fail;
+
     /* 4. one blocking read: dL/dX and the scalars (or only the scalars without a gradient) */
-    {
-        const size_t off = grad ? 0 : s->r_cy;
-        GPDM_CL_TRY(clEnqueueReadBuffer(Q, s->dres, CL_TRUE, off * dsz, (s->r_n - off) * dsz,
-                                        s->hres + off, 0, NULL, evp(s, ST_READ_RES)));
-    }
-    if (s->prof) {
-        /* the two K reads carry their own events */
-        cl_event pe[2] = {ev_ky, ev_kx};
-        for (int i = 0; i < 2; i++) {
-            cl_ulong a = 0, z = 0;
-            if (pe[i] &&
-                clGetEventProfilingInfo(pe[i], CL_PROFILING_COMMAND_START, sizeof a, &a, NULL) ==
-                    CL_SUCCESS &&
-                clGetEventProfilingInfo(pe[i], CL_PROFILING_COMMAND_END, sizeof z, &z, NULL) ==
-                    CL_SUCCESS &&
-                z >= a) {
-                s->ms[ST_READ_K] += 1e-6 * (double)(z - a);
-                s->cnt[ST_READ_K]++;
-            }
-        }
-        collect_events(s);
-    }
+    if ((status = read_results(s, grad != NULL, err))) goto fail;
+    if (s->prof) profile_collect(s, ev_ky, ev_kx);
     if (ev_ky) clReleaseEvent(ev_ky);
     if (ev_kx) clReleaseEvent(ev_kx);
     ev_ky = ev_kx = NULL;
@@ -505,69 +728,8 @@ static int cl_eval(gpdm_obj_backend *b, const double *theta, double *f, double *
     b->jitter_x = jx;
 
     /* 5. the scalar terms and hyperparameter gradients, in the reference's order */
-    const double *cy = s->hres + s->r_cy, *sy = s->hres + s->r_sy, *sx = s->hres + s->r_sx;
     gpdm_obj_terms t;
-    memset(&t, 0, sizeof t);
-    t.y_logdet = 0.5 * D * ldet_y;
-    double tr = 0.0;
-    for (int k = 0; k < D; k++) tr += s->hwv[k] * s->hwv[k] * cy[k];
-    t.y_trace = 0.5 * tr;
-    if (grad) {
-        memset(grad, 0, lay.n * sizeof *grad);
-        memcpy(grad, s->hres, szN * szq * dsz);
-        const double b2 = h.b[1];
-        const double gb[3] = {sy[0] + 1.0, -0.5 * b2 * sy[1] + 1.0, -sy[2] / h.b[2] + 1.0};
-        for (int j = 0; j < 3; j++)
-            if (lay.ib[j] >= 0) grad[lay.ib[j]] = h.act_b[j] * gb[j];
-    }
-    if (dyn) {
-        double trx = 0.0;
-        if (xk)
-            for (int d = 0; d < q; d++) trx += s->hres[s->r_trx + (size_t)d];
-        t.x_logdet = lambda * 0.5 * q * ldet_x;
-        t.x_trace = lambda * 0.5 * trx;
-        double ga[4] = {1.0, 1.0, 1.0, 1.0};
-        if (grad && xk) {
-            ga[0] = sx[0] + 1.0;
-            ga[1] = -0.5 * h.a[1] * sx[1] + 1.0;
-            ga[2] = h.a[2] * sx[2] + 1.0;
-            ga[3] = -sx[3] / h.a[3] + 1.0;
-        }
-        if (grad)
-            for (int j = 0; j < 4; j++)
-                if (lay.ia[j] >= 0) grad[lay.ia[j]] = h.act_a[j] * ga[j];
-        double sp = 0.0;
-        for (int sq = 0; sq < S; sq++) {
-            const int t0f = p->starts[sq];
-            for (int d = 0; d < q; d++) {
-                const double x1 = theta[(size_t)t0f + (size_t)d * szN];
-                const double x2 = theta[(size_t)t0f + 1 + (size_t)d * szN], dx = x2 - x1;
-                sp += 0.5 * (x1 * x1 + dx * dx);
-            }
-        }
-        t.x_start = lambda * sp;
-    } else if (grad) {
-        for (int j = 0; j < 4; j++)
-            if (lay.ia[j] >= 0) grad[lay.ia[j]] = h.act_a[j];
-    }
-    t.constant = (0.5 * N * D + lambda * (0.5 * Nd * q + (double)S * q)) * LN_2PI;
-    if (p->w_mode != GPDM_OBJ_W_OFF) {
-        double sl = 0.0, s2 = 0.0;
-        for (int k = 0; k < D; k++) {
-            const double wk = s->hwv[k];
-            sl += log(wk);
-            s2 += wk * wk;
-            if (grad && lay.iw >= 0)
-                grad[lay.iw + k] = s->hwact[k] * (wk * wk * cy[k] - (double)N + wk * wk / kappa2);
-        }
-        t.w_logdet = -(double)N * sl;
-        t.w_prior = s2 / (2.0 * kappa2);
-        t.constant += -D * log(2.0) + 0.5 * D * (LN_2PI + log(kappa2));
-    }
-    for (int j = 0; j < 4; j++) t.hyp_a += log(h.a[j]);
-    for (int j = 0; j < 3; j++) t.hyp_b += log(h.b[j]);
-    t.total = t.y_logdet + t.y_trace + t.w_logdet + t.w_prior + t.x_logdet + t.x_trace +
-              t.x_start + t.hyp_a + t.hyp_b + t.constant;
+    eval_terms(s, p, &lay, theta, &h, ldet_y, ldet_x, grad, &t);
     if (s->prof) {
         s->ms[ST_WALL] += now_ms() - t_start;
         s->cnt[ST_WALL]++;
@@ -662,49 +824,44 @@ fail:
     return status;
 }
 
-int gpdm_obj_backend_cl_create(gpdm_obj_backend *b, const gpdm_backend_opts *opts, gpdm_err *err)
+/* The GEMM tile (s->gemm_ts, s->gemm_wpt): the defaults, or env GPDM_CL_GEMM="TS:WPT". */
+static int parse_gemm_tile(clb *s, gpdm_err *err)
 {
-    int status = GPDM_OK;
-    const gpdm_obj_problem *p = b->p;
-    int *itmp = NULL;
-    double *ytmp = NULL;
-    clb *s = calloc(1, sizeof *s);
-    if (!s) return gpdm_err_set(err, GPDM_ERR_NOMEM, "out of memory for the cl backend");
-    b->iface = &cl_iface;
-    b->state = s; /* from here on, a failure is cleaned up by cl_free via the caller */
-    s->N = p->N;
-    s->D = p->D;
-    s->q = p->q;
-    s->S = p->S;
-    s->Nd = p->N - 2 * p->S;
-    const size_t N = (size_t)s->N, D = (size_t)s->D, q = (size_t)s->q, Nd = (size_t)s->Nd;
-    const size_t dsz = sizeof(double);
-
     s->gemm_ts = CLB_GEMM_TS;
     s->gemm_wpt = CLB_GEMM_WPT;
     const char *tune = getenv("GPDM_CL_GEMM");
-    if (tune && *tune) {
-        int ts = 0, wpt = 0;
-        char extra;
-        if (sscanf(tune, "%d:%d%c", &ts, &wpt, &extra) != 2 || ts < 8 || ts > 64 ||
-            (ts & (ts - 1)) || wpt < 1 || ts % wpt) {
-            status = gpdm_err_set(err, GPDM_ERR_INVALID,
-                                  "GPDM_CL_GEMM='%s': want TS:WPT with TS a power of two in "
-                                  "8..64 and WPT dividing TS",
-                                  tune);
-            goto fail;
-        }
-        s->gemm_ts = ts;
-        s->gemm_wpt = wpt;
-    }
-    snprintf(s->defines, sizeof s->defines, "GEMM_TS=%d GEMM_WPT=%d ROW_WG=%d RED_WG=%d",
-             s->gemm_ts, s->gemm_wpt, CLB_ROW_WG, CLB_RED_WG);
-    status = gpdm_cl_ctx_init(&s->ctx, opts ? opts->device : NULL, err);
-    if (status) goto fail;
-    gpdm_cl_ctx *c = &s->ctx;
-    s->serialize = (c->info.type & CL_DEVICE_TYPE_CPU) != 0;
+    if (!tune || !*tune) return GPDM_OK;
+    int ts = 0, wpt = 0;
+    char extra;
+    if (sscanf(tune, "%d:%d%c", &ts, &wpt, &extra) != 2 || ts < 8 || ts > 64 || (ts & (ts - 1)) ||
+        wpt < 1 || ts % wpt)
+        return gpdm_err_set(err, GPDM_ERR_INVALID,
+                            "GPDM_CL_GEMM='%s': want TS:WPT with TS a power of two in "
+                            "8..64 and WPT dividing TS",
+                            tune);
+    s->gemm_ts = ts;
+    s->gemm_wpt = wpt;
+    return GPDM_OK;
+}
+
+/* Context and in-order queue on the selected device (opts->device, may be NULL) into s->ctx;
+ * s->serialize: no host/device overlap on a CPU device, or as env GPDM_CL_OVERLAP says. */
+static int open_device(clb *s, const gpdm_backend_opts *opts, gpdm_err *err)
+{
+    int status = gpdm_cl_ctx_init(&s->ctx, opts ? opts->device : NULL, err);
+    if (status) return status;
+    s->serialize = (s->ctx.info.type & CL_DEVICE_TYPE_CPU) != 0;
     const char *ov = getenv("GPDM_CL_OVERLAP");
     if (ov && (!strcmp(ov, "0") || !strcmp(ov, "1"))) s->serialize = ov[0] == '0';
+    return GPDM_OK;
+}
+
+/* The eight kernels (four programs, built with s->defines once per ctx) into s->k_*, and the
+ * exact work-group sizes that the local-memory kernels need, checked. */
+static int get_kernels(clb *s, gpdm_err *err)
+{
+    int status;
+    gpdm_cl_ctx *c = &s->ctx;
     if ((status = gpdm_cl_kernel_get(c, "kern_rbf.cl", NULL, "gpdm_kern_rbf", &s->k_rbf, err)) ||
         (status = gpdm_cl_kernel_get(c, "gemm.cl", s->defines, "gpdm_gemm", &s->k_gemm, err)) ||
         (status = gpdm_cl_kernel_get(c, "objective.cl", s->defines, "gpdm_obj_contract_y",
@@ -719,33 +876,48 @@ int gpdm_obj_backend_cl_create(gpdm_obj_backend *b, const gpdm_backend_opts *opt
                                      &s->k_xbuild, err)) ||
         (status = gpdm_cl_kernel_get(c, "kern_linrbf.cl", s->defines, "gpdm_linrbf_contract",
                                      &s->k_cx, err)))
-        goto fail;
-    if ((status = require_wg(s, s->k_gemm, "gpdm_gemm", (size_t)(s->gemm_ts * s->gemm_ts / s->gemm_wpt),
-                             err)) ||
+        return status;
+    if ((status = require_wg(s, s->k_gemm, "gpdm_gemm",
+                             (size_t)(s->gemm_ts * s->gemm_ts / s->gemm_wpt), err)) ||
         (status = require_wg(s, s->k_coldot, "gpdm_obj_coldot", CLB_RED_WG, err)))
-        goto fail;
-    {
-        /* 2-D builds: BUILD_WG0 x BUILD_WG1, halved (columns first) to fit both kernels */
-        size_t w0 = 0, w1 = 0, lim = 0;
-        if ((status = local_1d(s, s->k_rbf, CLB_BUILD_WG0 * CLB_BUILD_WG1, &w0, err)) ||
-            (status = local_1d(s, s->k_xbuild, CLB_BUILD_WG0 * CLB_BUILD_WG1, &w1, err)))
-            goto fail;
-        lim = w0 < w1 ? w0 : w1;
-        s->l_build[0] = CLB_BUILD_WG0;
-        s->l_build[1] = CLB_BUILD_WG1;
-        while (s->l_build[1] > 1 && s->l_build[0] * s->l_build[1] > lim) s->l_build[1] /= 2;
-        while (s->l_build[0] > 1 && s->l_build[0] * s->l_build[1] > lim) s->l_build[0] /= 2;
-        size_t l1, l2, l3;
-        if ((status = local_1d(s, s->k_cy, CLB_ROW_WG, &s->l_row_rbf, err)) ||
-            (status = local_1d(s, s->k_gather, CLB_ROW_WG, &l1, err)) ||
-            (status = local_1d(s, s->k_cx, CLB_ROW_WG, &l2, err)) ||
-            (status = local_1d(s, s->k_asm, CLB_ROW_WG, &l3, err)))
-            goto fail;
-        s->l_rows = l1 < l2 ? l1 : l2;
-        if (l3 < s->l_rows) s->l_rows = l3;
-    }
+        return status;
+    return GPDM_OK;
+}
 
-    /* host buffers: K_Y, K_X (factor, then inverse, in place), scratch, results, w */
+/* Local sizes that the kernels and device accept: s->l_build (2-D builds), s->l_row_rbf
+ * (contract_y), s->l_rows (gather, contract_x, assemble). */
+static int choose_local_sizes(clb *s, gpdm_err *err)
+{
+    int status;
+    /* 2-D builds: BUILD_WG0 x BUILD_WG1, halved (columns first) to fit both kernels */
+    size_t w0 = 0, w1 = 0, lim = 0;
+    if ((status = local_1d(s, s->k_rbf, CLB_BUILD_WG0 * CLB_BUILD_WG1, &w0, err)) ||
+        (status = local_1d(s, s->k_xbuild, CLB_BUILD_WG0 * CLB_BUILD_WG1, &w1, err)))
+        return status;
+    lim = w0 < w1 ? w0 : w1;
+    s->l_build[0] = CLB_BUILD_WG0;
+    s->l_build[1] = CLB_BUILD_WG1;
+    while (s->l_build[1] > 1 && s->l_build[0] * s->l_build[1] > lim)
+        s->l_build[1] /= 2;
+    while (s->l_build[0] > 1 && s->l_build[0] * s->l_build[1] > lim)
+        s->l_build[0] /= 2;
+    size_t l1, l2, l3;
+    if ((status = local_1d(s, s->k_cy, CLB_ROW_WG, &s->l_row_rbf, err)) ||
+        (status = local_1d(s, s->k_gather, CLB_ROW_WG, &l1, err)) ||
+        (status = local_1d(s, s->k_cx, CLB_ROW_WG, &l2, err)) ||
+        (status = local_1d(s, s->k_asm, CLB_ROW_WG, &l3, err)))
+        return status;
+    s->l_rows = l1 < l2 ? l1 : l2;
+    if (l3 < s->l_rows) s->l_rows = l3;
+    return GPDM_OK;
+}
+
+/* The host block s->hmem, zeroed: K_Y, K_X (factor, then inverse, in place), scratch, the
+ * results (after dL/dX at the offsets s->r_*), W^2, w, w's active mask. */
+static int alloc_host(clb *s, gpdm_err *err)
+{
+    const size_t N = (size_t)s->N, D = (size_t)s->D, q = (size_t)s->q, Nd = (size_t)s->Nd;
+    const size_t dsz = sizeof(double);
     s->r_cy = N * q;
     s->r_trx = s->r_cy + D;
     s->r_sy = s->r_trx + q;
@@ -753,10 +925,8 @@ int gpdm_obj_backend_cl_create(gpdm_obj_backend *b, const gpdm_backend_opts *opt
     s->r_n = s->r_sx + 4;
     const size_t nh = N * N + Nd * Nd + (N > Nd ? N : Nd) + s->r_n + 3 * D;
     s->hmem = malloc(nh * dsz);
-    if (!s->hmem) {
-        status = gpdm_err_set(err, GPDM_ERR_NOMEM, "objective (cl): out of memory (N=%zu)", N);
-        goto fail;
-    }
+    if (!s->hmem)
+        return gpdm_err_set(err, GPDM_ERR_NOMEM, "objective (cl): out of memory (N=%zu)", N);
     memset(s->hmem, 0, nh * dsz);
     double *m = s->hmem;
     s->hKy = m; m += N * N;
@@ -766,7 +936,16 @@ int gpdm_obj_backend_cl_create(gpdm_obj_backend *b, const gpdm_backend_opts *opt
     s->hw2 = m; m += D;
     s->hwv = m; m += D;
     s->hwact = m;
+    return GPDM_OK;
+}
 
+/* Every device buffer, sized from N, D, q, N_d and the results' length (counted into
+ * s->nbuf, s->bytes). */
+static int create_buffers(clb *s, gpdm_err *err)
+{
+    int status;
+    const size_t N = (size_t)s->N, D = (size_t)s->D, q = (size_t)s->q, Nd = (size_t)s->Nd;
+    const size_t dsz = sizeof(double);
     const cl_mem_flags RW = CL_MEM_READ_WRITE, RO = CL_MEM_READ_ONLY;
     if ((status = mkbuf(s, &s->dX, N * q * dsz, RO, "X", err)) ||
         (status = mkbuf(s, &s->dY, N * D * dsz, RO, "Y", err)) ||
@@ -790,18 +969,18 @@ int gpdm_obj_backend_cl_create(gpdm_obj_backend *b, const gpdm_backend_opts *opt
         (status = mkbuf(s, &s->ddU, Nd * 2 * q * dsz, RW, "dL/dU", err)) ||
         (status = mkbuf(s, &s->dPx, Nd * 4 * dsz, RW, "partials X", err)) ||
         (status = mkbuf(s, &s->dres, s->r_n * dsz, RW, "results", err)))
-        goto fail;
+        return status;
+    return GPDM_OK;
+}
 
-    /* Y packed to ld N; pair tables (pair_t, pair of frame, start role); blocking writes */
-    ytmp = malloc(N * D * dsz);
-    itmp = malloc((Nd + 2 * N) * sizeof(int));
-    if (!ytmp || !itmp) {
-        status = gpdm_err_set(err, GPDM_ERR_NOMEM, "objective (cl): out of memory (N=%zu)", N);
-        goto fail;
-    }
-    for (size_t k = 0; k < D; k++) memcpy(ytmp + k * N, p->Y + k * (size_t)p->ldy, N * dsz);
-    int *pt = itmp, *pof = itmp + Nd, *role = pof + N, np = 0;
-    for (size_t i = 0; i < N; i++) pof[i] = -1, role[i] = 0;
+/* The pair tables of the problem's sequences (OUT): pt (N_d) the frame t of each dynamics
+ * pair, pof (N) the pair of each frame (-1 for the two start frames of a sequence), role (N)
+ * 1 and 2 for a sequence's first and second frame, else 0. */
+static void pair_tables(const gpdm_obj_problem *p, int *pt, int *pof, int *role)
+{
+    int np = 0;
+    for (size_t i = 0; i < (size_t)p->N; i++)
+        pof[i] = -1, role[i] = 0;
     for (int sq = 0; sq < p->S; sq++) {
         const int end = sq + 1 < p->S ? p->starts[sq + 1] : p->N;
         role[p->starts[sq]] = 1;
@@ -811,6 +990,25 @@ int gpdm_obj_backend_cl_create(gpdm_obj_backend *b, const gpdm_backend_opts *opt
             pt[np++] = t;
         }
     }
+}
+
+/* Y packed to ld N into dY and the pair tables into dpt, dpof, drole; blocking writes. */
+static int upload_constants(clb *s, const gpdm_obj_problem *p, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    gpdm_cl_ctx *c = &s->ctx;
+    const size_t N = (size_t)s->N, D = (size_t)s->D, Nd = (size_t)s->Nd;
+    const size_t dsz = sizeof(double);
+    double *ytmp = malloc(N * D * dsz);
+    int *itmp = malloc((Nd + 2 * N) * sizeof(int));
+    if (!ytmp || !itmp) {
+        status = gpdm_err_set(err, GPDM_ERR_NOMEM, "objective (cl): out of memory (N=%zu)", N);
+        goto fail;
+    }
+    for (size_t k = 0; k < D; k++)
+        memcpy(ytmp + k * N, p->Y + k * (size_t)p->ldy, N * dsz);
+    int *pt = itmp, *pof = itmp + Nd, *role = pof + N;
+    pair_tables(p, pt, pof, role);
     GPDM_CL_TRY(clEnqueueWriteBuffer(c->queue, s->dY, CL_TRUE, 0, N * D * dsz, ytmp, 0, NULL,
                                      NULL));
     if (Nd)
@@ -820,8 +1018,33 @@ int gpdm_obj_backend_cl_create(gpdm_obj_backend *b, const gpdm_backend_opts *opt
                                      NULL, NULL));
     GPDM_CL_TRY(clEnqueueWriteBuffer(c->queue, s->drole, CL_TRUE, 0, N * sizeof(cl_int), role, 0,
                                      NULL, NULL));
+fail:
     free(ytmp);
     free(itmp);
+    return status;
+}
+
+int gpdm_obj_backend_cl_create(gpdm_obj_backend *b, const gpdm_backend_opts *opts, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    const gpdm_obj_problem *p = b->p;
+    clb *s = calloc(1, sizeof *s);
+    if (!s) return gpdm_err_set(err, GPDM_ERR_NOMEM, "out of memory for the cl backend");
+    b->iface = &cl_iface;
+    b->state = s; /* from here on, a failure is cleaned up by cl_free via the caller */
+    s->N = p->N;
+    s->D = p->D;
+    s->q = p->q;
+    s->S = p->S;
+    s->Nd = p->N - 2 * p->S;
+    if ((status = parse_gemm_tile(s, err))) return status;
+    snprintf(s->defines, sizeof s->defines, "GEMM_TS=%d GEMM_WPT=%d ROW_WG=%d RED_WG=%d",
+             s->gemm_ts, s->gemm_wpt, CLB_ROW_WG, CLB_RED_WG);
+    if ((status = open_device(s, opts, err)) || (status = get_kernels(s, err)) ||
+        (status = choose_local_sizes(s, err)) || (status = alloc_host(s, err)) ||
+        (status = create_buffers(s, err)) || (status = upload_constants(s, p, err)))
+        return status; /* b->state is released by gpdm_obj_backend_free -> cl_free */
+    const gpdm_cl_ctx *c = &s->ctx;
     snprintf(b->describe, sizeof b->describe,
              "OpenCL %.96s (%.64s), fp64; %d device buffers, %.1f MiB; gemm tile %d:%d; K^-1 "
              "via host LAPACKE",
@@ -829,10 +1052,6 @@ int gpdm_obj_backend_cl_create(gpdm_obj_backend *b, const gpdm_backend_opts *opt
              s->gemm_wpt);
     if (opts && opts->verbose) fprintf(stderr, "gpdm: objective backend: %s\n", b->describe);
     return GPDM_OK;
-fail:
-    free(ytmp);
-    free(itmp);
-    return status; /* b->state is released by gpdm_obj_backend_free -> cl_free */
 }
 
 /* ---- extras (backend_cl.h) --------------------------------------------------------------- */

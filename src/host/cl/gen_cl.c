@@ -165,24 +165,14 @@ static int p8_gemm(gcl *s, int stage, int M, int N, int K, double alpha, cl_mem 
     return gpdm_cl_gemm_p8(s->ctx->queue, s->k_p8, s->p8nb, &p, evp(s, stage), err);
 }
 
-static int gcl_enqueue(gpdm_cl_energy *self, cl_mem x, cl_mem E, cl_mem grad, gpdm_err *err)
+/* u^ = [x_{t-1}; x_{t-2}] of every chain's frame from x and the starts into dUh; dfail set
+ * for a chain with a non-finite x (gen_gather). */
+static int enqueue_gather(gcl *s, cl_mem x, gpdm_err *err)
 {
     int status = GPDM_OK;
-    if (!self || !self->state)
-        return gpdm_err_set(err, GPDM_ERR_INVALID, "gen_cl: provider not initialised");
-    gcl *s = self->state;
-    if (!x || !E || !grad)
-        return gpdm_err_set(err, GPDM_ERR_INVALID, "gen_cl: NULL device buffer");
-    const int joint = s->mode == GPDM_DYN_JOINT;
-    const cl_int cC = s->C, cnp = s->np, cnd = s->Nd, cjoint = joint, cCM = s->CM;
-    const cl_double a1 = s->a[0], a2 = s->a[1], a3 = s->a[2], noise = 1.0 / s->a[3],
-                    ha2 = 0.5 * s->a[1];
-    const size_t wg = (size_t)s->wg, CM = (size_t)s->CM, C = (size_t)s->C,
-                 np = (size_t)s->np, Nd = (size_t)s->Nd;
-    cl_kernel k;
-
-    /* u^, finiteness */
-    k = s->k_gather;
+    const cl_int cC = s->C, cnp = s->np;
+    const size_t C = (size_t)s->C;
+    cl_kernel k = s->k_gather;
     ARG(k, 0, cC);
     ARG(k, 1, cnp);
     ARG(k, 2, x);
@@ -191,12 +181,22 @@ static int gcl_enqueue(gpdm_cl_energy *self, cl_mem x, cl_mem E, cl_mem grad, gp
     ARG(k, 5, s->dfail);
     {
         const size_t l = 64, g = round_up(C, l);
-        if ((status = launch(s, k, 1, &g, &l, GS_GATHER, err))) goto fail;
+        status = launch(s, k, 1, &g, &l, GS_GATHER, err);
     }
-    /* K_*, K_rbf, R: one work-group per column, or on a CPU one work-item per column (over
-     * the packed training data) */
+fail:
+    return status;
+}
+
+/* K_* into dB1, its RBF part into dKr, R = x^ - K_*^T A into dR (gen_rows): one work-group
+ * per column, or on a CPU one work-item per column (over the packed training data). */
+static int enqueue_rows(gcl *s, cl_mem x, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    const cl_int cnp = s->np, cnd = s->Nd, cCM = s->CM;
+    const cl_double a1 = s->a[0], a3 = s->a[2], ha2 = 0.5 * s->a[1];
+    const size_t wg = (size_t)s->wg, CM = (size_t)s->CM;
     const cl_mem dUx = s->v8 ? s->dUp : s->dU, dAx = s->v8 ? s->dAp : s->dA;
-    k = s->v8 ? s->k_rows8 : s->k_rows;
+    cl_kernel k = s->v8 ? s->k_rows8 : s->k_rows;
     ARG(k, 0, cnd);
     ARG(k, 1, cnp);
     ARG(k, 2, dUx);
@@ -212,161 +212,235 @@ static int gcl_enqueue(gpdm_cl_energy *self, cl_mem x, cl_mem E, cl_mem grad, gp
     ARG(k, 12, s->dR);
     if (s->v8) {
         ARG(k, 13, cCM);
-        if ((status = launch(s, k, 1, &CM, NULL, GS_ROWS, err))) goto fail;
+        status = launch(s, k, 1, &CM, NULL, GS_ROWS, err);
     } else {
         const size_t g = CM * wg;
-        if ((status = launch(s, k, 1, &g, &wg, GS_ROWS, err))) goto fail;
+        status = launch(s, k, 1, &g, &wg, GS_ROWS, err);
     }
-    /* V = L^-1 K_* for every chain at once (L^-1 lower: half the k-tiles) into B2 */
-    if (s->p8) /* joint: V^T packed per chain too, the A of S = K_** - V^T V */
-        status = p8_gemm(s, GS_GEMM, s->Nd, s->CM, s->Nd, 1.0, s->dLinvP, 0, 1, s->dB1, s->Nd, 0,
-                         0.0, s->dB2, s->Nd, 0, 0, 0, s->dVt, joint ? s->np : 0, 1, err);
-    else
-        status = nn_gemm(s, GS_GEMM, s->Nd, s->CM, s->Nd, 1.0, s->dLinv, NULL, s->Nd, 0, 1,
-                         s->dB1, s->Nd, 0, 0.0, s->dB2, s->Nd, 0, 1, err);
-    if (status) goto fail;
-    if (joint) {
-        k = s->v8 ? s->k_kss8 : s->k_kss;
-        ARG(k, 0, cC);
-        ARG(k, 1, cnp);
-        ARG(k, 2, s->dUh);
-        ARG(k, 3, a1);
-        ARG(k, 4, a2);
-        ARG(k, 5, a3);
-        ARG(k, 6, noise);
-        ARG(k, 7, s->dS);
-        if (s->v8) ARG(k, 8, s->dKq);
-        {
-            if (s->v8) {
-                const size_t global[2] = {np, C};
-                if ((status = launch(s, k, 2, global, NULL, GS_KSS, err))) goto fail;
-            } else {
-                const size_t local[2] = {64, 1}, global[2] = {round_up(np * np, 64), C};
-                if ((status = launch(s, k, 2, global, local, GS_KSS, err))) goto fail;
-            }
-        }
-        /* S = K_** - V^T V per chain, lower triangle */
-        if (s->p8) {
-            const size_t Pc = (np + 7) / 8;
-            if ((status = p8_gemm(s, GS_SPROD, s->np, s->np, s->Nd, -1.0, s->dVt,
-                                  (long)(Pc * 8 * Nd), 0, s->dB2, s->Nd, (long)(Nd * np), 1.0,
-                                  s->dS, s->np, (long)(np * np), 0, 1, NULL, 0, s->C, err)))
-                goto fail;
-        } else if (s->v8) {
-            k = s->k_v8tn;
-            const cl_int cldv = s->Nd, cc1 = 1;
-            const cl_long sv = (cl_long)(Nd * np), ss = (cl_long)(np * np);
-            const cl_double m1 = -1.0, p1 = 1.0;
-            ARG(k, 0, cnp);
-            ARG(k, 1, cnp);
-            ARG(k, 2, cnd);
-            ARG(k, 3, m1);
-            ARG(k, 4, s->dB2);
-            ARG(k, 5, cldv);
-            ARG(k, 6, sv);
-            ARG(k, 7, s->dB2);
-            ARG(k, 8, cldv);
-            ARG(k, 9, sv);
-            ARG(k, 10, p1);
-            ARG(k, 11, s->dS);
-            ARG(k, 12, s->dS);
-            ARG(k, 13, cnp);
-            ARG(k, 14, ss);
-            ARG(k, 15, cc1);
-            const size_t global[3] = {(np + s->tnr - 1) / s->tnr, (np + s->tnc - 1) / s->tnc, C};
-            if ((status = launch(s, k, 3, global, NULL, GS_SPROD, err))) goto fail;
-        } else if ((status = bgemm(s, GS_SPROD, s->np, s->np, s->Nd, -1.0, s->dB2, s->Nd,
-                            (long)(Nd * np), 1, 0, s->dB2, s->Nd, (long)(Nd * np), 1.0, s->dS,
-                            s->np, (long)(np * np), 1, s->C, err)))
-            goto fail;
-    } else {
-        k = s->k_markov;
-        ARG(k, 0, cnd);
-        ARG(k, 1, cnp);
-        ARG(k, 2, s->dB2);
-        ARG(k, 3, s->dUh);
-        ARG(k, 4, s->dR);
-        ARG(k, 5, a1);
-        ARG(k, 6, a3);
-        ARG(k, 7, noise);
-        ARG(k, 8, s->dBt);
-        ARG(k, 9, s->dgd);
-        ARG(k, 10, s->dEp);
-        {
-            const size_t g = CM * wg;
-            if ((status = launch(s, k, 1, &g, &wg, GS_MARKOV, err))) goto fail;
-        }
-    }
-    /* P = L^-T V = K_X^-1 K_* (op(A) = (L^-1)^T upper) into B1; on the packed path P is
-     * written packed per chain in the joint form, as the A of H = -2 P G below */
+fail:
+    return status;
+}
+
+/* V = L^-1 K_* (dB1) for every chain at once (L^-1 lower: half the k-tiles) into dB2; on the
+ * packed path in the joint form V^T packed per chain too (dVt), the A of S = K_** - V^T V. */
+static int enqueue_v(gcl *s, int joint, gpdm_err *err)
+{
     if (s->p8)
-        status = p8_gemm(s, GS_GEMM, s->Nd, s->CM, s->Nd, 1.0, s->dLinvTP, 0, 2, s->dB2, s->Nd, 0,
-                         0.0, s->dB1, s->Nd, 0, joint ? s->np : 0, 0, NULL, 0, 1, err);
-    else
-        status = nn_gemm(s, GS_GEMM, s->Nd, s->CM, s->Nd, 1.0, s->dLinvT, s->dLinv, s->Nd, 0, 2,
-                         s->dB2, s->Nd, 0, 0.0, s->dB1, s->Nd, 0, 1, err);
-    if (status) goto fail;
-    if (joint) {
-        if (s->v8) { /* one work-item per chain */
-            k = s->k_chol8;
-            ARG(k, 0, cnp);
-            ARG(k, 1, cC);
-            ARG(k, 2, s->dS);
-            ARG(k, 3, s->dR);
-            ARG(k, 4, s->dfail);
-            ARG(k, 5, s->dBt);
-            ARG(k, 6, s->dEp);
-            ARG(k, 7, s->dW);
-            if ((status = launch(s, k, 1, &C, NULL, GS_CHOL, err))) goto fail;
-        } else { /* one work-group per chain */
-            k = s->k_chol;
-            ARG(k, 0, cnp);
-            ARG(k, 1, s->dS);
-            ARG(k, 2, s->dR);
-            ARG(k, 3, s->dfail);
-            ARG(k, 4, s->dBt);
-            ARG(k, 5, s->dEp);
-            GPDM_CL_TRY(clSetKernelArg(k, 6, np * sizeof(cl_double), NULL));
-            const size_t g = C * wg;
-            if ((status = launch(s, k, 1, &g, &wg, GS_CHOL, err))) goto fail;
-        }
-        k = s->k_trinv;
-        ARG(k, 0, cC);
-        ARG(k, 1, cnp);
-        ARG(k, 2, s->dS);
-        ARG(k, 3, s->dfail);
-        ARG(k, 4, s->dW);
-        {
-            const size_t local[2] = {16, 1}, global[2] = {round_up(np, 16), C};
-            if ((status = launch(s, k, 2, global, local, GS_INV, err))) goto fail;
-        }
-        k = s->v8 ? s->k_ginv8 : s->k_ginv;
-        ARG(k, 0, cC);
-        ARG(k, 1, cnp);
-        ARG(k, 2, s->dW);
-        ARG(k, 3, s->dBt);
-        ARG(k, 4, s->dfail);
-        ARG(k, 5, s->dS);
-        if (s->v8) {
-            const size_t global[2] = {np, C};
-            if ((status = launch(s, k, 2, global, NULL, GS_INV, err))) goto fail;
-        } else {
-            const size_t local[2] = {64, 1}, global[2] = {round_up(np * np, 64), C};
-            if ((status = launch(s, k, 2, global, local, GS_INV, err))) goto fail;
-        }
-        /* H = -2 P G per chain (into B2) */
-        if (s->p8)
-            status = p8_gemm(s, GS_HPROD, s->Nd, s->np, s->np, -2.0, s->dB1,
-                             (long)((size_t)s->Pn * 8 * np), 0, s->dS, s->np, (long)(np * np),
-                             0.0, s->dB2, s->Nd, (long)(Nd * np), 0, 0, NULL, 0, s->C, err);
-        else
-            status = nn_gemm(s, GS_HPROD, s->Nd, s->np, s->np, -2.0, s->dB1, NULL, s->Nd,
-                             (long)(Nd * np), 0, s->dS, s->np, (long)(np * np), 0.0, s->dB2,
-                             s->Nd, (long)(Nd * np), s->C, err);
-        if (status) goto fail;
+        return p8_gemm(s, GS_GEMM, s->Nd, s->CM, s->Nd, 1.0, s->dLinvP, 0, 1, s->dB1, s->Nd, 0, 0.0,
+                       s->dB2, s->Nd, 0, 0, 0, s->dVt, joint ? s->np : 0, 1, err);
+    return nn_gemm(s, GS_GEMM, s->Nd, s->CM, s->Nd, 1.0, s->dLinv, NULL, s->Nd, 0, 1, s->dB1, s->Nd,
+                   0, 0.0, s->dB2, s->Nd, 0, 1, err);
+}
+
+/* Joint: the lower triangle of K_** per chain into dS (gen_kss; on a CPU also both triangles
+ * of its RBF part into dKq, for gen_contract_v8). */
+static int enqueue_kss(gcl *s, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    const cl_int cC = s->C, cnp = s->np;
+    const cl_double a1 = s->a[0], a2 = s->a[1], a3 = s->a[2], noise = 1.0 / s->a[3];
+    const size_t C = (size_t)s->C, np = (size_t)s->np;
+    cl_kernel k = s->v8 ? s->k_kss8 : s->k_kss;
+    ARG(k, 0, cC);
+    ARG(k, 1, cnp);
+    ARG(k, 2, s->dUh);
+    ARG(k, 3, a1);
+    ARG(k, 4, a2);
+    ARG(k, 5, a3);
+    ARG(k, 6, noise);
+    ARG(k, 7, s->dS);
+    if (s->v8) ARG(k, 8, s->dKq);
+    if (s->v8) {
+        const size_t global[2] = {np, C};
+        status = launch(s, k, 2, global, NULL, GS_KSS, err);
+    } else {
+        const size_t local[2] = {64, 1}, global[2] = {round_up(np * np, 64), C};
+        status = launch(s, k, 2, global, local, GS_KSS, err);
     }
+fail:
+    return status;
+}
+
+/* S -= V^T V per chain (V in dB2, S in dS), lower triangle, by gpdm_gemm_v8tn (v8 path). */
+static int enqueue_sprod_v8tn(gcl *s, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    const cl_int cnp = s->np, cnd = s->Nd;
+    const size_t C = (size_t)s->C, np = (size_t)s->np, Nd = (size_t)s->Nd;
+    cl_kernel k = s->k_v8tn;
+    const cl_int cldv = s->Nd, cc1 = 1;
+    const cl_long sv = (cl_long)(Nd * np), ss = (cl_long)(np * np);
+    const cl_double m1 = -1.0, p1 = 1.0;
+    ARG(k, 0, cnp);
+    ARG(k, 1, cnp);
+    ARG(k, 2, cnd);
+    ARG(k, 3, m1);
+    ARG(k, 4, s->dB2);
+    ARG(k, 5, cldv);
+    ARG(k, 6, sv);
+    ARG(k, 7, s->dB2);
+    ARG(k, 8, cldv);
+    ARG(k, 9, sv);
+    ARG(k, 10, p1);
+    ARG(k, 11, s->dS);
+    ARG(k, 12, s->dS);
+    ARG(k, 13, cnp);
+    ARG(k, 14, ss);
+    ARG(k, 15, cc1);
+    const size_t global[3] = {(np + s->tnr - 1) / s->tnr, (np + s->tnc - 1) / s->tnc, C};
+    status = launch(s, k, 3, global, NULL, GS_SPROD, err);
+fail:
+    return status;
+}
+
+/* Joint: S = K_** - V^T V per chain (dS), lower triangle: packed (V^T in dVt), v8tn or
+ * tiled. */
+static int enqueue_sprod(gcl *s, gpdm_err *err)
+{
+    const size_t np = (size_t)s->np, Nd = (size_t)s->Nd;
+    if (s->p8) {
+        const size_t Pc = (np + 7) / 8;
+        return p8_gemm(s, GS_SPROD, s->np, s->np, s->Nd, -1.0, s->dVt, (long)(Pc * 8 * Nd), 0,
+                       s->dB2, s->Nd, (long)(Nd * np), 1.0, s->dS, s->np, (long)(np * np), 0, 1,
+                       NULL, 0, s->C, err);
+    }
+    if (s->v8) return enqueue_sprod_v8tn(s, err);
+    return bgemm(s, GS_SPROD, s->np, s->np, s->Nd, -1.0, s->dB2, s->Nd, (long)(Nd * np), 1, 0,
+                 s->dB2, s->Nd, (long)(Nd * np), 1.0, s->dS, s->np, (long)(np * np), 1, s->C, err);
+}
+
+/* Markov: per column S_mm = k(u, u) - |V[:, m]|^2 (V in dB2), the pair's energy term into
+ * dEp, Beta = R / S_mm into dBt, diag(G) into dgd (gen_markov). */
+static int enqueue_markov(gcl *s, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    const cl_int cnp = s->np, cnd = s->Nd;
+    const cl_double a1 = s->a[0], a3 = s->a[2], noise = 1.0 / s->a[3];
+    const size_t wg = (size_t)s->wg, CM = (size_t)s->CM;
+    cl_kernel k = s->k_markov;
+    ARG(k, 0, cnd);
+    ARG(k, 1, cnp);
+    ARG(k, 2, s->dB2);
+    ARG(k, 3, s->dUh);
+    ARG(k, 4, s->dR);
+    ARG(k, 5, a1);
+    ARG(k, 6, a3);
+    ARG(k, 7, noise);
+    ARG(k, 8, s->dBt);
+    ARG(k, 9, s->dgd);
+    ARG(k, 10, s->dEp);
+    {
+        const size_t g = CM * wg;
+        status = launch(s, k, 1, &g, &wg, GS_MARKOV, err);
+    }
+fail:
+    return status;
+}
+
+/* P = L^-T V = K_X^-1 K_* (op(A) = (L^-1)^T upper; V in dB2) into dB1; on the packed path P
+ * is written packed per chain in the joint form, as the A of H = -2 P G. */
+static int enqueue_p(gcl *s, int joint, gpdm_err *err)
+{
+    if (s->p8)
+        return p8_gemm(s, GS_GEMM, s->Nd, s->CM, s->Nd, 1.0, s->dLinvTP, 0, 2, s->dB2, s->Nd, 0,
+                       0.0, s->dB1, s->Nd, 0, joint ? s->np : 0, 0, NULL, 0, 1, err);
+    return nn_gemm(s, GS_GEMM, s->Nd, s->CM, s->Nd, 1.0, s->dLinvT, s->dLinv, s->Nd, 0, 2, s->dB2,
+                   s->Nd, 0, 0.0, s->dB1, s->Nd, 0, 1, err);
+}
+
+/* Joint: the Cholesky factor of S in place per chain (dS), Beta = S^-1 R into dBt, the
+ * energy terms into dEp; dfail set where S is not positive definite (gen_chol). */
+static int enqueue_chol(gcl *s, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    const cl_int cC = s->C, cnp = s->np;
+    const size_t wg = (size_t)s->wg, C = (size_t)s->C, np = (size_t)s->np;
+    cl_kernel k;
+    if (s->v8) { /* one work-item per chain */
+        k = s->k_chol8;
+        ARG(k, 0, cnp);
+        ARG(k, 1, cC);
+        ARG(k, 2, s->dS);
+        ARG(k, 3, s->dR);
+        ARG(k, 4, s->dfail);
+        ARG(k, 5, s->dBt);
+        ARG(k, 6, s->dEp);
+        ARG(k, 7, s->dW);
+        status = launch(s, k, 1, &C, NULL, GS_CHOL, err);
+    } else { /* one work-group per chain */
+        k = s->k_chol;
+        ARG(k, 0, cnp);
+        ARG(k, 1, s->dS);
+        ARG(k, 2, s->dR);
+        ARG(k, 3, s->dfail);
+        ARG(k, 4, s->dBt);
+        ARG(k, 5, s->dEp);
+        GPDM_CL_TRY(clSetKernelArg(k, 6, np * sizeof(cl_double), NULL));
+        const size_t g = C * wg;
+        status = launch(s, k, 1, &g, &wg, GS_CHOL, err);
+    }
+fail:
+    return status;
+}
+
+/* Joint: W = L^-1 of S's factor into dW (gen_trinv), then G = q/2 S^-1 - 1/2 Beta Beta^T
+ * into dS (gen_ginv). */
+static int enqueue_ginv(gcl *s, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    const cl_int cC = s->C, cnp = s->np;
+    const size_t C = (size_t)s->C, np = (size_t)s->np;
+    cl_kernel k = s->k_trinv;
+    ARG(k, 0, cC);
+    ARG(k, 1, cnp);
+    ARG(k, 2, s->dS);
+    ARG(k, 3, s->dfail);
+    ARG(k, 4, s->dW);
+    {
+        const size_t local[2] = {16, 1}, global[2] = {round_up(np, 16), C};
+        if ((status = launch(s, k, 2, global, local, GS_INV, err))) goto fail;
+    }
+    k = s->v8 ? s->k_ginv8 : s->k_ginv;
+    ARG(k, 0, cC);
+    ARG(k, 1, cnp);
+    ARG(k, 2, s->dW);
+    ARG(k, 3, s->dBt);
+    ARG(k, 4, s->dfail);
+    ARG(k, 5, s->dS);
+    if (s->v8) {
+        const size_t global[2] = {np, C};
+        status = launch(s, k, 2, global, NULL, GS_INV, err);
+    } else {
+        const size_t local[2] = {64, 1}, global[2] = {round_up(np * np, 64), C};
+        status = launch(s, k, 2, global, local, GS_INV, err);
+    }
+fail:
+    return status;
+}
+
+/* Joint: H = -2 P G per chain (P in dB1, G in dS) into dB2. */
+static int enqueue_hprod(gcl *s, gpdm_err *err)
+{
+    const size_t np = (size_t)s->np, Nd = (size_t)s->Nd;
+    if (s->p8)
+        return p8_gemm(s, GS_HPROD, s->Nd, s->np, s->np, -2.0, s->dB1,
+                       (long)((size_t)s->Pn * 8 * np), 0, s->dS, s->np, (long)(np * np), 0.0,
+                       s->dB2, s->Nd, (long)(Nd * np), 0, 0, NULL, 0, s->C, err);
+    return nn_gemm(s, GS_HPROD, s->Nd, s->np, s->np, -2.0, s->dB1, NULL, s->Nd, (long)(Nd * np), 0,
+                   s->dS, s->np, (long)(np * np), 0.0, s->dB2, s->Nd, (long)(Nd * np), s->C, err);
+}
+
+/* dE/du^ into ddU (gen_contract): from H (dB2) and G (dS) in the joint form, P (dB1) and
+ * the diagonal G (dgd) in the markov form, with K_rbf, Beta and the training data. */
+static int enqueue_contract(gcl *s, int joint, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    const cl_int cnp = s->np, cnd = s->Nd, cjoint = joint, cCM = s->CM;
+    const cl_double a1 = s->a[0], a2 = s->a[1], a3 = s->a[2];
+    const size_t wg = (size_t)s->wg, CM = (size_t)s->CM;
+    const cl_mem dUx = s->v8 ? s->dUp : s->dU, dAx = s->v8 ? s->dAp : s->dA;
     cl_mem hp = joint ? s->dB2 : s->dB1, gg = joint ? s->dS : s->dgd;
-    k = s->v8 ? s->k_contract8 : s->k_contract;
+    cl_kernel k = s->v8 ? s->k_contract8 : s->k_contract;
     ARG(k, 0, cnd);
     ARG(k, 1, cnp);
     ARG(k, 2, cjoint);
@@ -385,12 +459,22 @@ static int gcl_enqueue(gpdm_cl_energy *self, cl_mem x, cl_mem E, cl_mem grad, gp
     if (s->v8) {
         ARG(k, 15, cCM);
         ARG(k, 16, s->dKq); /* unused in the markov form */
-        if ((status = launch(s, k, 1, &CM, NULL, GS_CONTRACT, err))) goto fail;
+        status = launch(s, k, 1, &CM, NULL, GS_CONTRACT, err);
     } else {
         const size_t g = CM * wg;
-        if ((status = launch(s, k, 1, &g, &wg, GS_CONTRACT, err))) goto fail;
+        status = launch(s, k, 1, &g, &wg, GS_CONTRACT, err);
     }
-    k = s->k_assemble;
+fail:
+    return status;
+}
+
+/* E (C) and grad (C n) from the per-frame energies, Beta and dE/du^ (gen_assemble). */
+static int enqueue_assemble(gcl *s, cl_mem E, cl_mem grad, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    const cl_int cnp = s->np;
+    const size_t wg = (size_t)s->wg, C = (size_t)s->C;
+    cl_kernel k = s->k_assemble;
     ARG(k, 0, cnp);
     ARG(k, 1, s->dEp);
     ARG(k, 2, s->dfail);
@@ -400,8 +484,35 @@ static int gcl_enqueue(gpdm_cl_energy *self, cl_mem x, cl_mem E, cl_mem grad, gp
     ARG(k, 6, grad);
     {
         const size_t g = C * wg;
-        if ((status = launch(s, k, 1, &g, &wg, GS_ASSEMBLE, err))) goto fail;
+        status = launch(s, k, 1, &g, &wg, GS_ASSEMBLE, err);
     }
+fail:
+    return status;
+}
+
+/* The evaluation's launches, in the order of the mathematics (the stages above). */
+static int gcl_enqueue(gpdm_cl_energy *self, cl_mem x, cl_mem E, cl_mem grad, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    if (!self || !self->state)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "gen_cl: provider not initialised");
+    gcl *s = self->state;
+    if (!x || !E || !grad) return gpdm_err_set(err, GPDM_ERR_INVALID, "gen_cl: NULL device buffer");
+    const int joint = s->mode == GPDM_DYN_JOINT;
+    if ((status = enqueue_gather(s, x, err)) || (status = enqueue_rows(s, x, err)) ||
+        (status = enqueue_v(s, joint, err)))
+        goto fail;
+    if (joint) {
+        if ((status = enqueue_kss(s, err)) || (status = enqueue_sprod(s, err))) goto fail;
+    } else if ((status = enqueue_markov(s, err))) {
+        goto fail;
+    }
+    if ((status = enqueue_p(s, joint, err))) goto fail;
+    if (joint && ((status = enqueue_chol(s, err)) || (status = enqueue_ginv(s, err)) ||
+                  (status = enqueue_hprod(s, err))))
+        goto fail;
+    if ((status = enqueue_contract(s, joint, err)) || (status = enqueue_assemble(s, E, grad, err)))
+        goto fail;
     GPDM_CL_TRY(clFlush(s->ctx->queue));
 fail:
     return status;
@@ -548,14 +659,10 @@ fail:
     return status;
 }
 
-int gpdm_gen_cl_energy_create(struct gpdm_cl_ctx *ctx, const gpdm_dyn *dyn, int T, int C,
-                              gpdm_dyn_mode mode, const double *starts, gpdm_cl_energy *out,
-                              gpdm_err *err)
+/* The arguments of gpdm_gen_cl_energy_create (out checked by the caller). */
+static int check_create_args(const struct gpdm_cl_ctx *ctx, const gpdm_dyn *dyn, int T, int C,
+                             gpdm_dyn_mode mode, const double *starts, gpdm_err *err)
 {
-    int status = GPDM_OK;
-    double *linv = NULL;
-    if (!out) return gpdm_err_set(err, GPDM_ERR_INVALID, "gen_cl: no provider struct");
-    memset(out, 0, sizeof *out);
     if (!ctx || !ctx->context || !dyn || !dyn->mem || !starts)
         return gpdm_err_set(err, GPDM_ERR_INVALID, "gen_cl: NULL argument or uninitialised "
                                                    "context / predictor");
@@ -572,6 +679,229 @@ int gpdm_gen_cl_energy_create(struct gpdm_cl_ctx *ctx, const gpdm_dyn *dyn, int 
             return gpdm_err_set(err, GPDM_ERR_NUMERIC,
                                 "gen_cl: start state of chain %zu is not finite",
                                 i / (2 * (size_t)q));
+    return GPDM_OK;
+}
+
+/* s->wg: GCL_WG, or env GPDM_GEN_WG (a power of two in 1..1024). */
+static int parse_wg(gcl *s, gpdm_err *err)
+{
+    s->wg = GCL_WG;
+    const char *v = getenv("GPDM_GEN_WG");
+    if (v && *v) {
+        char *end = NULL;
+        long w = strtol(v, &end, 10);
+        if (!end || *end || w < 1 || w > 1024 || (w & (w - 1)))
+            return gpdm_err_set(err, GPDM_ERR_INVALID,
+                                "GPDM_GEN_WG='%s': want a power of two in 1..1024", v);
+        s->wg = (int)w;
+    }
+    return GPDM_OK;
+}
+
+/* The S = K_** - V^T V blocks of gpdm_gemm_v8tn (s->tnr, s->tnc, s->tnw): 4x4x8, or env
+ * GPDM_GEN_TN=RxCxW (4x2x4, 3x3x4, 2x4x4 measured no faster). */
+static int parse_tn(gcl *s, gpdm_err *err)
+{
+    s->tnr = 4, s->tnc = 4, s->tnw = 8;
+    const char *v = getenv("GPDM_GEN_TN");
+    int r = 0, c = 0, w = 0;
+    char extra;
+    if (v && *v) {
+        if (sscanf(v, "%dx%dx%d%c", &r, &c, &w, &extra) != 3 || r < 1 || r > 8 || c < 1 || c > 8 ||
+            (w != 4 && w != 8))
+            return gpdm_err_set(err, GPDM_ERR_INVALID,
+                                "GPDM_GEN_TN='%s': want RxCxW, R and C in 1..8, W 4 or 8", v);
+        s->tnr = r, s->tnc = c, s->tnw = w;
+    }
+    return GPDM_OK;
+}
+
+/* Env GPDM_GEN_GEMM=p8 | p8xNB | v8 | v8x16 | tiled over the device's default in s->v8,
+ * s->p8 (and the block widths s->p8nb, s->v8nb). */
+static int parse_gemm_kind(gcl *s, gpdm_err *err)
+{
+    const char *v = getenv("GPDM_GEN_GEMM");
+    int nbv = 0;
+    char extra;
+    if (!v || !*v) return GPDM_OK;
+    if (!strcmp(v, "p8")) {
+        s->v8 = s->p8 = 1;
+    } else if (sscanf(v, "p8x%d%c", &nbv, &extra) == 1 && nbv >= 1 && nbv <= 16) {
+        s->v8 = s->p8 = 1;
+        s->p8nb = nbv;
+    } else if (!strcmp(v, "v8") || !strcmp(v, "v8x16")) {
+        s->v8 = 1;
+        s->p8 = 0;
+        s->v8nb = v[2] ? 16 : 8;
+    } else if (!strcmp(v, "tiled")) {
+        s->v8 = s->p8 = 0;
+    } else {
+        return gpdm_err_set(err, GPDM_ERR_INVALID,
+                            "GPDM_GEN_GEMM='%s': want p8, p8xNB (NB 1..16), v8, v8x16 or tiled", v);
+    }
+    return GPDM_OK;
+}
+
+/* Work-group sizes, GEMM tile and the dense products' kernels (s->wg, gts, gwpt, v8, p8,
+ * v8nb, p8nb, Pn, tn*) from the device and the env overrides, checked against the device's
+ * maximum work-group size. */
+static int configure(gcl *s, const struct gpdm_cl_ctx *ctx, gpdm_err *err)
+{
+    int status;
+    s->gts = GCL_GEMM_TS;
+    s->gwpt = GCL_GEMM_WPT;
+    if ((status = parse_wg(s, err))) return status;
+    if ((status = parse_tile("GPDM_CL_GEMM", &s->gts, &s->gwpt, err))) return status;
+    /* dense products: on a CPU device double8 register blocks over a packed A (p8, the
+     * default) or over A as stored (v8, v8x16), local-memory tiles elsewhere (tiled) */
+    s->v8 = (ctx->info.type & CL_DEVICE_TYPE_CPU) != 0;
+    s->p8 = s->v8;
+    s->v8nb = 16; /* 8 x 16 blocks: 1.35x faster than 8 x 8 on PoCL (bench_energy) */
+    s->p8nb = 6;  /* 8 x 6: 12 of AVX2's 16 registers hold the block (bench_energy) */
+    s->Pn = (s->Nd + 7) / 8;
+    if ((status = parse_tn(s, err)) || (status = parse_gemm_kind(s, err))) return status;
+    if ((size_t)s->wg > ctx->info.max_wg_size ||
+        (size_t)(s->gts * s->gts / s->gwpt) > ctx->info.max_wg_size)
+        return gpdm_err_set(err, GPDM_ERR_UNSUPPORTED,
+                            "gen_cl: work-group sizes (%d, %d) exceed the device's maximum "
+                            "%zu",
+                            s->wg, s->gts * s->gts / s->gwpt, ctx->info.max_wg_size);
+    return GPDM_OK;
+}
+
+/* s->defines, s->gdefines from the configuration, and every kernel (gen_energy.cl, gemm.cl;
+ * built once per ctx) into s->k_*. */
+static int get_kernels(gcl *s, struct gpdm_cl_ctx *ctx, gpdm_err *err)
+{
+    int status;
+    snprintf(s->defines, sizeof s->defines, "GEN_Q=%d GEN_WG=%d", s->q, s->wg);
+    snprintf(s->gdefines, sizeof s->gdefines,
+             "GEMM_TS=%d GEMM_WPT=%d GEMM_V8_NB=%d GEMM_P8_NB=%d GEMM_TN_R=%d GEMM_TN_C=%d "
+             "GEMM_TN_W=%d",
+             s->gts, s->gwpt, s->v8nb, s->p8nb, s->tnr, s->tnc, s->tnw);
+    struct {
+        const char *name;
+        cl_kernel *k;
+    } ks[] = {{"gen_gather", &s->k_gather},
+              {"gen_rows", &s->k_rows},
+              {"gen_kss", &s->k_kss},
+              {"gen_chol", &s->k_chol},
+              {"gen_trinv", &s->k_trinv},
+              {"gen_ginv", &s->k_ginv},
+              {"gen_markov", &s->k_markov},
+              {"gen_contract", &s->k_contract},
+              {"gen_assemble", &s->k_assemble},
+              {"gen_rows_v8", &s->k_rows8},
+              {"gen_contract_v8", &s->k_contract8},
+              {"gen_chol_v8", &s->k_chol8},
+              {"gen_kss_v8", &s->k_kss8},
+              {"gen_ginv_v8", &s->k_ginv8}};
+    for (size_t i = 0; i < sizeof ks / sizeof ks[0]; i++)
+        if ((status =
+                 gpdm_cl_kernel_get(ctx, "gen_energy.cl", s->defines, ks[i].name, ks[i].k, err)))
+            return status;
+    if ((status = gpdm_cl_kernel_get(ctx, "gemm.cl", s->gdefines, "gpdm_gemm_batched", &s->k_bgemm,
+                                     err)) ||
+        (status = gpdm_cl_kernel_get(ctx, "gemm.cl", s->gdefines, "gpdm_gemm_v8", &s->k_v8, err)) ||
+        (status = gpdm_cl_kernel_get(ctx, "gemm.cl", s->gdefines, "gpdm_gemm_p8", &s->k_p8, err)) ||
+        (status =
+             gpdm_cl_kernel_get(ctx, "gemm.cl", s->gdefines, "gpdm_gemm_v8tn", &s->k_v8tn, err)))
+        return status;
+    return GPDM_OK;
+}
+
+/* The training data as the device wants it, in one host block (*out, OUT; the caller frees
+ * it): L^-1 from the predictor's factor (of K_X + jitter I, as the reference; zeros above),
+ * its transpose, both packed in 8-row panels (Np = 8 Pn rows), then U and A packed:
+ *   [L^-1: Nd Nd][L^-T: Nd Nd][L^-1 packed: Np Nd][L^-T packed: Np Nd][U: Np 2q][A: Np q] */
+static int host_tables(const gcl *s, const gpdm_dyn *dyn, double **out, gpdm_err *err)
+{
+    const int q = s->q;
+    const size_t Nd = (size_t)s->Nd, dsz = sizeof(double);
+    const size_t Np = (size_t)s->Pn * 8; /* N_d rounded up to whole panels */
+    const size_t qq = (size_t)q;
+    double *linv = calloc(2 * Nd * Nd + 2 * Np * Nd + Np * 3 * qq, dsz);
+    *out = linv;
+    if (!linv) return gpdm_err_set(err, GPDM_ERR_NOMEM, "gen_cl: out of memory (L^-1)");
+    int status = gpdm_linalg_tri_inverse_lower(s->Nd, dyn->L, s->Nd, linv, "gen_cl: K_X", err);
+    if (status) return status;
+    for (size_t j = 0; j < Nd; j++)
+        for (size_t i = 0; i < Nd; i++) linv[Nd * Nd + j + i * Nd] = linv[i + j * Nd];
+    gpdm_linalg_pack8(linv, s->Nd, s->Nd, s->Nd, 0, linv + 2 * Nd * Nd);
+    gpdm_linalg_pack8(linv, s->Nd, s->Nd, s->Nd, 1, linv + 2 * Nd * Nd + Np * Nd);
+    double *Upk = linv + 2 * Nd * Nd + 2 * Np * Nd, *Apk = Upk + Np * 2 * qq;
+    gpdm_linalg_pack8(dyn->U, s->Nd, 2 * q, s->Nd, 0, Upk);
+    gpdm_linalg_pack8(dyn->A, s->Nd, q, s->Nd, 0, Apk);
+    return GPDM_OK;
+}
+
+/* Every device buffer: the training data (dyn's U, A and the host_tables block linv), the
+ * starts, the work buffers sized for the mode and products, and eval's x, E, grad. */
+static int create_buffers(gcl *s, const gpdm_dyn *dyn, const double *starts, const double *linv,
+                          gpdm_err *err)
+{
+    int status;
+    const int joint = s->mode == GPDM_DYN_JOINT;
+    const size_t C = (size_t)s->C, Nd = (size_t)s->Nd, np = (size_t)s->np, CM = (size_t)s->CM;
+    const size_t dsz = sizeof(double), Np = (size_t)s->Pn * 8, qq = (size_t)s->q;
+    const double *Upk = linv + 2 * Nd * Nd + 2 * Np * Nd, *Apk = Upk + Np * 2 * qq;
+    if ((status = mkbuf(s, &s->dU, Nd * 2 * qq * dsz, dyn->U, err)) ||
+        (status = mkbuf(s, &s->dA, Nd * qq * dsz, dyn->A, err)) ||
+        (status = mkbuf(s, &s->dUp, Np * 2 * qq * dsz, Upk, err)) ||
+        (status = mkbuf(s, &s->dAp, Np * qq * dsz, Apk, err)) ||
+        (status = mkbuf(s, &s->dLinv, Nd * Nd * dsz, linv, err)) ||
+        (status = mkbuf(s, &s->dLinvT, Nd * Nd * dsz, linv + Nd * Nd, err)) ||
+        (status = mkbuf(s, &s->dLinvP, s->p8 ? Np * Nd * dsz : 0, s->p8 ? linv + 2 * Nd * Nd : NULL,
+                        err)) ||
+        (status = mkbuf(s, &s->dLinvTP, s->p8 ? Np * Nd * dsz : 0,
+                        s->p8 ? linv + 2 * Nd * Nd + Np * Nd : NULL, err)) ||
+        (status = mkbuf(s, &s->dstarts, C * 2 * qq * dsz, starts, err)) ||
+        (status = mkbuf(s, &s->dUh, CM * 2 * qq * dsz, NULL, err)) ||
+        (status = mkbuf(s, &s->dfail, C * sizeof(cl_int), NULL, err)) ||
+        (status = mkbuf(s, &s->dB1, (s->p8 ? Np : Nd) * CM * dsz, NULL, err)) ||
+        (status = mkbuf(s, &s->dKr, Nd * CM * dsz, NULL, err)) ||
+        (status = mkbuf(s, &s->dB2, Nd * CM * dsz, NULL, err)) ||
+        (status = mkbuf(s, &s->dKq, s->v8 && joint ? C * np * np * dsz : 0, NULL, err)) ||
+        (status = mkbuf(s, &s->dVt, s->p8 && joint ? C * ((np + 7) / 8) * 8 * Nd * dsz : 0, NULL,
+                        err)) ||
+        (status = mkbuf(s, &s->dR, CM * qq * dsz, NULL, err)) ||
+        (status = mkbuf(s, &s->dBt, CM * qq * dsz, NULL, err)) ||
+        (status = mkbuf(s, &s->dS, joint ? C * np * np * dsz : 0, NULL, err)) ||
+        (status = mkbuf(s, &s->dW, joint ? C * np * np * dsz : 0, NULL, err)) ||
+        (status = mkbuf(s, &s->dEp, CM * dsz, NULL, err)) ||
+        (status = mkbuf(s, &s->dgd, joint ? 0 : CM * dsz, NULL, err)) ||
+        (status = mkbuf(s, &s->ddU, CM * 2 * qq * dsz, NULL, err)) ||
+        (status = mkbuf(s, &s->dx, C * (size_t)s->n * dsz, NULL, err)) ||
+        (status = mkbuf(s, &s->dE, C * dsz, NULL, err)) ||
+        (status = mkbuf(s, &s->dgrad, C * (size_t)s->n * dsz, NULL, err)))
+        return status;
+    return GPDM_OK;
+}
+
+/* Packed joint path: V^T's buffer zeroed once (the lanes of its last panels past np are
+ * read, never written); blocking. */
+static int zero_vt(gcl *s, struct gpdm_cl_ctx *ctx, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    const size_t C = (size_t)s->C, Nd = (size_t)s->Nd, np = (size_t)s->np, dsz = sizeof(double);
+    const cl_double zero = 0.0;
+    GPDM_CL_TRY(clEnqueueFillBuffer(ctx->queue, s->dVt, &zero, sizeof zero, 0,
+                                    (size_t)C * ((np + 7) / 8) * 8 * Nd * dsz, 0, NULL, NULL));
+    GPDM_CL_TRY(clFinish(ctx->queue));
+fail:
+    return status;
+}
+
+int gpdm_gen_cl_energy_create(struct gpdm_cl_ctx *ctx, const gpdm_dyn *dyn, int T, int C,
+                              gpdm_dyn_mode mode, const double *starts, gpdm_cl_energy *out,
+                              gpdm_err *err)
+{
+    int status = GPDM_OK;
+    double *linv = NULL;
+    if (!out) return gpdm_err_set(err, GPDM_ERR_INVALID, "gen_cl: no provider struct");
+    memset(out, 0, sizeof *out);
+    if ((status = check_create_args(ctx, dyn, T, C, mode, starts, err))) return status;
+    const int q = dyn->q;
     gcl *s = calloc(1, sizeof *s);
     if (!s) return gpdm_err_set(err, GPDM_ERR_NOMEM, "gen_cl: out of memory");
     out->state = s;
@@ -591,168 +921,11 @@ int gpdm_gen_cl_energy_create(struct gpdm_cl_ctx *ctx, const gpdm_dyn *dyn, int 
     out->C = C;
     out->n = s->n;
     out->flops_per_eval = gpdm_gen_cl_flops(s->Nd, q, T, C, mode);
-
-    s->wg = GCL_WG;
-    s->gts = GCL_GEMM_TS;
-    s->gwpt = GCL_GEMM_WPT;
-    {
-        const char *v = getenv("GPDM_GEN_WG");
-        if (v && *v) {
-            char *end = NULL;
-            long w = strtol(v, &end, 10);
-            if (!end || *end || w < 1 || w > 1024 || (w & (w - 1))) {
-                status = gpdm_err_set(err, GPDM_ERR_INVALID,
-                                      "GPDM_GEN_WG='%s': want a power of two in 1..1024", v);
-                goto fail;
-            }
-            s->wg = (int)w;
-        }
-    }
-    if ((status = parse_tile("GPDM_CL_GEMM", &s->gts, &s->gwpt, err))) goto fail;
-    /* dense products: on a CPU device double8 register blocks over a packed A (p8, the
-     * default) or over A as stored (v8, v8x16), local-memory tiles elsewhere (tiled); env
-     * GPDM_GEN_GEMM=p8 | p8xNB | v8 | v8x16 | tiled overrides */
-    s->v8 = (ctx->info.type & CL_DEVICE_TYPE_CPU) != 0;
-    s->p8 = s->v8;
-    s->v8nb = 16; /* 8 x 16 blocks: 1.35x faster than 8 x 8 on PoCL (bench_energy) */
-    s->p8nb = 6;  /* 8 x 6: 12 of AVX2's 16 registers hold the block (bench_energy) */
-    s->Pn = (s->Nd + 7) / 8;
-    s->tnr = 4, s->tnc = 4, s->tnw = 8; /* S = K_** - V^T V blocks (gpdm_gemm_v8tn; 4x2x4, 3x3x4, 2x4x4 measured no faster) */
-    {
-        const char *v = getenv("GPDM_GEN_TN");
-        int r = 0, c = 0, w = 0;
-        char extra;
-        if (v && *v) {
-            if (sscanf(v, "%dx%dx%d%c", &r, &c, &w, &extra) != 3 || r < 1 || r > 8 || c < 1 ||
-                c > 8 || (w != 4 && w != 8)) {
-                status = gpdm_err_set(err, GPDM_ERR_INVALID,
-                                      "GPDM_GEN_TN='%s': want RxCxW, R and C in 1..8, W 4 or 8", v);
-                goto fail;
-            }
-            s->tnr = r, s->tnc = c, s->tnw = w;
-        }
-    }
-    {
-        const char *v = getenv("GPDM_GEN_GEMM");
-        int nbv = 0;
-        char extra;
-        if (v && *v) {
-            if (!strcmp(v, "p8")) {
-                s->v8 = s->p8 = 1;
-            } else if (sscanf(v, "p8x%d%c", &nbv, &extra) == 1 && nbv >= 1 && nbv <= 16) {
-                s->v8 = s->p8 = 1;
-                s->p8nb = nbv;
-            } else if (!strcmp(v, "v8") || !strcmp(v, "v8x16")) {
-                s->v8 = 1;
-                s->p8 = 0;
-                s->v8nb = v[2] ? 16 : 8;
-            } else if (!strcmp(v, "tiled")) {
-                s->v8 = s->p8 = 0;
-            } else {
-                status = gpdm_err_set(err, GPDM_ERR_INVALID,
-                                      "GPDM_GEN_GEMM='%s': want p8, p8xNB (NB 1..16), v8, "
-                                      "v8x16 or tiled",
-                                      v);
-                goto fail;
-            }
-        }
-    }
-    if ((size_t)s->wg > ctx->info.max_wg_size ||
-        (size_t)(s->gts * s->gts / s->gwpt) > ctx->info.max_wg_size) {
-        status = gpdm_err_set(err, GPDM_ERR_UNSUPPORTED,
-                              "gen_cl: work-group sizes (%d, %d) exceed the device's maximum "
-                              "%zu",
-                              s->wg, s->gts * s->gts / s->gwpt, ctx->info.max_wg_size);
+    if ((status = configure(s, ctx, err)) || (status = get_kernels(s, ctx, err)) ||
+        (status = host_tables(s, dyn, &linv, err)) ||
+        (status = create_buffers(s, dyn, starts, linv, err)))
         goto fail;
-    }
-    snprintf(s->defines, sizeof s->defines, "GEN_Q=%d GEN_WG=%d", q, s->wg);
-    snprintf(s->gdefines, sizeof s->gdefines,
-             "GEMM_TS=%d GEMM_WPT=%d GEMM_V8_NB=%d GEMM_P8_NB=%d GEMM_TN_R=%d GEMM_TN_C=%d "
-             "GEMM_TN_W=%d",
-             s->gts, s->gwpt, s->v8nb, s->p8nb, s->tnr, s->tnc, s->tnw);
-    {
-        struct {
-            const char *name;
-            cl_kernel *k;
-        } ks[] = {{"gen_gather", &s->k_gather}, {"gen_rows", &s->k_rows},
-                  {"gen_kss", &s->k_kss},
-                  {"gen_chol", &s->k_chol},     {"gen_trinv", &s->k_trinv},
-                  {"gen_ginv", &s->k_ginv},     {"gen_markov", &s->k_markov},
-                  {"gen_contract", &s->k_contract}, {"gen_assemble", &s->k_assemble},
-                  {"gen_rows_v8", &s->k_rows8},     {"gen_contract_v8", &s->k_contract8},
-                  {"gen_chol_v8", &s->k_chol8},     {"gen_kss_v8", &s->k_kss8},
-                  {"gen_ginv_v8", &s->k_ginv8}};
-        for (size_t i = 0; i < sizeof ks / sizeof ks[0]; i++)
-            if ((status = gpdm_cl_kernel_get(ctx, "gen_energy.cl", s->defines, ks[i].name,
-                                             ks[i].k, err)))
-                goto fail;
-        if ((status = gpdm_cl_kernel_get(ctx, "gemm.cl", s->gdefines, "gpdm_gemm_batched",
-                                         &s->k_bgemm, err)) ||
-            (status = gpdm_cl_kernel_get(ctx, "gemm.cl", s->gdefines, "gpdm_gemm_v8", &s->k_v8,
-                                         err)) ||
-            (status = gpdm_cl_kernel_get(ctx, "gemm.cl", s->gdefines, "gpdm_gemm_p8", &s->k_p8,
-                                         err)) ||
-            (status = gpdm_cl_kernel_get(ctx, "gemm.cl", s->gdefines, "gpdm_gemm_v8tn",
-                                         &s->k_v8tn, err)))
-            goto fail;
-    }
-
-    /* L^-1 from the predictor's factor (of K_X + jitter I, as the reference), zeros above */
-    const size_t Nd = (size_t)s->Nd, np = (size_t)s->np, CM = (size_t)s->CM, dsz = sizeof(double);
-    const size_t Np = (size_t)s->Pn * 8; /* N_d rounded up to whole panels */
-    const size_t qq = (size_t)q;
-    /* L^-1, its transpose, both packed; U and A packed */
-    linv = calloc(2 * Nd * Nd + 2 * Np * Nd + Np * 3 * qq, dsz);
-    if (!linv) {
-        status = gpdm_err_set(err, GPDM_ERR_NOMEM, "gen_cl: out of memory (L^-1)");
-        goto fail;
-    }
-    if ((status = gpdm_linalg_tri_inverse_lower(s->Nd, dyn->L, s->Nd, linv, "gen_cl: K_X",
-                                                err)))
-        goto fail;
-    for (size_t j = 0; j < Nd; j++)
-        for (size_t i = 0; i < Nd; i++) linv[Nd * Nd + j + i * Nd] = linv[i + j * Nd];
-    gpdm_linalg_pack8(linv, s->Nd, s->Nd, s->Nd, 0, linv + 2 * Nd * Nd);
-    gpdm_linalg_pack8(linv, s->Nd, s->Nd, s->Nd, 1, linv + 2 * Nd * Nd + Np * Nd);
-    const int joint = mode == GPDM_DYN_JOINT;
-    double *Upk = linv + 2 * Nd * Nd + 2 * Np * Nd, *Apk = Upk + Np * 2 * qq;
-    gpdm_linalg_pack8(dyn->U, s->Nd, 2 * q, s->Nd, 0, Upk);
-    gpdm_linalg_pack8(dyn->A, s->Nd, q, s->Nd, 0, Apk);
-    if ((status = mkbuf(s, &s->dU, Nd * 2 * qq * dsz, dyn->U, err)) ||
-        (status = mkbuf(s, &s->dA, Nd * qq * dsz, dyn->A, err)) ||
-        (status = mkbuf(s, &s->dUp, Np * 2 * qq * dsz, Upk, err)) ||
-        (status = mkbuf(s, &s->dAp, Np * qq * dsz, Apk, err)) ||
-        (status = mkbuf(s, &s->dLinv, Nd * Nd * dsz, linv, err)) ||
-        (status = mkbuf(s, &s->dLinvT, Nd * Nd * dsz, linv + Nd * Nd, err)) ||
-        (status = mkbuf(s, &s->dLinvP, s->p8 ? Np * Nd * dsz : 0, s->p8 ? linv + 2 * Nd * Nd : NULL, err)) ||
-        (status = mkbuf(s, &s->dLinvTP, s->p8 ? Np * Nd * dsz : 0,
-                        s->p8 ? linv + 2 * Nd * Nd + Np * Nd : NULL, err)) ||
-        (status = mkbuf(s, &s->dstarts, (size_t)C * 2 * qq * dsz, starts, err)) ||
-        (status = mkbuf(s, &s->dUh, CM * 2 * qq * dsz, NULL, err)) ||
-        (status = mkbuf(s, &s->dfail, (size_t)C * sizeof(cl_int), NULL, err)) ||
-        (status = mkbuf(s, &s->dB1, (s->p8 ? Np : Nd) * CM * dsz, NULL, err)) ||
-        (status = mkbuf(s, &s->dKr, Nd * CM * dsz, NULL, err)) ||
-        (status = mkbuf(s, &s->dB2, Nd * CM * dsz, NULL, err)) ||
-        (status = mkbuf(s, &s->dKq, s->v8 && joint ? (size_t)C * np * np * dsz : 0, NULL, err)) ||
-        (status = mkbuf(s, &s->dVt, s->p8 && joint ? (size_t)C * ((np + 7) / 8) * 8 * Nd * dsz : 0,
-                        NULL, err)) ||
-        (status = mkbuf(s, &s->dR, CM * qq * dsz, NULL, err)) ||
-        (status = mkbuf(s, &s->dBt, CM * qq * dsz, NULL, err)) ||
-        (status = mkbuf(s, &s->dS, joint ? (size_t)C * np * np * dsz : 0, NULL, err)) ||
-        (status = mkbuf(s, &s->dW, joint ? (size_t)C * np * np * dsz : 0, NULL, err)) ||
-        (status = mkbuf(s, &s->dEp, CM * dsz, NULL, err)) ||
-        (status = mkbuf(s, &s->dgd, joint ? 0 : CM * dsz, NULL, err)) ||
-        (status = mkbuf(s, &s->ddU, CM * 2 * qq * dsz, NULL, err)) ||
-        (status = mkbuf(s, &s->dx, (size_t)C * (size_t)s->n * dsz, NULL, err)) ||
-        (status = mkbuf(s, &s->dE, (size_t)C * dsz, NULL, err)) ||
-        (status = mkbuf(s, &s->dgrad, (size_t)C * (size_t)s->n * dsz, NULL, err)))
-        goto fail;
-    if (s->p8 && joint) { /* the lanes of V^T's last panels past np are read, never written */
-        const cl_double zero = 0.0;
-        GPDM_CL_TRY(clEnqueueFillBuffer(ctx->queue, s->dVt, &zero, sizeof zero, 0,
-                                        (size_t)C * ((np + 7) / 8) * 8 * Nd * dsz, 0, NULL, NULL));
-        GPDM_CL_TRY(clFinish(ctx->queue));
-    }
+    if (s->p8 && mode == GPDM_DYN_JOINT && (status = zero_vt(s, ctx, err))) goto fail;
     free(linv);
     return GPDM_OK;
 fail:

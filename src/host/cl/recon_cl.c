@@ -272,17 +272,10 @@ fail:
     return status;
 }
 
-int gpdm_recon_cl_eval(gpdm_recon_cl *rc, const double *Xp, int P, double *Y, int ldy,
-                       double *sigma2, gpdm_err *err)
+/* The P frame-major points Xp, checked finite, transposed into rc->Zh (P x q). */
+static int stage_points(gpdm_recon_cl *rc, const double *Xp, int P, gpdm_err *err)
 {
-    if (!rc || !Xp || !Y || P < 1 || P > rc->Pmax || ldy < P)
-        return gpdm_err_set(err, GPDM_ERR_INVALID, "recon (cl): bad arguments (P %d of %d, ldy %d)",
-                            P, rc ? rc->Pmax : 0, ldy);
-    int status = GPDM_OK;
-    gpdm_cl_ctx *ctx = rc->ctx;
-    const gpdm_recon *r = rc->r;
-    const int N = r->N, D = r->D, q = r->q;
-    const size_t ds = sizeof(double);
+    const int q = rc->r->q;
     for (int p = 0; p < P; p++)
         for (int k = 0; k < q; k++) {
             const double v = Xp[(size_t)p * q + k];
@@ -291,87 +284,125 @@ int gpdm_recon_cl_eval(gpdm_recon_cl *rc, const double *Xp, int P, double *Y, in
                                     p);
             rc->Zh[p + (size_t)k * P] = v;
         }
-    cl_command_queue qu = ctx->queue;
-    GPDM_CL_TRY(clEnqueueWriteBuffer(qu, rc->dZ, CL_FALSE, 0, (size_t)P * q * ds, rc->Zh, 0, NULL,
-                                     NULL));
-    if (rc->v8) {
-        if ((status = eval_v8(rc, P, Y, ldy, sigma2, err))) goto fail;
-        GPDM_CL_TRY(clFinish(qu));
-        goto check;
-    }
-    {
-        /* Kt (P x N) = k_Y(points, training): kern_rbf with X = points, Z = training */
-        cl_kernel k = rc->k_rbf;
-        const cl_int cn = P, cm = N, cq = q, cldx = P, cldz = N, cldk = P;
-        const cl_double b1 = r->b[0], b2 = r->b[1], noise = 0.0;
-        ARG(k, 0, cn);
-        ARG(k, 1, cm);
-        ARG(k, 2, cq);
-        ARG(k, 3, rc->dZ);
-        ARG(k, 4, cldx);
-        ARG(k, 5, rc->dX);
-        ARG(k, 6, cldz);
-        ARG(k, 7, b1);
-        ARG(k, 8, b2);
-        ARG(k, 9, noise);
-        ARG(k, 10, rc->dKt);
-        ARG(k, 11, cldk);
-        const size_t global[2] = {round_up((size_t)P, rc->l_rbf[0]),
-                                  round_up((size_t)N, rc->l_rbf[1])};
-        GPDM_CL_TRY(clEnqueueNDRangeKernel(qu, k, 2, NULL, global, rc->l_rbf, 0, NULL, NULL));
-    }
-    {
-        /* Y (P x D) = Kt B: gemm.cl with M = P, N = D, K = N */
-        cl_kernel k = rc->k_gemm;
-        const cl_int cM = P, cN = D, cK = N, clda = P, cldb = N, ctb = 0, cus = 0, cldci = P,
-                     cldc = P;
-        const cl_double ca = 1.0, cb = 0.0;
-        ARG(k, 0, cM);
-        ARG(k, 1, cN);
-        ARG(k, 2, cK);
-        ARG(k, 3, ca);
-        ARG(k, 4, rc->dKt);
-        ARG(k, 5, clda);
-        ARG(k, 6, rc->dB);
-        ARG(k, 7, cldb);
-        ARG(k, 8, ctb);
-        ARG(k, 9, rc->dKt); /* s: unused (use_s 0) */
-        ARG(k, 10, cus);
-        ARG(k, 11, cb);
-        ARG(k, 12, rc->dY); /* Cin: unused (beta 0) */
-        ARG(k, 13, cldci);
-        ARG(k, 14, rc->dY);
-        ARG(k, 15, cldc);
-        const size_t ts = RC_GEMM_TS, wpt = RC_GEMM_WPT;
-        const size_t local[2] = {ts, ts / wpt};
-        const size_t global[2] = {round_up((size_t)P, ts), round_up((size_t)D, ts) / wpt};
-        GPDM_CL_TRY(clEnqueueNDRangeKernel(qu, k, 2, NULL, global, local, 0, NULL, NULL));
-    }
-    {
-        cl_kernel k = rc->k_mean;
-        const cl_int cP = P, cD = D;
-        ARG(k, 0, cP);
-        ARG(k, 1, cD);
-        ARG(k, 2, rc->dmean);
-        ARG(k, 3, rc->dY);
-        const size_t local[2] = {rc->l_1d, 1};
-        const size_t global[2] = {round_up((size_t)P, rc->l_1d), (size_t)D};
-        GPDM_CL_TRY(clEnqueueNDRangeKernel(qu, k, 2, NULL, global, local, 0, NULL, NULL));
-    }
-    if (sigma2) {
-        cl_kernel k = rc->k_s2;
-        const cl_int cP = P, cN = N;
-        const cl_double kxx = r->kxx, fl = 1.0 / r->b[2];
-        ARG(k, 0, cP);
-        ARG(k, 1, cN);
-        ARG(k, 2, rc->dL);
-        ARG(k, 3, rc->dKt);
-        ARG(k, 4, kxx);
-        ARG(k, 5, fl);
-        ARG(k, 6, rc->ds2);
-        const size_t global = round_up((size_t)P, rc->l_1d);
-        GPDM_CL_TRY(clEnqueueNDRangeKernel(qu, k, 1, NULL, &global, &rc->l_1d, 0, NULL, NULL));
-    }
+    return GPDM_OK;
+}
+
+/* GPU form: Kt (P x N) = k_Y(points, training) into dKt: kern_rbf with X = points (dZ),
+ * Z = training (dX). */
+static int enqueue_kt(gpdm_recon_cl *rc, int P, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    cl_command_queue qu = rc->ctx->queue;
+    const gpdm_recon *r = rc->r;
+    const int N = r->N, q = r->q;
+    cl_kernel k = rc->k_rbf;
+    const cl_int cn = P, cm = N, cq = q, cldx = P, cldz = N, cldk = P;
+    const cl_double b1 = r->b[0], b2 = r->b[1], noise = 0.0;
+    ARG(k, 0, cn);
+    ARG(k, 1, cm);
+    ARG(k, 2, cq);
+    ARG(k, 3, rc->dZ);
+    ARG(k, 4, cldx);
+    ARG(k, 5, rc->dX);
+    ARG(k, 6, cldz);
+    ARG(k, 7, b1);
+    ARG(k, 8, b2);
+    ARG(k, 9, noise);
+    ARG(k, 10, rc->dKt);
+    ARG(k, 11, cldk);
+    const size_t global[2] = {round_up((size_t)P, rc->l_rbf[0]), round_up((size_t)N, rc->l_rbf[1])};
+    GPDM_CL_TRY(clEnqueueNDRangeKernel(qu, k, 2, NULL, global, rc->l_rbf, 0, NULL, NULL));
+fail:
+    return status;
+}
+
+/* GPU form: Y (P x D, dY) = Kt B: gemm.cl with M = P, N = D, K = N. */
+static int enqueue_product(gpdm_recon_cl *rc, int P, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    cl_command_queue qu = rc->ctx->queue;
+    const int N = rc->r->N, D = rc->r->D;
+    cl_kernel k = rc->k_gemm;
+    const cl_int cM = P, cN = D, cK = N, clda = P, cldb = N, ctb = 0, cus = 0, cldci = P, cldc = P;
+    const cl_double ca = 1.0, cb = 0.0;
+    ARG(k, 0, cM);
+    ARG(k, 1, cN);
+    ARG(k, 2, cK);
+    ARG(k, 3, ca);
+    ARG(k, 4, rc->dKt);
+    ARG(k, 5, clda);
+    ARG(k, 6, rc->dB);
+    ARG(k, 7, cldb);
+    ARG(k, 8, ctb);
+    ARG(k, 9, rc->dKt); /* s: unused (use_s 0) */
+    ARG(k, 10, cus);
+    ARG(k, 11, cb);
+    ARG(k, 12, rc->dY); /* Cin: unused (beta 0) */
+    ARG(k, 13, cldci);
+    ARG(k, 14, rc->dY);
+    ARG(k, 15, cldc);
+    const size_t ts = RC_GEMM_TS, wpt = RC_GEMM_WPT;
+    const size_t local[2] = {ts, ts / wpt};
+    const size_t global[2] = {round_up((size_t)P, ts), round_up((size_t)D, ts) / wpt};
+    GPDM_CL_TRY(clEnqueueNDRangeKernel(qu, k, 2, NULL, global, local, 0, NULL, NULL));
+fail:
+    return status;
+}
+
+/* GPU form: the pose mean (dmean) added to Y (dY, P x D). */
+static int enqueue_add_mean(gpdm_recon_cl *rc, int P, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    cl_command_queue qu = rc->ctx->queue;
+    const int D = rc->r->D;
+    cl_kernel k = rc->k_mean;
+    const cl_int cP = P, cD = D;
+    ARG(k, 0, cP);
+    ARG(k, 1, cD);
+    ARG(k, 2, rc->dmean);
+    ARG(k, 3, rc->dY);
+    const size_t local[2] = {rc->l_1d, 1};
+    const size_t global[2] = {round_up((size_t)P, rc->l_1d), (size_t)D};
+    GPDM_CL_TRY(clEnqueueNDRangeKernel(qu, k, 2, NULL, global, local, 0, NULL, NULL));
+fail:
+    return status;
+}
+
+/* GPU form: sigma^2 of the P points into ds2, by forward substitution with L (dL) on Kt. */
+static int enqueue_sigma2(gpdm_recon_cl *rc, int P, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    cl_command_queue qu = rc->ctx->queue;
+    const gpdm_recon *r = rc->r;
+    const int N = r->N;
+    cl_kernel k = rc->k_s2;
+    const cl_int cP = P, cN = N;
+    const cl_double kxx = r->kxx, fl = 1.0 / r->b[2];
+    ARG(k, 0, cP);
+    ARG(k, 1, cN);
+    ARG(k, 2, rc->dL);
+    ARG(k, 3, rc->dKt);
+    ARG(k, 4, kxx);
+    ARG(k, 5, fl);
+    ARG(k, 6, rc->ds2);
+    const size_t global = round_up((size_t)P, rc->l_1d);
+    GPDM_CL_TRY(clEnqueueNDRangeKernel(qu, k, 1, NULL, &global, &rc->l_1d, 0, NULL, NULL));
+fail:
+    return status;
+}
+
+/* The GPU form (points in dZ): Kt, Y = Kt B plus the mean, sigma^2 (sigma2 != NULL), then
+ * the reads of Y (rectangular, into the caller's ld ldy) and sigma2, not waited for. */
+static int eval_gpu(gpdm_recon_cl *rc, int P, double *Y, int ldy, double *sigma2, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    cl_command_queue qu = rc->ctx->queue;
+    const int D = rc->r->D;
+    const size_t ds = sizeof(double);
+    if ((status = enqueue_kt(rc, P, err)) || (status = enqueue_product(rc, P, err)) ||
+        (status = enqueue_add_mean(rc, P, err)))
+        goto fail;
+    if (sigma2 && (status = enqueue_sigma2(rc, P, err))) goto fail;
     {
         const size_t origin[3] = {0, 0, 0};
         const size_t region[3] = {(size_t)P * ds, (size_t)D, 1};
@@ -382,8 +413,15 @@ int gpdm_recon_cl_eval(gpdm_recon_cl *rc, const double *Xp, int P, double *Y, in
     if (sigma2)
         GPDM_CL_TRY(clEnqueueReadBuffer(qu, rc->ds2, CL_FALSE, 0, (size_t)P * ds, sigma2, 0, NULL,
                                         NULL));
-    GPDM_CL_TRY(clFinish(qu));
-check:
+fail:
+    return status;
+}
+
+/* The results read back: every pose value and (sigma2 != NULL) sigma^2 finite. */
+static int check_results(const gpdm_recon_cl *rc, int P, const double *Y, int ldy,
+                         const double *sigma2, gpdm_err *err)
+{
+    const int D = rc->r->D;
     for (int j = 0; j < D; j++)
         for (int p = 0; p < P; p++)
             if (!isfinite(Y[p + (size_t)j * ldy]))
@@ -395,6 +433,28 @@ check:
                 return gpdm_err_set(err, GPDM_ERR_NUMERIC,
                                     "recon (cl): sigma^2 of point %d is not finite", p);
     return GPDM_OK;
+}
+
+int gpdm_recon_cl_eval(gpdm_recon_cl *rc, const double *Xp, int P, double *Y, int ldy,
+                       double *sigma2, gpdm_err *err)
+{
+    if (!rc || !Xp || !Y || P < 1 || P > rc->Pmax || ldy < P)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "recon (cl): bad arguments (P %d of %d, ldy %d)",
+                            P, rc ? rc->Pmax : 0, ldy);
+    int status = GPDM_OK;
+    const int q = rc->r->q;
+    const size_t ds = sizeof(double);
+    if ((status = stage_points(rc, Xp, P, err))) return status;
+    cl_command_queue qu = rc->ctx->queue;
+    GPDM_CL_TRY(
+        clEnqueueWriteBuffer(qu, rc->dZ, CL_FALSE, 0, (size_t)P * q * ds, rc->Zh, 0, NULL, NULL));
+    if (rc->v8)
+        status = eval_v8(rc, P, Y, ldy, sigma2, err);
+    else
+        status = eval_gpu(rc, P, Y, ldy, sigma2, err);
+    if (status) goto fail;
+    GPDM_CL_TRY(clFinish(qu));
+    return check_results(rc, P, Y, ldy, sigma2, err);
 fail:
     if (qu) clFinish(qu);
     return status;
