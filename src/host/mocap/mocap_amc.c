@@ -91,193 +91,219 @@ static int frame_complete(amc_parse *P, const int *seen, int stamp, long fnum, i
     return GPDM_OK;
 }
 
-static int amc_parse_file(amc_parse *P, gpdm_motion *out)
+/* The frames read so far and the bookkeeping of the current one. */
+typedef struct amc_frames {
+    double *data; /* nframes x nchan, row-major; room for cap frames */
+    size_t cap;
+    long nframes;
+    long fnum;      /* number of the current frame (as written in the file) */
+    int frame_line; /* line of that number */
+    double *row;    /* the current frame's values */
+    int *seen;      /* per joint: index of the last frame with a line for it, else -1 */
+    int *seen_line; /* per joint: line of that line */
+} amc_frames;
+
+/* A ':' keyword line (l, at line): :FULLY-SPECIFIED, :DEGREES or :RADIANS, only before the
+ * first frame. *degrees (-1 while unknown) and *deg_line follow the angle unit. */
+static int parse_keyword(amc_parse *P, char *l, int line, long nframes, int *degrees, int *deg_line)
+{
+    char b[48];
+    char *rest = l;
+    char *key = gpdm_tok(&rest);
+    if (nframes > 0)
+        return perr(P, GPDM_ERR_PARSE, line, "keyword '%s' after the first frame", q(key, b));
+    int d = -1;
+    if (strcasecmp(key, ":FULLY-SPECIFIED") == 0) {
+        /* the only layout there is */
+    } else if (strcasecmp(key, ":DEGREES") == 0) {
+        d = 1;
+    } else if (strcasecmp(key, ":RADIANS") == 0) {
+        d = 0;
+    } else {
+        return perr(P, GPDM_ERR_PARSE, line, "unknown keyword '%s'", q(key, b));
+    }
+    if (d >= 0) {
+        if (*degrees >= 0 && *degrees != d)
+            return perr(P, GPDM_ERR_PARSE, line, "both :DEGREES and :RADIANS (other at line %d)",
+                        *deg_line);
+        *degrees = d;
+        *deg_line = line;
+    }
+    char *extra = gpdm_tok(&rest);
+    if (extra) return perr(P, GPDM_ERR_PARSE, line, "unexpected '%s' after %s", q(extra, b), key);
+    return GPDM_OK;
+}
+
+/* A line with one token, name (at line): the number of the next frame, which F gets (zeroed)
+ * once the frame before it is complete. */
+static int start_frame(amc_parse *P, const char *name, int line, amc_frames *F)
+{
+    const gpdm_skel *s = P->skel;
+    char b[48];
+    int nchan = s->nchan;
+    const long max_frames = (long)(INT_MAX / (nchan > 0 ? nchan : 1));
+    long v;
+    if (!gpdm_parse_int(name, &v)) {
+        int j = find_chan_joint(s, name);
+        if (j == -2)
+            return perr(P, GPDM_ERR_MISMATCH, line, "bone '%s' has no dof in skeleton %s",
+                        q(name, b), skel_label(s));
+        if (j >= 0)
+            return perr(P, GPDM_ERR_PARSE, line, "bone '%s' line has no values", q(name, b));
+        return perr(P, GPDM_ERR_PARSE, line, "bad frame number '%s'", q(name, b));
+    }
+    if (v < -AMC_FRAME_NUM_MAX || v > AMC_FRAME_NUM_MAX)
+        return perr(P, GPDM_ERR_PARSE, line, "frame number %ld out of range", v);
+    if (F->nframes > 0) {
+        if (v != F->fnum + 1)
+            return perr(P, GPDM_ERR_PARSE, line, "frame number %ld after frame %ld (want %ld)", v,
+                        F->fnum, F->fnum + 1);
+        int st = frame_complete(P, F->seen, (int)(F->nframes - 1), F->fnum, F->frame_line);
+        if (st) return st;
+    }
+    if (F->nframes >= max_frames) return perr(P, GPDM_ERR_PARSE, line, "too many frames");
+    if ((size_t)F->nframes == F->cap) {
+        size_t nc = F->cap ? F->cap * 2 : 256;
+        if (nc > (size_t)max_frames) nc = (size_t)max_frames;
+        double *nd = realloc(F->data, nc * (size_t)(nchan > 0 ? nchan : 1) * sizeof *nd);
+        if (!nd) return perr(P, GPDM_ERR_NOMEM, line, "out of memory");
+        F->data = nd;
+        F->cap = nc;
+    }
+    F->row = F->data + (size_t)F->nframes * (size_t)nchan;
+    memset(F->row, 0, (size_t)nchan * sizeof *F->row);
+    F->nframes++;
+    F->fnum = v;
+    F->frame_line = line;
+    return GPDM_OK;
+}
+
+/* The values of bone jt on its line (at line): first, then the tokens left in *rest, into
+ * row. degrees is the file's angle unit (-1: the skeleton's). */
+static int read_bone_values(amc_parse *P, const gpdm_joint *jt, const char *name, char *first,
+                            char **rest, int line, int degrees, double *row)
 {
     const gpdm_skel *s = P->skel;
     char b[48], b2[48];
-    int st = GPDM_OK, degrees = -1, deg_line = 0;
-    int nchan = s->nchan;
-    int *seen = NULL, *seen_line = NULL;
-    double *data = NULL;
-    size_t cap_frames = 0;
-    long nframes = 0, fnum = 0;
-    int frame_line = 0;
-    double *row = NULL;
-    const long max_frames = (long)(INT_MAX / (nchan > 0 ? nchan : 1));
-
-    seen = malloc((size_t)s->njoints * sizeof *seen);
-    seen_line = malloc((size_t)s->njoints * sizeof *seen_line);
-    if (!seen || !seen_line) {
-        st = perr(P, GPDM_ERR_NOMEM, 1, "out of memory");
-        goto done;
+    int k = 0;
+    for (char *tok = first; tok; tok = gpdm_tok(rest), k++) {
+        double v;
+        if (!gpdm_parse_double(tok, &v))
+            return perr(P, GPDM_ERR_PARSE, line, "bad number '%s' for bone '%s'", q(tok, b),
+                        q(name, b2));
+        /* radians are converted to degrees at the end: refuse what would overflow */
+        const int in_rad = degrees >= 0 ? !degrees : !s->angles_in_degrees;
+        if (k < jt->nchan && in_rad && jt->chan[k] >= GPDM_CH_RX && !isfinite(v * (180.0 / M_PI)))
+            return perr(P, GPDM_ERR_PARSE, line, "value '%s' for bone '%s' overflows in degrees",
+                        q(tok, b), q(name, b2));
+        if (k < jt->nchan) row[jt->chan_first + k] = v;
     }
-    for (int j = 0; j < s->njoints; j++) seen[j] = -1;
+    if (k != jt->nchan) {
+        char dl[32];
+        dof_list(jt, dl, sizeof dl);
+        return perr(P, GPDM_ERR_MISMATCH, line,
+                    "bone '%s' has %d value%s but skeleton %s gives it %d dof (%s)", jt->name, k,
+                    k == 1 ? "" : "s", skel_label(s), jt->nchan, dl);
+    }
+    return GPDM_OK;
+}
 
+/* A bone line "name first ..." (at line; *rest holds the tokens after first) of the current
+ * frame of F. */
+static int parse_bone_line(amc_parse *P, char *name, char *first, char **rest, int line,
+                           int degrees, amc_frames *F)
+{
+    const gpdm_skel *s = P->skel;
+    char b[48];
+    if (F->nframes == 0)
+        return perr(P, GPDM_ERR_PARSE, line, "bone line '%s' before the first frame number",
+                    q(name, b));
+    int j = find_chan_joint(s, name);
+    if (j < 0) {
+        if (j == -2)
+            return perr(P, GPDM_ERR_MISMATCH, line, "bone '%s' has no dof in skeleton %s",
+                        q(name, b), skel_label(s));
+        return perr(P, GPDM_ERR_MISMATCH, line, "bone '%s' is not in skeleton %s", q(name, b),
+                    skel_label(s));
+    }
+    const gpdm_joint *jt = &s->joints[j];
+    if (F->seen[j] == (int)(F->nframes - 1))
+        return perr(P, GPDM_ERR_PARSE, line,
+                    "bone '%s' appears twice in frame %ld (first at line %d)", jt->name, F->fnum,
+                    F->seen_line[j]);
+    F->seen[j] = (int)(F->nframes - 1);
+    F->seen_line[j] = line;
+    return read_bone_values(P, jt, name, first, rest, line, degrees, F->row);
+}
+
+/* The rotation channels of every frame of data (nframes x s->nchan), radians to degrees. */
+static void rotations_to_degrees(const gpdm_skel *s, long nframes, double *data)
+{
+    int nchan = s->nchan;
+    for (int j = 0; j < s->njoints; j++) {
+        const gpdm_joint *jt = &s->joints[j];
+        for (int k = 0; k < jt->nchan; k++) {
+            if (jt->chan[k] < GPDM_CH_RX) continue;
+            for (long f = 0; f < nframes; f++)
+                data[(size_t)f * (size_t)nchan + (size_t)(jt->chan_first + k)] *= 180.0 / M_PI;
+        }
+    }
+}
+
+/* The lines of the file into F; *degrees gets the angle unit given (-1: none). */
+static int read_lines(amc_parse *P, amc_frames *F, int *degrees)
+{
+    int st, deg_line = 0;
     char *l;
     while ((l = gpdm_text_next(&P->t))) {
         int line = P->t.line;
         while (*l == ' ' || *l == '\t') l++;
         if (*l == '\0' || *l == '#') continue;
         if (*l == ':') {
-            char *rest = l;
-            char *key = gpdm_tok(&rest);
-            if (nframes > 0) {
-                st = perr(P, GPDM_ERR_PARSE, line, "keyword '%s' after the first frame", q(key, b));
-                goto done;
-            }
-            int d = -1;
-            if (strcasecmp(key, ":FULLY-SPECIFIED") == 0) {
-                /* the only layout there is */
-            } else if (strcasecmp(key, ":DEGREES") == 0) {
-                d = 1;
-            } else if (strcasecmp(key, ":RADIANS") == 0) {
-                d = 0;
-            } else {
-                st = perr(P, GPDM_ERR_PARSE, line, "unknown keyword '%s'", q(key, b));
-                goto done;
-            }
-            if (d >= 0) {
-                if (degrees >= 0 && degrees != d) {
-                    st = perr(P, GPDM_ERR_PARSE, line, "both :DEGREES and :RADIANS (other at line %d)",
-                              deg_line);
-                    goto done;
-                }
-                degrees = d;
-                deg_line = line;
-            }
-            char *extra = gpdm_tok(&rest);
-            if (extra) {
-                st = perr(P, GPDM_ERR_PARSE, line, "unexpected '%s' after %s", q(extra, b), key);
-                goto done;
-            }
+            if ((st = parse_keyword(P, l, line, F->nframes, degrees, &deg_line))) return st;
             continue;
         }
         char *rest = l;
         char *name = gpdm_tok(&rest);
         if (!name) continue; /* only white space (e.g. \v or \f, which the trim above keeps) */
         char *first = gpdm_tok(&rest);
-        if (!first) { /* a line with one token: a frame number */
-            long v;
-            if (!gpdm_parse_int(name, &v)) {
-                int j = find_chan_joint(s, name);
-                if (j == -2)
-                    st = perr(P, GPDM_ERR_MISMATCH, line, "bone '%s' has no dof in skeleton %s",
-                              q(name, b), skel_label(s));
-                else if (j >= 0)
-                    st = perr(P, GPDM_ERR_PARSE, line, "bone '%s' line has no values", q(name, b));
-                else
-                    st = perr(P, GPDM_ERR_PARSE, line, "bad frame number '%s'", q(name, b));
-                goto done;
-            }
-            if (v < -AMC_FRAME_NUM_MAX || v > AMC_FRAME_NUM_MAX) {
-                st = perr(P, GPDM_ERR_PARSE, line, "frame number %ld out of range", v);
-                goto done;
-            }
-            if (nframes > 0) {
-                if (v != fnum + 1) {
-                    st = perr(P, GPDM_ERR_PARSE, line, "frame number %ld after frame %ld (want %ld)", v,
-                              fnum, fnum + 1);
-                    goto done;
-                }
-                if ((st = frame_complete(P, seen, (int)(nframes - 1), fnum, frame_line))) goto done;
-            }
-            if (nframes >= max_frames) {
-                st = perr(P, GPDM_ERR_PARSE, line, "too many frames");
-                goto done;
-            }
-            if ((size_t)nframes == cap_frames) {
-                size_t nc = cap_frames ? cap_frames * 2 : 256;
-                if (nc > (size_t)max_frames) nc = (size_t)max_frames;
-                double *nd = realloc(data, nc * (size_t)(nchan > 0 ? nchan : 1) * sizeof *nd);
-                if (!nd) {
-                    st = perr(P, GPDM_ERR_NOMEM, line, "out of memory");
-                    goto done;
-                }
-                data = nd;
-                cap_frames = nc;
-            }
-            row = data + (size_t)nframes * (size_t)nchan;
-            memset(row, 0, (size_t)nchan * sizeof *row);
-            nframes++;
-            fnum = v;
-            frame_line = line;
-            continue;
-        }
-        /* a bone line */
-        if (nframes == 0) {
-            st = perr(P, GPDM_ERR_PARSE, line, "bone line '%s' before the first frame number",
-                      q(name, b));
-            goto done;
-        }
-        int j = find_chan_joint(s, name);
-        if (j < 0) {
-            if (j == -2)
-                st = perr(P, GPDM_ERR_MISMATCH, line, "bone '%s' has no dof in skeleton %s",
-                          q(name, b), skel_label(s));
-            else
-                st = perr(P, GPDM_ERR_MISMATCH, line, "bone '%s' is not in skeleton %s", q(name, b),
-                          skel_label(s));
-            goto done;
-        }
-        const gpdm_joint *jt = &s->joints[j];
-        if (seen[j] == (int)(nframes - 1)) {
-            st = perr(P, GPDM_ERR_PARSE, line, "bone '%s' appears twice in frame %ld (first at line %d)",
-                      jt->name, fnum, seen_line[j]);
-            goto done;
-        }
-        seen[j] = (int)(nframes - 1);
-        seen_line[j] = line;
-        int k = 0;
-        for (char *tok = first; tok; tok = gpdm_tok(&rest), k++) {
-            double v;
-            if (!gpdm_parse_double(tok, &v)) {
-                st = perr(P, GPDM_ERR_PARSE, line, "bad number '%s' for bone '%s'", q(tok, b),
-                          q(name, b2));
-                goto done;
-            }
-            /* radians are converted to degrees at the end: refuse what would overflow */
-            const int in_rad = degrees >= 0 ? !degrees : !s->angles_in_degrees;
-            if (k < jt->nchan && in_rad && jt->chan[k] >= GPDM_CH_RX && !isfinite(v * (180.0 / M_PI))) {
-                st = perr(P, GPDM_ERR_PARSE, line, "value '%s' for bone '%s' overflows in degrees",
-                          q(tok, b), q(name, b2));
-                goto done;
-            }
-            if (k < jt->nchan) row[jt->chan_first + k] = v;
-        }
-        if (k != jt->nchan) {
-            char dl[32];
-            dof_list(jt, dl, sizeof dl);
-            st = perr(P, GPDM_ERR_MISMATCH, line,
-                      "bone '%s' has %d value%s but skeleton %s gives it %d dof (%s)", jt->name, k,
-                      k == 1 ? "" : "s", skel_label(s), jt->nchan, dl);
-            goto done;
-        }
+        if (!first) /* a line with one token: a frame number */
+            st = start_frame(P, name, line, F);
+        else
+            st = parse_bone_line(P, name, first, &rest, line, *degrees, F);
+        if (st) return st;
     }
-    {
-        int last = P->t.line > 0 ? P->t.line : 1;
-        if (nframes == 0) {
-            st = perr(P, GPDM_ERR_PARSE, last, "no frames");
-            goto done;
-        }
-        if ((st = frame_complete(P, seen, (int)(nframes - 1), fnum, frame_line))) goto done;
+    int last = P->t.line > 0 ? P->t.line : 1;
+    if (F->nframes == 0) return perr(P, GPDM_ERR_PARSE, last, "no frames");
+    return frame_complete(P, F->seen, (int)(F->nframes - 1), F->fnum, F->frame_line);
+}
+
+static int amc_parse_file(amc_parse *P, gpdm_motion *out)
+{
+    const gpdm_skel *s = P->skel;
+    int st = GPDM_OK, degrees = -1;
+    int nchan = s->nchan;
+    amc_frames F;
+    memset(&F, 0, sizeof F);
+
+    F.seen = malloc((size_t)s->njoints * sizeof *F.seen);
+    F.seen_line = malloc((size_t)s->njoints * sizeof *F.seen_line);
+    if (!F.seen || !F.seen_line) {
+        st = perr(P, GPDM_ERR_NOMEM, 1, "out of memory");
+        goto done;
     }
+    for (int j = 0; j < s->njoints; j++)
+        F.seen[j] = -1;
+
+    if ((st = read_lines(P, &F, &degrees))) goto done;
     if (degrees < 0) degrees = s->angles_in_degrees ? 1 : 0;
-    if ((st = gpdm_motion_alloc(out, (int)nframes, nchan, AMC_FRAME_TIME, P->err))) goto done;
-    memcpy(out->data, data, (size_t)nframes * (size_t)nchan * sizeof *data);
-    if (!degrees) {
-        for (int j = 0; j < s->njoints; j++) {
-            const gpdm_joint *jt = &s->joints[j];
-            for (int k = 0; k < jt->nchan; k++) {
-                if (jt->chan[k] < GPDM_CH_RX) continue;
-                for (long f = 0; f < nframes; f++)
-                    out->data[(size_t)f * (size_t)nchan + (size_t)(jt->chan_first + k)] *= 180.0 / M_PI;
-            }
-        }
-    }
+    if ((st = gpdm_motion_alloc(out, (int)F.nframes, nchan, AMC_FRAME_TIME, P->err))) goto done;
+    memcpy(out->data, F.data, (size_t)F.nframes * (size_t)nchan * sizeof *F.data);
+    if (!degrees) rotations_to_degrees(s, F.nframes, out->data);
 done:
-    free(data);
-    free(seen);
-    free(seen_line);
+    free(F.data);
+    free(F.seen);
+    free(F.seen_line);
     return st;
 }
 

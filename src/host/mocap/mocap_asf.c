@@ -351,15 +351,19 @@ static int parse_root(asf_parse *P, char *s)
     return GPDM_OK;
 }
 
-/* One begin ... end block; the `begin` line has been read. */
-static int parse_bone(asf_parse *P)
+/* ---- one bone of :bonedata ---------------------------------------------------------- */
+
+/* A new, empty bone at the end of P->bones (its block begins at begin_line), or NULL when
+ * out of memory (*st says so). */
+static asf_bone *new_bone(asf_parse *P, int begin_line, int *st)
 {
-    char b[48];
-    int begin_line = P->t.line, st;
     if (P->nbones == P->capbones) {
         int nc = P->capbones ? P->capbones * 2 : 32;
         asf_bone *nb = realloc(P->bones, (size_t)nc * sizeof *nb);
-        if (!nb) return perr(P, GPDM_ERR_NOMEM, begin_line, "out of memory");
+        if (!nb) {
+            *st = perr(P, GPDM_ERR_NOMEM, begin_line, "out of memory");
+            return NULL;
+        }
         P->bones = nb;
         P->capbones = nc;
     }
@@ -368,6 +372,195 @@ static int parse_bone(asf_parse *P)
     B->parent = -1;
     B->begin_line = begin_line;
     P->nbones++; /* owned from now on (kids freed at cleanup) */
+    *st = GPDM_OK;
+    return B;
+}
+
+/* "id N": the rest of the line is in *rest. */
+static int bone_id(asf_parse *P, asf_bone *B, char **rest)
+{
+    char b[48];
+    if (B->have_id) return perr(P, GPDM_ERR_PARSE, P->t.line, "bone id given twice");
+    char *tok = gpdm_tok(rest);
+    long id;
+    if (!tok) return perr(P, GPDM_ERR_PARSE, P->t.line, "id needs a number");
+    if (!gpdm_parse_int(tok, &id) || id < 0 || id > 1000000000)
+        return perr(P, GPDM_ERR_PARSE, P->t.line, "bad bone id '%s'", q(tok, b));
+    B->id = (int)id;
+    B->have_id = 1;
+    return no_more(P, rest, "id");
+}
+
+/* "name NAME": unique among the bones, not "root". */
+static int bone_name(asf_parse *P, asf_bone *B, char **rest)
+{
+    char b[48];
+    if (B->name_line) return perr(P, GPDM_ERR_PARSE, P->t.line, "bone name given twice");
+    char *tok = gpdm_tok(rest);
+    if (!tok) return perr(P, GPDM_ERR_PARSE, P->t.line, "name needs a value");
+    size_t len = strlen(tok);
+    if (len > ASF_NAME_MAX)
+        return perr(P, GPDM_ERR_PARSE, P->t.line, "bone name too long (%zu chars, max %d)", len,
+                    ASF_NAME_MAX);
+    if (strcmp(tok, "root") == 0)
+        return perr(P, GPDM_ERR_PARSE, P->t.line, "a bone cannot be called 'root'");
+    if (find_bone(P, tok) >= 0)
+        return perr(P, GPDM_ERR_PARSE, P->t.line, "duplicate bone name '%s' (first at line %d)",
+                    q(tok, b), P->bones[find_bone(P, tok)].name_line);
+    memcpy(B->name, tok, len + 1);
+    B->name_line = P->t.line;
+    return no_more(P, rest, "name");
+}
+
+/* "direction X Y Z": normalised unless already a unit vector to 1e-3. */
+static int bone_direction(asf_parse *P, asf_bone *B, char **rest)
+{
+    int st;
+    if (B->have_dir) return perr(P, GPDM_ERR_PARSE, P->t.line, "direction given twice");
+    if ((st = read_numbers(P, rest, "direction", B->dir, 3))) return st;
+    double n = sqrt(B->dir[0] * B->dir[0] + B->dir[1] * B->dir[1] + B->dir[2] * B->dir[2]);
+    if (!(n > 1e-12) || !isfinite(n))
+        return perr(P, GPDM_ERR_PARSE, P->t.line, "direction has zero length");
+    if (fabs(n - 1.0) > 1e-3) /* keep the file's (rounded) unit vectors as they are */
+        for (int i = 0; i < 3; i++)
+            B->dir[i] /= n;
+    B->have_dir = 1;
+    return GPDM_OK;
+}
+
+/* "length L", L >= 0. */
+static int bone_length(asf_parse *P, asf_bone *B, char **rest)
+{
+    int st;
+    if (B->have_len) return perr(P, GPDM_ERR_PARSE, P->t.line, "length given twice");
+    if ((st = read_numbers(P, rest, "length", &B->length, 1))) return st;
+    if (B->length < 0)
+        return perr(P, GPDM_ERR_PARSE, P->t.line, "negative bone length %g", B->length);
+    B->have_len = 1;
+    return GPDM_OK;
+}
+
+/* "axis A B C XYZ": three angles and their order. */
+static int bone_axis(asf_parse *P, asf_bone *B, char **rest)
+{
+    char b[48];
+    int st;
+    if (B->have_axis) return perr(P, GPDM_ERR_PARSE, P->t.line, "axis given twice");
+    char *tok;
+    int got = 0;
+    while (got < 3 && (tok = gpdm_tok(rest))) {
+        char ord[4];
+        if (!gpdm_parse_double(tok, &B->axis[got]))
+            return perr(P, GPDM_ERR_PARSE, P->t.line,
+                        parse_order(tok, ord) ? "axis takes 3 angles before its order '%s'"
+                                              : "bad number '%s' in axis",
+                        q(tok, b));
+        got++;
+    }
+    if (got < 3)
+        return perr(P, GPDM_ERR_PARSE, P->t.line,
+                    "axis takes 3 angles and an order (axis A B C XYZ), found %d numbers", got);
+    tok = gpdm_tok(rest);
+    if (!tok) return perr(P, GPDM_ERR_PARSE, P->t.line, "axis needs an order after its 3 angles");
+    if (!parse_order(tok, B->axis_order))
+        return perr(P, GPDM_ERR_PARSE, P->t.line, "bad axis order '%s' (want a permutation of XYZ)",
+                    q(tok, b));
+    if ((st = no_more(P, rest, "axis order"))) return st;
+    B->have_axis = 1;
+    return GPDM_OK;
+}
+
+/* "dof rx ry ...": distinct channels, at least one. */
+static int bone_dof(asf_parse *P, asf_bone *B, char **rest)
+{
+    char b[48];
+    if (B->have_dof) return perr(P, GPDM_ERR_PARSE, P->t.line, "dof given twice");
+    B->have_dof = 1;
+    char *tok;
+    while ((tok = gpdm_tok(rest))) {
+        gpdm_chan c;
+        if (strcasecmp(tok, "l") == 0)
+            return perr(P, GPDM_ERR_UNSUPPORTED, P->t.line,
+                        "unsupported dof 'l' (bone length channel)");
+        if (!parse_chan(tok, &c))
+            return perr(P, GPDM_ERR_PARSE, P->t.line, "unknown dof '%s' (want rx ry rz tx ty tz)",
+                        q(tok, b));
+        for (int i = 0; i < B->nchan; i++)
+            if (B->chan[i] == c)
+                return perr(P, GPDM_ERR_PARSE, P->t.line, "dof '%s' listed twice", q(tok, b));
+        B->chan[B->nchan++] = c;
+    }
+    if (B->nchan == 0) return perr(P, GPDM_ERR_PARSE, P->t.line, "dof lists nothing");
+    return GPDM_OK;
+}
+
+/* "limits (lo hi) ...": the pairs on the rest of the line and on the continuation lines
+ * that follow (those starting with '('). */
+static int bone_limits(asf_parse *P, asf_bone *B, char *rest)
+{
+    int st;
+    char *s;
+    if (B->lim_line) return perr(P, GPDM_ERR_PARSE, P->t.line, "limits given twice");
+    B->lim_line = P->t.line;
+    if ((st = limits_scan(P, B, rest))) return st;
+    for (;;) { /* continuation lines start with '(' */
+        int r2 = next_line(P, &s, &st);
+        if (r2 < 0) return st;
+        if (r2 == 0) break; /* reported by the caller's loop */
+        if (*s != '(') {
+            gpdm_text_unget(&P->t);
+            break;
+        }
+        if ((st = limits_scan(P, B, s))) return st;
+    }
+    if (B->nlim == 0) return perr(P, GPDM_ERR_PARSE, B->lim_line, "limits lists no pairs");
+    return GPDM_OK;
+}
+
+/* One entry line of the bone block (begun at begin_line) other than "end": key and the rest
+ * of the line in rest. */
+static int bone_entry(asf_parse *P, asf_bone *B, const char *key, char *rest, int begin_line)
+{
+    char b[48];
+    if (strcmp(key, "begin") == 0)
+        return perr(P, GPDM_ERR_PARSE, P->t.line,
+                    "'begin' inside the bone block opened at line %d (no 'end')", begin_line);
+    if (strcmp(key, "id") == 0) return bone_id(P, B, &rest);
+    if (strcmp(key, "name") == 0) return bone_name(P, B, &rest);
+    if (strcmp(key, "direction") == 0) return bone_direction(P, B, &rest);
+    if (strcmp(key, "length") == 0) return bone_length(P, B, &rest);
+    if (strcmp(key, "axis") == 0) return bone_axis(P, B, &rest);
+    if (strcmp(key, "dof") == 0) return bone_dof(P, B, &rest);
+    if (strcmp(key, "limits") == 0) return bone_limits(P, B, rest);
+    if (strcmp(key, "bodymass") == 0 || strcmp(key, "cofmass") == 0) {
+        double v;
+        return read_numbers(P, &rest, key, &v, 1);
+    }
+    return perr(P, GPDM_ERR_PARSE, P->t.line, "unknown bone entry '%s'", q(key, b));
+}
+
+/* The checks at the bone block's 'end' (read at end_line). */
+static int bone_complete(asf_parse *P, asf_bone *B, int begin_line, int end_line)
+{
+    if (!B->name_line)
+        return perr(P, GPDM_ERR_PARSE, end_line, "bone (begin at line %d) has no name", begin_line);
+    if (!B->have_dir)
+        return perr(P, GPDM_ERR_PARSE, end_line, "bone '%s' has no direction", B->name);
+    if (!B->have_len) return perr(P, GPDM_ERR_PARSE, end_line, "bone '%s' has no length", B->name);
+    if (!B->have_axis) return perr(P, GPDM_ERR_PARSE, end_line, "bone '%s' has no axis", B->name);
+    if (B->lim_line && B->nlim != B->nchan)
+        return perr(P, GPDM_ERR_PARSE, B->lim_line, "bone '%s' has %d limits for %d dof", B->name,
+                    B->nlim, B->nchan);
+    if (!B->have_id) B->id = P->nbones;
+    return GPDM_OK;
+}
+
+/* One begin ... end block; the `begin` line has been read. */
+static int parse_bone(asf_parse *P)
+{
+    int begin_line = P->t.line, st;
+    asf_bone *B = new_bone(P, begin_line, &st);
+    if (!B) return st;
     char *s;
     for (;;) {
         int r = next_line(P, &s, &st);
@@ -385,128 +578,10 @@ static int parse_bone(asf_parse *P)
         if (strcmp(key, "end") == 0) {
             if ((st = no_more(P, &rest, "end"))) return st;
             break;
-        } else if (strcmp(key, "begin") == 0) {
-            return perr(P, GPDM_ERR_PARSE, P->t.line,
-                        "'begin' inside the bone block opened at line %d (no 'end')", begin_line);
-        } else if (strcmp(key, "id") == 0) {
-            if (B->have_id) return perr(P, GPDM_ERR_PARSE, P->t.line, "bone id given twice");
-            char *tok = gpdm_tok(&rest);
-            long id;
-            if (!tok) return perr(P, GPDM_ERR_PARSE, P->t.line, "id needs a number");
-            if (!gpdm_parse_int(tok, &id) || id < 0 || id > 1000000000)
-                return perr(P, GPDM_ERR_PARSE, P->t.line, "bad bone id '%s'", q(tok, b));
-            B->id = (int)id;
-            B->have_id = 1;
-            if ((st = no_more(P, &rest, "id"))) return st;
-        } else if (strcmp(key, "name") == 0) {
-            if (B->name_line) return perr(P, GPDM_ERR_PARSE, P->t.line, "bone name given twice");
-            char *tok = gpdm_tok(&rest);
-            if (!tok) return perr(P, GPDM_ERR_PARSE, P->t.line, "name needs a value");
-            size_t len = strlen(tok);
-            if (len > ASF_NAME_MAX)
-                return perr(P, GPDM_ERR_PARSE, P->t.line, "bone name too long (%zu chars, max %d)",
-                            len, ASF_NAME_MAX);
-            if (strcmp(tok, "root") == 0)
-                return perr(P, GPDM_ERR_PARSE, P->t.line, "a bone cannot be called 'root'");
-            if (find_bone(P, tok) >= 0)
-                return perr(P, GPDM_ERR_PARSE, P->t.line, "duplicate bone name '%s' (first at line %d)",
-                            q(tok, b), P->bones[find_bone(P, tok)].name_line);
-            memcpy(B->name, tok, len + 1);
-            B->name_line = P->t.line;
-            if ((st = no_more(P, &rest, "name"))) return st;
-        } else if (strcmp(key, "direction") == 0) {
-            if (B->have_dir) return perr(P, GPDM_ERR_PARSE, P->t.line, "direction given twice");
-            if ((st = read_numbers(P, &rest, "direction", B->dir, 3))) return st;
-            double n = sqrt(B->dir[0] * B->dir[0] + B->dir[1] * B->dir[1] + B->dir[2] * B->dir[2]);
-            if (!(n > 1e-12) || !isfinite(n))
-                return perr(P, GPDM_ERR_PARSE, P->t.line, "direction has zero length");
-            if (fabs(n - 1.0) > 1e-3) /* keep the file's (rounded) unit vectors as they are */
-                for (int i = 0; i < 3; i++) B->dir[i] /= n;
-            B->have_dir = 1;
-        } else if (strcmp(key, "length") == 0) {
-            if (B->have_len) return perr(P, GPDM_ERR_PARSE, P->t.line, "length given twice");
-            if ((st = read_numbers(P, &rest, "length", &B->length, 1))) return st;
-            if (B->length < 0)
-                return perr(P, GPDM_ERR_PARSE, P->t.line, "negative bone length %g", B->length);
-            B->have_len = 1;
-        } else if (strcmp(key, "axis") == 0) {
-            if (B->have_axis) return perr(P, GPDM_ERR_PARSE, P->t.line, "axis given twice");
-            char *tok;
-            int got = 0;
-            while (got < 3 && (tok = gpdm_tok(&rest))) {
-                char ord[4];
-                if (!gpdm_parse_double(tok, &B->axis[got]))
-                    return perr(P, GPDM_ERR_PARSE, P->t.line,
-                                parse_order(tok, ord) ? "axis takes 3 angles before its order '%s'"
-                                                      : "bad number '%s' in axis",
-                                q(tok, b));
-                got++;
-            }
-            if (got < 3)
-                return perr(P, GPDM_ERR_PARSE, P->t.line,
-                            "axis takes 3 angles and an order (axis A B C XYZ), found %d numbers", got);
-            tok = gpdm_tok(&rest);
-            if (!tok)
-                return perr(P, GPDM_ERR_PARSE, P->t.line, "axis needs an order after its 3 angles");
-            if (!parse_order(tok, B->axis_order))
-                return perr(P, GPDM_ERR_PARSE, P->t.line,
-                            "bad axis order '%s' (want a permutation of XYZ)", q(tok, b));
-            if ((st = no_more(P, &rest, "axis order"))) return st;
-            B->have_axis = 1;
-        } else if (strcmp(key, "dof") == 0) {
-            if (B->have_dof) return perr(P, GPDM_ERR_PARSE, P->t.line, "dof given twice");
-            B->have_dof = 1;
-            char *tok;
-            while ((tok = gpdm_tok(&rest))) {
-                gpdm_chan c;
-                if (strcasecmp(tok, "l") == 0)
-                    return perr(P, GPDM_ERR_UNSUPPORTED, P->t.line,
-                                "unsupported dof 'l' (bone length channel)");
-                if (!parse_chan(tok, &c))
-                    return perr(P, GPDM_ERR_PARSE, P->t.line,
-                                "unknown dof '%s' (want rx ry rz tx ty tz)", q(tok, b));
-                for (int i = 0; i < B->nchan; i++)
-                    if (B->chan[i] == c)
-                        return perr(P, GPDM_ERR_PARSE, P->t.line, "dof '%s' listed twice", q(tok, b));
-                B->chan[B->nchan++] = c;
-            }
-            if (B->nchan == 0) return perr(P, GPDM_ERR_PARSE, P->t.line, "dof lists nothing");
-        } else if (strcmp(key, "limits") == 0) {
-            if (B->lim_line) return perr(P, GPDM_ERR_PARSE, P->t.line, "limits given twice");
-            B->lim_line = P->t.line;
-            if ((st = limits_scan(P, B, rest))) return st;
-            for (;;) { /* continuation lines start with '(' */
-                int r2 = next_line(P, &s, &st);
-                if (r2 < 0) return st;
-                if (r2 == 0) break; /* reported by the loop above */
-                if (*s != '(') {
-                    gpdm_text_unget(&P->t);
-                    break;
-                }
-                if ((st = limits_scan(P, B, s))) return st;
-            }
-            if (B->nlim == 0) return perr(P, GPDM_ERR_PARSE, B->lim_line, "limits lists no pairs");
-        } else if (strcmp(key, "bodymass") == 0 || strcmp(key, "cofmass") == 0) {
-            double v;
-            if ((st = read_numbers(P, &rest, key, &v, 1))) return st;
-        } else {
-            return perr(P, GPDM_ERR_PARSE, P->t.line, "unknown bone entry '%s'", q(key, b));
         }
+        if ((st = bone_entry(P, B, key, rest, begin_line))) return st;
     }
-    int end_line = P->t.line;
-    if (!B->name_line)
-        return perr(P, GPDM_ERR_PARSE, end_line, "bone (begin at line %d) has no name", begin_line);
-    if (!B->have_dir)
-        return perr(P, GPDM_ERR_PARSE, end_line, "bone '%s' has no direction", B->name);
-    if (!B->have_len)
-        return perr(P, GPDM_ERR_PARSE, end_line, "bone '%s' has no length", B->name);
-    if (!B->have_axis)
-        return perr(P, GPDM_ERR_PARSE, end_line, "bone '%s' has no axis", B->name);
-    if (B->lim_line && B->nlim != B->nchan)
-        return perr(P, GPDM_ERR_PARSE, B->lim_line, "bone '%s' has %d limits for %d dof", B->name,
-                    B->nlim, B->nchan);
-    if (!B->have_id) B->id = P->nbones;
-    return GPDM_OK;
+    return bone_complete(P, B, begin_line, P->t.line);
 }
 
 /* One hierarchy line "parent child child ...". */
@@ -562,19 +637,9 @@ static int parse_hier_line(asf_parse *P, const char *ptok, char *rest)
 
 static double rad2deg(double v, int degrees) { return degrees ? v : v * (180.0 / M_PI); }
 
-static int build(asf_parse *P, gpdm_skel *out)
+/* The root joint: position, orientation axis and channels of :root. */
+static int add_root_joint(asf_parse *P, gpdm_skel *out)
 {
-    for (int b = 0; b < P->nbones; b++)
-        if (P->bones[b].parent < 0)
-            return perr(P, GPDM_ERR_PARSE, P->bones[b].name_line,
-                        "bone '%s' is not reachable from root (not a child in :hierarchy)",
-                        P->bones[b].name);
-    out->kind = GPDM_SKEL_ASF;
-    snprintf(out->name, sizeof out->name, "%s", P->name);
-    out->length_unit = P->length_unit;
-    out->angles_in_degrees = P->degrees;
-    snprintf(out->source, sizeof out->source, "%s", P->path);
-
     gpdm_joint J;
     memset(&J, 0, sizeof J);
     snprintf(J.name, sizeof J.name, "root");
@@ -586,16 +651,71 @@ static int build(asf_parse *P, gpdm_skel *out)
     J.nchan = P->root_nchan;
     memcpy(J.chan, P->root_chan, sizeof J.chan);
     if (gpdm_skel_add_joint(out, &J) < 0) return perr(P, GPDM_ERR_NOMEM, P->t.line, "out of memory");
+    return GPDM_OK;
+}
 
-    /* iterative depth-first walk: stack of (node, next kid), joint index of each bone */
-    int n = P->nbones + 1;
-    int *stack = malloc((size_t)n * 2 * sizeof *stack);
-    int *jidx = malloc((size_t)n * sizeof *jidx);
-    if (!stack || !jidx) {
-        free(stack);
-        free(jidx);
-        return perr(P, GPDM_ERR_NOMEM, P->t.line, "out of memory");
+/* The joint of bone B, a child of node (0 = root, else bone node - 1) whose joint index is
+ * parent: it sits at the tip of its parent bone. */
+static void bone_joint(const asf_parse *P, const asf_bone *B, int node, int parent, gpdm_joint *J)
+{
+    memset(J, 0, sizeof *J);
+    memcpy(J->name, B->name, sizeof J->name);
+    J->parent = parent;
+    if (node > 0) {
+        const asf_bone *pb = &P->bones[node - 1];
+        for (int i = 0; i < 3; i++)
+            J->offset[i] = pb->dir[i] * pb->length;
     }
+    for (int i = 0; i < 3; i++)
+        J->axis_deg[i] = rad2deg(B->axis[i], P->degrees);
+    memcpy(J->axis_order, B->axis_order, 4);
+    gpdm_euler_to_mat(J->axis_order, J->axis_deg, 1, J->C);
+    J->nchan = B->nchan;
+    memcpy(J->chan, B->chan, sizeof J->chan);
+    J->asf_id = B->id;
+    memcpy(J->dir, B->dir, sizeof J->dir);
+    J->length = B->length;
+    J->has_limits = B->lim_line != 0;
+    for (int k = 0; k < B->nlim; k++) {
+        int rot = B->chan[k] >= GPDM_CH_RX;
+        J->limits[k][0] = rot ? rad2deg(B->lim[k][0], P->degrees) : B->lim[k][0];
+        J->limits[k][1] = rot ? rad2deg(B->lim[k][1], P->degrees) : B->lim[k][1];
+    }
+}
+
+/* The end site "<name>_end" at the tip of leaf bone B, whose joint index is ji. */
+static int add_end_site(asf_parse *P, gpdm_skel *out, const asf_bone *B, int ji)
+{
+    gpdm_joint E;
+    memset(&E, 0, sizeof E);
+    if (strlen(B->name) + 4 > ASF_NAME_MAX)
+        return perr(P, GPDM_ERR_PARSE, B->name_line,
+                    "bone name '%s' too long for its end site '<name>_end' (max %d chars)", B->name,
+                    ASF_NAME_MAX - 4);
+    size_t bl = strlen(B->name);
+    memcpy(E.name, B->name, bl);
+    memcpy(E.name + bl, "_end", 5);
+    int other = find_bone(P, E.name);
+    if (other >= 0)
+        return perr(P, GPDM_ERR_PARSE, P->bones[other].name_line,
+                    "bone name '%s' clashes with the end site of bone '%s'", E.name, B->name);
+    E.parent = ji;
+    E.is_end = 1;
+    for (int i = 0; i < 3; i++)
+        E.offset[i] = B->dir[i] * B->length;
+    gpdm_mat3_identity(E.C);
+    memcpy(E.axis_order, "XYZ", 4);
+    memcpy(E.dir, B->dir, sizeof E.dir);
+    if (gpdm_skel_add_joint(out, &E) < 0)
+        return perr(P, GPDM_ERR_NOMEM, P->t.line, "out of memory");
+    return GPDM_OK;
+}
+
+/* The bones' joints below the root, depth first in hierarchy order; stack holds 2 ints
+ * (node, next kid) per level and jidx the joint index of each node (both n = nbones + 1). */
+static int add_bone_joints(asf_parse *P, gpdm_skel *out, int *stack, int *jidx)
+{
+    gpdm_joint J;
     int st = GPDM_OK, sp = 0;
     jidx[0] = 0;
     stack[0] = 0;
@@ -611,27 +731,7 @@ static int build(asf_parse *P, gpdm_skel *out)
         }
         int kid = kids[(*next)++];
         const asf_bone *B = &P->bones[kid - 1];
-        memset(&J, 0, sizeof J);
-        memcpy(J.name, B->name, sizeof J.name);
-        J.parent = jidx[node];
-        if (node > 0) {
-            const asf_bone *pb = &P->bones[node - 1];
-            for (int i = 0; i < 3; i++) J.offset[i] = pb->dir[i] * pb->length;
-        }
-        for (int i = 0; i < 3; i++) J.axis_deg[i] = rad2deg(B->axis[i], P->degrees);
-        memcpy(J.axis_order, B->axis_order, 4);
-        gpdm_euler_to_mat(J.axis_order, J.axis_deg, 1, J.C);
-        J.nchan = B->nchan;
-        memcpy(J.chan, B->chan, sizeof J.chan);
-        J.asf_id = B->id;
-        memcpy(J.dir, B->dir, sizeof J.dir);
-        J.length = B->length;
-        J.has_limits = B->lim_line != 0;
-        for (int k = 0; k < B->nlim; k++) {
-            int rot = B->chan[k] >= GPDM_CH_RX;
-            J.limits[k][0] = rot ? rad2deg(B->lim[k][0], P->degrees) : B->lim[k][0];
-            J.limits[k][1] = rot ? rad2deg(B->lim[k][1], P->degrees) : B->lim[k][1];
-        }
+        bone_joint(P, B, node, jidx[node], &J);
         int ji = gpdm_skel_add_joint(out, &J);
         if (ji < 0) {
             st = perr(P, GPDM_ERR_NOMEM, P->t.line, "out of memory");
@@ -642,36 +742,38 @@ static int build(asf_parse *P, gpdm_skel *out)
             stack[2 * sp] = kid;
             stack[2 * sp + 1] = 0;
             sp++;
-        } else {
-            gpdm_joint E;
-            memset(&E, 0, sizeof E);
-            if (strlen(B->name) + 4 > ASF_NAME_MAX) {
-                st = perr(P, GPDM_ERR_PARSE, B->name_line,
-                          "bone name '%s' too long for its end site '<name>_end' (max %d chars)",
-                          B->name, ASF_NAME_MAX - 4);
-                break;
-            }
-            size_t bl = strlen(B->name);
-            memcpy(E.name, B->name, bl);
-            memcpy(E.name + bl, "_end", 5);
-            int other = find_bone(P, E.name);
-            if (other >= 0) {
-                st = perr(P, GPDM_ERR_PARSE, P->bones[other].name_line,
-                          "bone name '%s' clashes with the end site of bone '%s'", E.name, B->name);
-                break;
-            }
-            E.parent = ji;
-            E.is_end = 1;
-            for (int i = 0; i < 3; i++) E.offset[i] = B->dir[i] * B->length;
-            gpdm_mat3_identity(E.C);
-            memcpy(E.axis_order, "XYZ", 4);
-            memcpy(E.dir, B->dir, sizeof E.dir);
-            if (gpdm_skel_add_joint(out, &E) < 0) {
-                st = perr(P, GPDM_ERR_NOMEM, P->t.line, "out of memory");
-                break;
-            }
+        } else if ((st = add_end_site(P, out, B, ji))) {
+            break;
         }
     }
+    return st;
+}
+
+static int build(asf_parse *P, gpdm_skel *out)
+{
+    for (int b = 0; b < P->nbones; b++)
+        if (P->bones[b].parent < 0)
+            return perr(P, GPDM_ERR_PARSE, P->bones[b].name_line,
+                        "bone '%s' is not reachable from root (not a child in :hierarchy)",
+                        P->bones[b].name);
+    out->kind = GPDM_SKEL_ASF;
+    snprintf(out->name, sizeof out->name, "%s", P->name);
+    out->length_unit = P->length_unit;
+    out->angles_in_degrees = P->degrees;
+    snprintf(out->source, sizeof out->source, "%s", P->path);
+    int st = add_root_joint(P, out);
+    if (st) return st;
+
+    /* iterative depth-first walk: stack of (node, next kid), joint index of each bone */
+    int n = P->nbones + 1;
+    int *stack = malloc((size_t)n * 2 * sizeof *stack);
+    int *jidx = malloc((size_t)n * sizeof *jidx);
+    if (!stack || !jidx) {
+        free(stack);
+        free(jidx);
+        return perr(P, GPDM_ERR_NOMEM, P->t.line, "out of memory");
+    }
+    st = add_bone_joints(P, out, stack, jidx);
     free(stack);
     free(jidx);
     return st;
@@ -681,111 +783,117 @@ static int build(asf_parse *P, gpdm_skel *out)
 
 enum { SEC_NONE, SEC_VERSION, SEC_NAME, SEC_UNITS, SEC_DOC, SEC_ROOT, SEC_BONEDATA, SEC_HIER };
 
-static int parse_file(asf_parse *P)
+/* A section line ":name ..." (s): *sec gets the section; *hier_line the line of
+ * :hierarchy. */
+static int section_line(asf_parse *P, char *s, int *sec, int *hier_line)
 {
     char b[48];
-    int sec = SEC_NONE, st = GPDM_OK, hier_begin_line = 0;
-    int hier_line = 0;
-    char *s;
-    for (;;) {
-        int r = next_line(P, &s, &st);
-        if (r < 0) return st;
-        if (r == 0) break;
-        if (*s == ':') {
-            if (sec == SEC_HIER && !P->hier_done)
+    int st;
+    char *rest = s;
+    char *key = gpdm_tok(&rest);
+    if (strcmp(key, ":version") == 0) {
+        *sec = SEC_VERSION; /* the value (if any) is not used */
+    } else if (strcmp(key, ":name") == 0) {
+        *sec = SEC_NAME;
+        char *tok = gpdm_tok(&rest);
+        if (tok) {
+            if (strlen(tok) > ASF_NAME_MAX)
                 return perr(P, GPDM_ERR_PARSE, P->t.line,
-                            hier_begin_line ? "new section before the 'end' of :hierarchy (begin at line %d)"
-                                            : "new section before the 'begin' of :hierarchy (at line %d)",
-                            hier_begin_line ? hier_begin_line : hier_line);
-            char *rest = s;
-            char *key = gpdm_tok(&rest);
-            if (strcmp(key, ":version") == 0) {
-                sec = SEC_VERSION; /* the value (if any) is not used */
-            } else if (strcmp(key, ":name") == 0) {
-                sec = SEC_NAME;
-                char *tok = gpdm_tok(&rest);
-                if (tok) {
-                    if (strlen(tok) > ASF_NAME_MAX)
-                        return perr(P, GPDM_ERR_PARSE, P->t.line,
-                                    "skeleton name too long (%zu chars, max %d)", strlen(tok),
-                                    ASF_NAME_MAX);
-                    snprintf(P->name, sizeof P->name, "%s", tok);
-                }
-            } else if (strcmp(key, ":units") == 0) {
-                sec = SEC_UNITS;
-                if (gpdm_tok(&rest))
-                    return perr(P, GPDM_ERR_PARSE, P->t.line, "put :units entries on their own lines");
-            } else if (strcmp(key, ":documentation") == 0) {
-                sec = SEC_DOC;
-            } else if (strcmp(key, ":root") == 0) {
-                if (P->have_root) return perr(P, GPDM_ERR_PARSE, P->t.line, "second :root section");
-                P->have_root = 1;
-                P->root_line = P->t.line;
-                sec = SEC_ROOT;
-            } else if (strcmp(key, ":bonedata") == 0) {
-                if (P->have_bonedata)
-                    return perr(P, GPDM_ERR_PARSE, P->t.line, "second :bonedata section");
-                P->have_bonedata = 1;
-                sec = SEC_BONEDATA;
-            } else if (strcmp(key, ":hierarchy") == 0) {
-                if (P->have_hier) return perr(P, GPDM_ERR_PARSE, P->t.line, "second :hierarchy section");
-                if (!P->have_bonedata)
-                    return perr(P, GPDM_ERR_PARSE, P->t.line, ":hierarchy before :bonedata");
-                P->have_hier = 1;
-                hier_line = P->t.line;
-                sec = SEC_HIER;
-            } else {
-                return perr(P, GPDM_ERR_PARSE, P->t.line, "unknown section '%s'", q(key, b));
-            }
-            if (sec != SEC_VERSION && (st = no_more(P, &rest, key))) return st;
-            continue;
+                            "skeleton name too long (%zu chars, max %d)", strlen(tok),
+                            ASF_NAME_MAX);
+            snprintf(P->name, sizeof P->name, "%s", tok);
         }
-        switch (sec) {
-        case SEC_NONE:
-            return perr(P, GPDM_ERR_PARSE, P->t.line, "text before the first section: '%s'", q(s, b));
-        case SEC_VERSION:
-        case SEC_NAME:
-            return perr(P, GPDM_ERR_PARSE, P->t.line, "unexpected text '%s'", q(s, b));
-        case SEC_DOC:
-            break; /* free text */
-        case SEC_UNITS:
-            if ((st = parse_units(P, s))) return st;
-            break;
-        case SEC_ROOT:
-            if ((st = parse_root(P, s))) return st;
-            break;
-        case SEC_BONEDATA: {
-            char *rest = s;
-            char *key = gpdm_tok(&rest);
-            if (strcmp(key, "begin") != 0)
-                return perr(P, GPDM_ERR_PARSE, P->t.line, "expected 'begin' in :bonedata, got '%s'",
-                            q(key, b));
-            if ((st = no_more(P, &rest, "begin"))) return st;
-            if ((st = parse_bone(P))) return st;
-            break;
-        }
-        case SEC_HIER: {
-            char *rest = s;
-            char *key = gpdm_tok(&rest);
-            if (P->hier_done)
-                return perr(P, GPDM_ERR_PARSE, P->t.line, "text after the 'end' of :hierarchy: '%s'",
-                            q(key, b));
-            if (!hier_begin_line) {
-                if (strcmp(key, "begin") != 0)
-                    return perr(P, GPDM_ERR_PARSE, P->t.line, "expected 'begin' in :hierarchy, got '%s'",
-                                q(key, b));
-                hier_begin_line = P->t.line;
-                if ((st = no_more(P, &rest, "begin"))) return st;
-            } else if (strcmp(key, "end") == 0) {
-                P->hier_done = 1;
-                if ((st = no_more(P, &rest, "end"))) return st;
-            } else {
-                if ((st = parse_hier_line(P, key, rest))) return st;
-            }
-            break;
-        }
-        }
+    } else if (strcmp(key, ":units") == 0) {
+        *sec = SEC_UNITS;
+        if (gpdm_tok(&rest))
+            return perr(P, GPDM_ERR_PARSE, P->t.line, "put :units entries on their own lines");
+    } else if (strcmp(key, ":documentation") == 0) {
+        *sec = SEC_DOC;
+    } else if (strcmp(key, ":root") == 0) {
+        if (P->have_root) return perr(P, GPDM_ERR_PARSE, P->t.line, "second :root section");
+        P->have_root = 1;
+        P->root_line = P->t.line;
+        *sec = SEC_ROOT;
+    } else if (strcmp(key, ":bonedata") == 0) {
+        if (P->have_bonedata) return perr(P, GPDM_ERR_PARSE, P->t.line, "second :bonedata section");
+        P->have_bonedata = 1;
+        *sec = SEC_BONEDATA;
+    } else if (strcmp(key, ":hierarchy") == 0) {
+        if (P->have_hier) return perr(P, GPDM_ERR_PARSE, P->t.line, "second :hierarchy section");
+        if (!P->have_bonedata)
+            return perr(P, GPDM_ERR_PARSE, P->t.line, ":hierarchy before :bonedata");
+        P->have_hier = 1;
+        *hier_line = P->t.line;
+        *sec = SEC_HIER;
+    } else {
+        return perr(P, GPDM_ERR_PARSE, P->t.line, "unknown section '%s'", q(key, b));
     }
+    if (*sec != SEC_VERSION && (st = no_more(P, &rest, key))) return st;
+    return GPDM_OK;
+}
+
+/* A line of :bonedata (s): the 'begin' of a bone block, which is then read. */
+static int bonedata_line(asf_parse *P, char *s)
+{
+    char b[48];
+    int st;
+    char *rest = s;
+    char *key = gpdm_tok(&rest);
+    if (strcmp(key, "begin") != 0)
+        return perr(P, GPDM_ERR_PARSE, P->t.line, "expected 'begin' in :bonedata, got '%s'",
+                    q(key, b));
+    if ((st = no_more(P, &rest, "begin"))) return st;
+    return parse_bone(P);
+}
+
+/* A line of :hierarchy (s): 'begin' (*hier_begin_line gets its line), 'end' or a
+ * "parent child ..." line. */
+static int hierarchy_line(asf_parse *P, char *s, int *hier_begin_line)
+{
+    char b[48];
+    int st;
+    char *rest = s;
+    char *key = gpdm_tok(&rest);
+    if (P->hier_done)
+        return perr(P, GPDM_ERR_PARSE, P->t.line, "text after the 'end' of :hierarchy: '%s'",
+                    q(key, b));
+    if (!*hier_begin_line) {
+        if (strcmp(key, "begin") != 0)
+            return perr(P, GPDM_ERR_PARSE, P->t.line, "expected 'begin' in :hierarchy, got '%s'",
+                        q(key, b));
+        *hier_begin_line = P->t.line;
+        if ((st = no_more(P, &rest, "begin"))) return st;
+    } else if (strcmp(key, "end") == 0) {
+        P->hier_done = 1;
+        if ((st = no_more(P, &rest, "end"))) return st;
+    } else {
+        if ((st = parse_hier_line(P, key, rest))) return st;
+    }
+    return GPDM_OK;
+}
+
+/* One line (s) that is not a section line, in section sec. */
+static int section_body_line(asf_parse *P, int sec, char *s, int *hier_begin_line)
+{
+    char b[48];
+    switch (sec) {
+    case SEC_NONE:
+        return perr(P, GPDM_ERR_PARSE, P->t.line, "text before the first section: '%s'", q(s, b));
+    case SEC_VERSION:
+    case SEC_NAME: return perr(P, GPDM_ERR_PARSE, P->t.line, "unexpected text '%s'", q(s, b));
+    case SEC_DOC: break; /* free text */
+    case SEC_UNITS: return parse_units(P, s);
+    case SEC_ROOT: return parse_root(P, s);
+    case SEC_BONEDATA: return bonedata_line(P, s);
+    case SEC_HIER: return hierarchy_line(P, s, hier_begin_line);
+    }
+    return GPDM_OK;
+}
+
+/* The checks at the end of the file: every section there, :hierarchy (at hier_line, its
+ * 'begin' at hier_begin_line) closed. */
+static int file_complete(asf_parse *P, int hier_line, int hier_begin_line)
+{
     int last = P->t.line > 0 ? P->t.line : 1;
     if (!P->have_root) return perr(P, GPDM_ERR_PARSE, last, "no :root section (truncated?)");
     if (!P->have_order) return perr(P, GPDM_ERR_PARSE, P->root_line, ":root has no 'order'");
@@ -800,6 +908,30 @@ static int parse_file(asf_parse *P)
                     "file ends before the 'end' of :hierarchy (begin at line %d; truncated?)",
                     hier_begin_line);
     return GPDM_OK;
+}
+
+static int parse_file(asf_parse *P)
+{
+    int sec = SEC_NONE, st = GPDM_OK, hier_begin_line = 0;
+    int hier_line = 0;
+    char *s;
+    for (;;) {
+        int r = next_line(P, &s, &st);
+        if (r < 0) return st;
+        if (r == 0) break;
+        if (*s == ':') {
+            if (sec == SEC_HIER && !P->hier_done)
+                return perr(P, GPDM_ERR_PARSE, P->t.line,
+                            hier_begin_line
+                                ? "new section before the 'end' of :hierarchy (begin at line %d)"
+                                : "new section before the 'begin' of :hierarchy (at line %d)",
+                            hier_begin_line ? hier_begin_line : hier_line);
+            if ((st = section_line(P, s, &sec, &hier_line))) return st;
+            continue;
+        }
+        if ((st = section_body_line(P, sec, s, &hier_begin_line))) return st;
+    }
+    return file_complete(P, hier_line, hier_begin_line);
 }
 
 int gpdm_asf_read(const char *path, gpdm_skel *out, gpdm_err *err)

@@ -157,21 +157,18 @@ static int flush_joint(bvh_lex *L, pending *p, int line)
     return GPDM_OK;
 }
 
-static int parse_joint(bvh_lex *L, int parent, const char *name, int name_line, int is_end,
-                       int depth)
+/* Starts the pending joint `name` (read at name_line) under parent, checking the name. */
+static int pending_init(bvh_lex *L, pending *p, int parent, const char *name, int name_line,
+                        int is_end)
 {
-    char b[48], b2[48];
-    int line;
-    if (depth > BVH_MAX_DEPTH)
-        return PERR(name_line, "joints nested deeper than %d levels", BVH_MAX_DEPTH);
-    pending p;
-    memset(&p, 0, sizeof p);
-    p.index = -1;
-    p.name_line = name_line;
-    p.j.parent = parent;
-    p.j.is_end = is_end;
-    p.j.chan_first = -1;
-    gpdm_mat3_identity(p.j.C);
+    char b[48];
+    memset(p, 0, sizeof *p);
+    p->index = -1;
+    p->name_line = name_line;
+    p->j.parent = parent;
+    p->j.is_end = is_end;
+    p->j.chan_first = -1;
+    gpdm_mat3_identity(p->j.C);
     if (strlen(name) >= GPDM_NAME_MAX)
         return PERR(name_line, "joint name '%s' is longer than %d characters", shown(name, b),
                     GPDM_NAME_MAX - 1);
@@ -179,7 +176,137 @@ static int parse_joint(bvh_lex *L, int parent, const char *name, int name_line, 
         if ((unsigned char)*c < 32 || *c == 127 || *c == '{' || *c == '}')
             return PERR(name_line, "joint name '%s' contains a control character or a brace",
                         shown(name, b));
-    memcpy(p.j.name, name, strlen(name) + 1);
+    memcpy(p->j.name, name, strlen(name) + 1);
+    return GPDM_OK;
+}
+
+/* "OFFSET x y z" of p; the keyword was read at line. */
+static int parse_offset(bvh_lex *L, pending *p, int line)
+{
+    if (p->have_offset) return PERR(line, "second OFFSET in '%s'", p->j.name);
+    if (p->index >= 0)
+        return PERR(line, "OFFSET of '%s' after its child joints is not supported", p->j.name);
+    for (int i = 0; i < 3; i++) {
+        char what[128];
+        snprintf(what, sizeof what, "OFFSET %c of '%s'", 'x' + i, p->j.name);
+        int rc = lex_number(L, what, &p->j.offset[i]);
+        if (rc) return rc;
+    }
+    p->have_offset = 1;
+    return GPDM_OK;
+}
+
+/* The n channel names of "CHANNELS n ..." (at line cline) into j->chan[0..n-1]. */
+static int parse_channel_names(bvh_lex *L, gpdm_joint *j, long n, int cline)
+{
+    char b[48];
+    int line;
+    for (int k = 0; k < (int)n; k++) {
+        char *tk = lex_next(L, &line);
+        if (!tk || is_structural(tk))
+            return PERR(line, "CHANNELS %ld (line %d) of '%s' lists only %d channel names", n,
+                        cline, j->name, k);
+        gpdm_chan c;
+        if (!chan_from_name(tk, &c)) {
+            double dummy;
+            if (gpdm_parse_double(tk, &dummy))
+                return PERR(line,
+                            "CHANNELS %ld (line %d) of '%s' lists only %d channel "
+                            "names (got number '%s')",
+                            n, cline, j->name, k, shown(tk, b));
+            return PERR(line, "bad channel name '%s' (expected Xposition ... Zrotation)",
+                        shown(tk, b));
+        }
+        for (int q = 0; q < k; q++)
+            if (j->chan[q] == c)
+                return PERR(line, "channel %s listed twice in '%s'", gpdm_chan_bvh_name(c),
+                            j->name);
+        j->chan[k] = c;
+    }
+    return GPDM_OK;
+}
+
+/* "CHANNELS n name..." of p; the keyword was read at line. */
+static int parse_channels(bvh_lex *L, pending *p, int line)
+{
+    char b[48];
+    if (p->j.is_end) return PERR(line, "End Site '%s' cannot have CHANNELS", p->j.name);
+    if (p->have_channels) return PERR(line, "second CHANNELS in '%s'", p->j.name);
+    if (p->index >= 0)
+        return PERR(line, "CHANNELS of '%s' after its child joints is not supported", p->j.name);
+    int cline = line;
+    long n;
+    char *tk = lex_next(L, &line);
+    if (!tk) return PERR(line, "unexpected end of file after CHANNELS");
+    if (!gpdm_parse_int(tk, &n))
+        return PERR(line, "CHANNELS count '%s' is not an integer", shown(tk, b));
+    if (n < 0 || n > 6)
+        return PERR(line, "CHANNELS %ld of '%s': a joint has 0 to 6 channels", n, p->j.name);
+    int rc = parse_channel_names(L, &p->j, n, cline);
+    if (rc) return rc;
+    p->j.nchan = (int)n;
+    /* a channel name right after the list means the count is too small */
+    tk = lex_next(L, &line);
+    gpdm_chan extra;
+    if (tk && chan_from_name(tk, &extra))
+        return PERR(line,
+                    "CHANNELS %ld (line %d) of '%s' is followed by more channel "
+                    "names ('%s')",
+                    n, cline, p->j.name, shown(tk, b));
+    if (tk) lex_unget(L, tk, line);
+    p->have_channels = 1;
+    return GPDM_OK;
+}
+
+static int parse_joint(bvh_lex *L, int parent, const char *name, int name_line, int is_end,
+                       int depth);
+
+/* "JOINT name { ... }" inside p (p at nesting depth); the keyword was read at line. */
+static int parse_child_joint(bvh_lex *L, pending *p, int line, int depth)
+{
+    char b[48];
+    if (p->j.is_end) return PERR(line, "End Site '%s' cannot have a JOINT", p->j.name);
+    int rc = flush_joint(L, p, line);
+    if (rc) return rc;
+    int nl;
+    char *nm = lex_next(L, &nl);
+    if (bad_name(nm)) return PERR(nl, "JOINT without a name (got '%s')", shown(nm, b));
+    return parse_joint(L, p->index, nm, nl, 0, depth + 1);
+}
+
+/* "End Site { ... }" inside p (p at nesting depth), named <p>_end, <p>_end2, ...; the
+ * keyword was read at line. */
+static int parse_end_site(bvh_lex *L, pending *p, int line, int depth)
+{
+    char b[48];
+    if (p->j.is_end) return PERR(line, "End Site '%s' cannot have an End Site", p->j.name);
+    int sl;
+    char *site = lex_next(L, &sl);
+    if (!is_kw(site, "Site"))
+        return PERR(sl, "expected 'Site' after 'End', got '%s'", shown(site, b));
+    int rc = flush_joint(L, p, line);
+    if (rc) return rc;
+    char en[GPDM_NAME_MAX + 16];
+    p->nend++;
+    if (p->nend == 1)
+        snprintf(en, sizeof en, "%s_end", p->j.name);
+    else
+        snprintf(en, sizeof en, "%s_end%d", p->j.name, p->nend);
+    return parse_joint(L, p->index, en, line, 1, depth + 1);
+}
+
+/* One joint or End Site block: its name was read at name_line, its '{' comes next. The
+ * joint is added to the skeleton at its first child or at its '}'. */
+static int parse_joint(bvh_lex *L, int parent, const char *name, int name_line, int is_end,
+                       int depth)
+{
+    char b[48];
+    int line;
+    if (depth > BVH_MAX_DEPTH)
+        return PERR(name_line, "joints nested deeper than %d levels", BVH_MAX_DEPTH);
+    pending p;
+    int rc = pending_init(L, &p, parent, name, name_line, is_end);
+    if (rc) return rc;
 
     char *tk = lex_next(L, &line);
     if (!is_kw(tk, "{"))
@@ -195,88 +322,13 @@ static int parse_joint(bvh_lex *L, int parent, const char *name, int name_line, 
         if (is_kw(tk, "}")) {
             return flush_joint(L, &p, line);
         } else if (is_kw(tk, "OFFSET")) {
-            if (p.have_offset) return PERR(line, "second OFFSET in '%s'", p.j.name);
-            if (p.index >= 0)
-                return PERR(line, "OFFSET of '%s' after its child joints is not supported",
-                            p.j.name);
-            for (int i = 0; i < 3; i++) {
-                char what[128];
-                snprintf(what, sizeof what, "OFFSET %c of '%s'", 'x' + i, p.j.name);
-                int rc = lex_number(L, what, &p.j.offset[i]);
-                if (rc) return rc;
-            }
-            p.have_offset = 1;
+            rc = parse_offset(L, &p, line);
         } else if (is_kw(tk, "CHANNELS")) {
-            if (is_end) return PERR(line, "End Site '%s' cannot have CHANNELS", name);
-            if (p.have_channels) return PERR(line, "second CHANNELS in '%s'", p.j.name);
-            if (p.index >= 0)
-                return PERR(line, "CHANNELS of '%s' after its child joints is not supported",
-                            p.j.name);
-            int cline = line;
-            long n;
-            tk = lex_next(L, &line);
-            if (!tk) return PERR(line, "unexpected end of file after CHANNELS");
-            if (!gpdm_parse_int(tk, &n))
-                return PERR(line, "CHANNELS count '%s' is not an integer", shown(tk, b));
-            if (n < 0 || n > 6)
-                return PERR(line, "CHANNELS %ld of '%s': a joint has 0 to 6 channels", n,
-                            p.j.name);
-            for (int k = 0; k < (int)n; k++) {
-                tk = lex_next(L, &line);
-                if (!tk || is_structural(tk))
-                    return PERR(line, "CHANNELS %ld (line %d) of '%s' lists only %d channel names",
-                                n, cline, p.j.name, k);
-                gpdm_chan c;
-                if (!chan_from_name(tk, &c)) {
-                    double dummy;
-                    if (gpdm_parse_double(tk, &dummy))
-                        return PERR(line, "CHANNELS %ld (line %d) of '%s' lists only %d channel "
-                                    "names (got number '%s')", n, cline, p.j.name, k,
-                                    shown(tk, b));
-                    return PERR(line, "bad channel name '%s' (expected Xposition ... Zrotation)",
-                                shown(tk, b));
-                }
-                for (int q = 0; q < k; q++)
-                    if (p.j.chan[q] == c)
-                        return PERR(line, "channel %s listed twice in '%s'", gpdm_chan_bvh_name(c),
-                                    p.j.name);
-                p.j.chan[k] = c;
-            }
-            p.j.nchan = (int)n;
-            /* a channel name right after the list means the count is too small */
-            tk = lex_next(L, &line);
-            gpdm_chan extra;
-            if (tk && chan_from_name(tk, &extra))
-                return PERR(line, "CHANNELS %ld (line %d) of '%s' is followed by more channel "
-                            "names ('%s')", n, cline, p.j.name, shown(tk, b));
-            if (tk) lex_unget(L, tk, line);
-            p.have_channels = 1;
+            rc = parse_channels(L, &p, line);
         } else if (is_kw(tk, "JOINT")) {
-            if (is_end) return PERR(line, "End Site '%s' cannot have a JOINT", name);
-            int rc = flush_joint(L, &p, line);
-            if (rc) return rc;
-            int nl;
-            char *nm = lex_next(L, &nl);
-            if (bad_name(nm))
-                return PERR(nl, "JOINT without a name (got '%s')", shown(nm, b));
-            rc = parse_joint(L, p.index, nm, nl, 0, depth + 1);
-            if (rc) return rc;
+            rc = parse_child_joint(L, &p, line, depth);
         } else if (is_kw(tk, "End")) {
-            if (is_end) return PERR(line, "End Site '%s' cannot have an End Site", name);
-            int sl;
-            char *site = lex_next(L, &sl);
-            if (!is_kw(site, "Site"))
-                return PERR(sl, "expected 'Site' after 'End', got '%s'", shown(site, b));
-            int rc = flush_joint(L, &p, line);
-            if (rc) return rc;
-            char en[GPDM_NAME_MAX + 16];
-            p.nend++;
-            if (p.nend == 1)
-                snprintf(en, sizeof en, "%s_end", p.j.name);
-            else
-                snprintf(en, sizeof en, "%s_end%d", p.j.name, p.nend);
-            rc = parse_joint(L, p.index, en, line, 1, depth + 1);
-            if (rc) return rc;
+            rc = parse_end_site(L, &p, line, depth);
         } else if (is_kw(tk, "ROOT")) {
             return PERR(line, "ROOT inside joint '%s' (missing '}'?)", p.j.name);
         } else if (is_kw(tk, "MOTION")) {
@@ -285,9 +337,10 @@ static int parse_joint(bvh_lex *L, int parent, const char *name, int name_line, 
         } else if (is_kw(tk, "{")) {
             return PERR(line, "unexpected '{' in '%s'", p.j.name);
         } else {
-            return PERR(line, "unknown keyword '%s' in %s '%s'", shown(tk, b2),
+            return PERR(line, "unknown keyword '%s' in %s '%s'", shown(tk, b),
                         is_end ? "End Site" : "joint", p.j.name);
         }
+        if (rc) return rc;
     }
 }
 
@@ -310,50 +363,60 @@ static void skel_name_from_path(const char *path, char out[GPDM_NAME_MAX])
     out[n] = '\0';
 }
 
-static int bvh_read_motion(bvh_lex *L, gpdm_motion *m)
+/* "Frames: n" after MOTION into *nframes; *line gets the line it was read on. */
+static int read_frame_count(bvh_lex *L, long *nframes, int *line)
 {
     char b[48];
-    int line;
-    char *tk = lex_next(L, &line);
-    long nframes = -1;
-    if (!tk) return PERR(line, "unexpected end of file: expected 'Frames:' after MOTION");
+    char *tk = lex_next(L, line);
+    if (!tk) return PERR(*line, "unexpected end of file: expected 'Frames:' after MOTION");
     if (strncasecmp(tk, "Frames:", 7) != 0)
-        return PERR(line, "expected 'Frames:' after MOTION, got '%s'", shown(tk, b));
+        return PERR(*line, "expected 'Frames:' after MOTION, got '%s'", shown(tk, b));
     const char *num = tk + 7;
     if (!*num) {
-        num = lex_next(L, &line);
-        if (!num) return PERR(line, "unexpected end of file: expected the number of frames");
+        num = lex_next(L, line);
+        if (!num) return PERR(*line, "unexpected end of file: expected the number of frames");
     }
-    if (!gpdm_parse_int(num, &nframes))
-        return PERR(line, "Frames: '%s' is not an integer", shown(num, b));
-    if (nframes < 0) return PERR(line, "Frames: %ld is negative", nframes);
-    if (nframes > INT_MAX) return PERR(line, "Frames: %ld is too large", nframes);
+    if (!gpdm_parse_int(num, nframes))
+        return PERR(*line, "Frames: '%s' is not an integer", shown(num, b));
+    if (*nframes < 0) return PERR(*line, "Frames: %ld is negative", *nframes);
+    if (*nframes > INT_MAX) return PERR(*line, "Frames: %ld is too large", *nframes);
+    return GPDM_OK;
+}
 
-    tk = lex_next(L, &line);
-    if (!is_kw(tk, "Frame")) return PERR(line, "expected 'Frame Time:', got '%s'", shown(tk, b));
-    tk = lex_next(L, &line);
+/* "Frame Time: t", alone at the end of its line, into *ft; *line gets its line. */
+static int read_frame_time(bvh_lex *L, double *ft, int *line)
+{
+    char b[48];
+    char *tk = lex_next(L, line);
+    if (!is_kw(tk, "Frame")) return PERR(*line, "expected 'Frame Time:', got '%s'", shown(tk, b));
+    tk = lex_next(L, line);
     if (!tk || strncasecmp(tk, "Time:", 5) != 0)
-        return PERR(line, "expected 'Frame Time:', got 'Frame %s'", shown(tk, b));
-    num = tk + 5;
+        return PERR(*line, "expected 'Frame Time:', got 'Frame %s'", shown(tk, b));
+    const char *num = tk + 5;
     if (!*num) {
-        num = lex_next(L, &line);
-        if (!num) return PERR(line, "unexpected end of file: expected the frame time");
+        num = lex_next(L, line);
+        if (!num) return PERR(*line, "unexpected end of file: expected the frame time");
     }
-    double ft;
-    if (!gpdm_parse_double(num, &ft)) {
+    if (!gpdm_parse_double(num, ft)) {
         char *end;
         double x = strtod(num, &end);
         if (*end == '\0' && end != num && !isfinite(x))
-            return PERR(line, "Frame Time '%s' is not finite", shown(num, b));
-        return PERR(line, "Frame Time '%s' is not a number", shown(num, b));
+            return PERR(*line, "Frame Time '%s' is not finite", shown(num, b));
+        return PERR(*line, "Frame Time '%s' is not a number", shown(num, b));
     }
-    if (!(ft > 0)) return PERR(line, "Frame Time %g must be > 0", ft);
+    if (!(*ft > 0)) return PERR(*line, "Frame Time %g must be > 0", *ft);
     if (L->peek || (L->cur && !line_is_blank(L->cur))) {
         char *rest = L->peek ? L->peek : gpdm_tok(&L->cur);
-        return PERR(line, "unexpected '%s' after Frame Time (frames start on the next line)",
+        return PERR(*line, "unexpected '%s' after Frame Time (frames start on the next line)",
                     shown(rest, b));
     }
+    return GPDM_OK;
+}
 
+/* The nframes frame lines after the Frame Time (read at line) into m. */
+static int read_frames(bvh_lex *L, long nframes, double ft, int line, gpdm_motion *m)
+{
+    char b[48];
     int nchan = L->skel->nchan;
     /* rows are collected as they come (never trusting Frames: for the allocation size) */
     size_t cap = nframes < 1024 ? (size_t)nframes : 1024, have = 0;
@@ -417,6 +480,19 @@ static int bvh_read_motion(bvh_lex *L, gpdm_motion *m)
     m->frame_time = ft;
     m->data = data;
     return GPDM_OK;
+}
+
+/* The MOTION section after its keyword: frame count, frame time and frames into m. */
+static int bvh_read_motion(bvh_lex *L, gpdm_motion *m)
+{
+    long nframes = -1;
+    double ft;
+    int line;
+    int rc = read_frame_count(L, &nframes, &line);
+    if (rc) return rc;
+    rc = read_frame_time(L, &ft, &line);
+    if (rc) return rc;
+    return read_frames(L, nframes, ft, line, m);
 }
 
 int gpdm_bvh_read(const char *path, gpdm_skel *skel_out, gpdm_motion *m_out, gpdm_err *err)
@@ -593,44 +669,66 @@ static void indent(FILE *fp, int depth)
     for (int i = 0; i < depth; i++) fputc('\t', fp);
 }
 
-int gpdm_bvh_write(const char *path, const gpdm_skel *skel, const gpdm_motion *m, gpdm_err *err)
+/* first[j] / next[j]: first child of j and next sibling, -1 for none, children in index
+ * order. */
+static void child_lists(const gpdm_skel *skel, int *first, int *next)
 {
-    int rc = bvh_check(path, skel, m, err);
-    if (rc) return rc;
     int n = skel->njoints;
-    int *first = malloc((size_t)n * sizeof(int)), *next = malloc((size_t)n * sizeof(int));
-    int *cursor = malloc((size_t)n * sizeof(int)), *stack = malloc((size_t)n * sizeof(int));
-    int *order = malloc((size_t)n * sizeof(int)); /* joints in written order */
-    int norder = 0;
-    gpdm_afile af;
-    memset(&af, 0, sizeof af);
-    if (!first || !next || !cursor || !stack || !order) {
-        rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "%s: out of memory", path);
-        goto done;
-    }
     for (int j = 0; j < n; j++) first[j] = next[j] = -1;
     for (int j = n - 1; j > 0; j--) { /* children in index order */
         int p = skel->joints[j].parent;
         next[j] = first[p];
         first[p] = j;
     }
-    /* depth check before opening the file */
-    {
-        int *depth = cursor; /* reused as scratch */
-        depth[0] = 0;
-        for (int j = 1; j < n; j++) {
-            depth[j] = depth[skel->joints[j].parent] + 1;
-            if (depth[j] > BVH_MAX_DEPTH) {
-                rc = gpdm_err_set(err, GPDM_ERR_INVALID, "%s: skeleton nested deeper than %d",
-                                  path, BVH_MAX_DEPTH);
-                goto done;
-            }
-        }
+}
+
+/* Refuses a skeleton nested deeper than the reader accepts; depth[] is scratch. */
+static int check_depth(const char *path, const gpdm_skel *skel, int *depth, gpdm_err *err)
+{
+    depth[0] = 0;
+    for (int j = 1; j < skel->njoints; j++) {
+        depth[j] = depth[skel->joints[j].parent] + 1;
+        if (depth[j] > BVH_MAX_DEPTH)
+            return gpdm_err_set(err, GPDM_ERR_INVALID, "%s: skeleton nested deeper than %d", path,
+                                BVH_MAX_DEPTH);
     }
-    rc = gpdm_afile_open(&af, path, err);
-    if (rc) goto done;
-    FILE *fp = af.fp;
+    return GPDM_OK;
+}
+
+/* The header of joint jt (index j) at depth d: name, '{', OFFSET and CHANNELS. */
+static void write_joint_head(FILE *fp, const gpdm_joint *jt, int j, int d)
+{
     char num[64];
+    indent(fp, d);
+    if (jt->is_end)
+        fputs("End Site\n", fp);
+    else
+        fprintf(fp, "%s %s\n", j == 0 ? "ROOT" : "JOINT", jt->name);
+    indent(fp, d);
+    fputs("{\n", fp);
+    indent(fp, d + 1);
+    fputs("OFFSET", fp);
+    for (int i = 0; i < 3; i++) {
+        fmt_exact(num, sizeof num, jt->offset[i]);
+        fprintf(fp, " %s", num);
+    }
+    fputc('\n', fp);
+    if (!jt->is_end) {
+        indent(fp, d + 1);
+        fprintf(fp, "CHANNELS %d", jt->nchan);
+        for (int k = 0; k < jt->nchan; k++)
+            fprintf(fp, " %s", gpdm_chan_bvh_name(jt->chan[k]));
+        fputc('\n', fp);
+    }
+}
+
+/* The HIERARCHY section, depth first (first/next from child_lists; cursor and stack are
+ * scratch of njoints). order[] gets the joints with channels in written order; returns
+ * their count. */
+static int write_hierarchy(FILE *fp, const gpdm_skel *skel, const int *first, const int *next,
+                           int *cursor, int *stack, int *order)
+{
+    int norder = 0, n = skel->njoints;
     fputs("HIERARCHY\n", fp);
     int sp = 0;
     stack[sp++] = 0;
@@ -640,27 +738,8 @@ int gpdm_bvh_write(const char *path, const gpdm_skel *skel, const gpdm_motion *m
         int j = stack[sp - 1], d = sp - 1;
         const gpdm_joint *jt = &skel->joints[j];
         if (cursor[j] == -2) {
-            indent(fp, d);
-            if (jt->is_end)
-                fputs("End Site\n", fp);
-            else
-                fprintf(fp, "%s %s\n", j == 0 ? "ROOT" : "JOINT", jt->name);
-            indent(fp, d);
-            fputs("{\n", fp);
-            indent(fp, d + 1);
-            fputs("OFFSET", fp);
-            for (int i = 0; i < 3; i++) {
-                fmt_exact(num, sizeof num, jt->offset[i]);
-                fprintf(fp, " %s", num);
-            }
-            fputc('\n', fp);
-            if (!jt->is_end) {
-                indent(fp, d + 1);
-                fprintf(fp, "CHANNELS %d", jt->nchan);
-                for (int k = 0; k < jt->nchan; k++) fprintf(fp, " %s", gpdm_chan_bvh_name(jt->chan[k]));
-                fputc('\n', fp);
-                order[norder++] = j;
-            }
+            write_joint_head(fp, jt, j, d);
+            if (!jt->is_end) order[norder++] = j;
             cursor[j] = first[j];
             continue;
         }
@@ -674,6 +753,14 @@ int gpdm_bvh_write(const char *path, const gpdm_skel *skel, const gpdm_motion *m
             sp--;
         }
     }
+    return norder;
+}
+
+/* The MOTION section: one line per frame, the channels of order[0..norder) in turn. */
+static void write_motion(FILE *fp, const gpdm_skel *skel, const gpdm_motion *m, const int *order,
+                         int norder)
+{
+    char num[64];
     fputs("MOTION\n", fp);
     fprintf(fp, "Frames: %d\n", m->nframes);
     snprintf(num, sizeof num, "%.8g", m->frame_time);
@@ -693,6 +780,30 @@ int gpdm_bvh_write(const char *path, const gpdm_skel *skel, const gpdm_motion *m
         }
         fputc('\n', fp);
     }
+}
+
+int gpdm_bvh_write(const char *path, const gpdm_skel *skel, const gpdm_motion *m, gpdm_err *err)
+{
+    int rc = bvh_check(path, skel, m, err);
+    if (rc) return rc;
+    int n = skel->njoints;
+    int *first = malloc((size_t)n * sizeof(int)), *next = malloc((size_t)n * sizeof(int));
+    int *cursor = malloc((size_t)n * sizeof(int)), *stack = malloc((size_t)n * sizeof(int));
+    int *order = malloc((size_t)n * sizeof(int)); /* joints in written order */
+    gpdm_afile af;
+    memset(&af, 0, sizeof af);
+    if (!first || !next || !cursor || !stack || !order) {
+        rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "%s: out of memory", path);
+        goto done;
+    }
+    child_lists(skel, first, next);
+    /* depth check before opening the file (cursor reused as scratch) */
+    rc = check_depth(path, skel, cursor, err);
+    if (rc) goto done;
+    rc = gpdm_afile_open(&af, path, err);
+    if (rc) goto done;
+    int norder = write_hierarchy(af.fp, skel, first, next, cursor, stack, order);
+    write_motion(af.fp, skel, m, order, norder);
     rc = gpdm_afile_commit(&af, err);
 done:
     if (rc) gpdm_afile_abort(&af);

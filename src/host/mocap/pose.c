@@ -539,6 +539,91 @@ static int make_data(const gpdm_pose_codec *c, const feat *f, gpdm_pose_data *d,
     return GPDM_OK;
 }
 
+/* *cfg: cfg_in, or the defaults when NULL, checked. */
+static int encode_config(const gpdm_pose_config *cfg_in, gpdm_pose_config *cfg, gpdm_err *err)
+{
+    if (cfg_in)
+        *cfg = *cfg_in;
+    else
+        gpdm_pose_config_init(cfg);
+    if (cfg->step < 1)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "pose: subsampling step %d (must be >= 1)",
+                            cfg->step);
+    if (!(cfg->const_tol >= 0) || !isfinite(cfg->const_tol))
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "pose: constant tolerance %g", cfg->const_tol);
+    return GPDM_OK;
+}
+
+/* Statistics and state of every channel of codec (its channel arrays allocated) from the
+ * features f: outside the dof set ds, dropped when constant to const_tol, else a column.
+ * Returns the number of columns. */
+static int set_chan_states(const feat *f, const gpdm_pose_dofset *ds, double const_tol,
+                           gpdm_pose_codec *codec)
+{
+    int D = 0;
+    for (int c = 0; c < f->nchan; c++) {
+        const double *col = f->F + (size_t)c * (size_t)f->N;
+        double sum = 0, lo = col[0], hi = col[0];
+        for (int i = 0; i < f->N; i++) {
+            sum += col[i];
+            if (col[i] < lo) lo = col[i];
+            if (col[i] > hi) hi = col[i];
+        }
+        double mean = sum / f->N;
+        codec->chan_lo[c] = f->lo[c];
+        codec->chan_hi[c] = f->hi[c];
+        codec->chan_const[c] = mean;
+        if (!ds->in[c]) {
+            codec->chan_state[c] = GPDM_POSE_OUTSIDE;
+            if (codec->chan_role[c] == GPDM_POSE_ROOT_VEL) codec->chan_const[c] = 0.0;
+        } else if (codec->drop_constant && hi - lo <= const_tol) {
+            codec->chan_state[c] = GPDM_POSE_DROPPED;
+        } else {
+            codec->chan_state[c] = GPDM_POSE_COLUMN;
+            D++;
+        }
+    }
+    return D;
+}
+
+/* The columns of codec (allocated, D of them) in order: root rotations, root velocities,
+ * then the other channels, each channel in index order. */
+static void order_columns(gpdm_pose_codec *codec)
+{
+    int j = 0;
+    for (int pass = 0; pass < 3; pass++)
+        for (int c = 0; c < codec->nchan; c++) {
+            gpdm_pose_role r = codec->chan_role[c];
+            int want = pass == 0   ? r == GPDM_POSE_ROOT_ROT
+                       : pass == 1 ? r == GPDM_POSE_ROOT_VEL
+                                   : (r == GPDM_POSE_ANGLE || r == GPDM_POSE_TRANS);
+            if (!want || codec->chan_state[c] != GPDM_POSE_COLUMN) continue;
+            codec->col_chan[j] = c;
+            codec->col_role[j] = r;
+            codec->col_mean[j] = codec->center ? codec->chan_const[c] : 0.0;
+            codec->chan_col[c] = j;
+            j++;
+        }
+}
+
+/* The codec's channel table and settings from skeleton s, cfg and the first motion m0. */
+static int codec_setup(const gpdm_skel *s, const gpdm_pose_config *cfg, const gpdm_motion *m0,
+                       gpdm_pose_codec *codec, gpdm_err *err)
+{
+    if (codec_alloc_chan(codec, s->nchan))
+        return gpdm_err_set(err, GPDM_ERR_NOMEM, "pose: out of memory");
+    int rc = fill_chan_info(s, codec, err);
+    if (rc) return rc;
+    codec->step = cfg->step;
+    codec->unwrap = cfg->unwrap != 0;
+    codec->center = cfg->center != 0;
+    codec->drop_constant = cfg->drop_constant != 0;
+    codec->const_tol = cfg->const_tol;
+    codec->frame_time = m0->frame_time;
+    gpdm_pose_root_position(s, m0->data, codec->root_start);
+    return GPDM_OK;
+}
+
 int gpdm_pose_encode(const gpdm_skel *s, const gpdm_motion *const *motions, int nseq,
                      const gpdm_pose_config *cfg_in, gpdm_pose_codec *codec,
                      gpdm_pose_data *data, gpdm_err *err)
@@ -546,18 +631,11 @@ int gpdm_pose_encode(const gpdm_skel *s, const gpdm_motion *const *motions, int 
     gpdm_pose_codec_free(codec);
     gpdm_pose_data_free(data);
     gpdm_pose_config cfg;
-    if (cfg_in)
-        cfg = *cfg_in;
-    else
-        gpdm_pose_config_init(&cfg);
-    if (cfg.step < 1)
-        return gpdm_err_set(err, GPDM_ERR_INVALID, "pose: subsampling step %d (must be >= 1)",
-                            cfg.step);
-    if (!(cfg.const_tol >= 0) || !isfinite(cfg.const_tol))
-        return gpdm_err_set(err, GPDM_ERR_INVALID, "pose: constant tolerance %g", cfg.const_tol);
+    int rc = encode_config(cfg_in, &cfg, err);
+    if (rc) return rc;
     if (!s || s->nchan < 1 || s->njoints < 1)
         return gpdm_err_set(err, GPDM_ERR_INVALID, "pose: skeleton has no channels");
-    int rc = check_motions(s, motions, nseq, 0.0, err);
+    rc = check_motions(s, motions, nseq, 0.0, err);
     if (rc) return rc;
 
     gpdm_pose_dofset dflt;
@@ -576,48 +654,11 @@ int gpdm_pose_encode(const gpdm_skel *s, const gpdm_motion *const *motions, int 
                           skel_label(s), s->nchan);
         goto done;
     }
-
-    if (codec_alloc_chan(codec, s->nchan)) {
-        rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "pose: out of memory");
-        goto done;
-    }
-    rc = fill_chan_info(s, codec, err);
+    rc = codec_setup(s, &cfg, motions[0], codec, err);
     if (rc) goto done;
-    codec->step = cfg.step;
-    codec->unwrap = cfg.unwrap != 0;
-    codec->center = cfg.center != 0;
-    codec->drop_constant = cfg.drop_constant != 0;
-    codec->const_tol = cfg.const_tol;
-    codec->frame_time = motions[0]->frame_time;
-    gpdm_pose_root_position(s, motions[0]->data, codec->root_start);
-
     rc = compute_features(s, motions, nseq, cfg.step, codec->unwrap, codec->chan_role, &f, err);
     if (rc) goto done;
-
-    /* statistics and state per channel */
-    int D = 0;
-    for (int c = 0; c < s->nchan; c++) {
-        const double *col = f.F + (size_t)c * (size_t)f.N;
-        double sum = 0, lo = col[0], hi = col[0];
-        for (int i = 0; i < f.N; i++) {
-            sum += col[i];
-            if (col[i] < lo) lo = col[i];
-            if (col[i] > hi) hi = col[i];
-        }
-        double mean = sum / f.N;
-        codec->chan_lo[c] = f.lo[c];
-        codec->chan_hi[c] = f.hi[c];
-        codec->chan_const[c] = mean;
-        if (!ds->in[c]) {
-            codec->chan_state[c] = GPDM_POSE_OUTSIDE;
-            if (codec->chan_role[c] == GPDM_POSE_ROOT_VEL) codec->chan_const[c] = 0.0;
-        } else if (codec->drop_constant && hi - lo <= cfg.const_tol) {
-            codec->chan_state[c] = GPDM_POSE_DROPPED;
-        } else {
-            codec->chan_state[c] = GPDM_POSE_COLUMN;
-            D++;
-        }
-    }
+    int D = set_chan_states(&f, ds, cfg.const_tol, codec);
     if (D == 0) {
         rc = gpdm_err_set(err, GPDM_ERR_INVALID,
                           "pose: no channel of the dof set varies in the training data");
@@ -627,21 +668,7 @@ int gpdm_pose_encode(const gpdm_skel *s, const gpdm_motion *const *motions, int 
         rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "pose: out of memory");
         goto done;
     }
-    /* column order: root rotations, root velocities, then the other channels */
-    int j = 0;
-    for (int pass = 0; pass < 3; pass++)
-        for (int c = 0; c < s->nchan; c++) {
-            gpdm_pose_role r = codec->chan_role[c];
-            int want = pass == 0 ? r == GPDM_POSE_ROOT_ROT
-                       : pass == 1 ? r == GPDM_POSE_ROOT_VEL
-                                   : (r == GPDM_POSE_ANGLE || r == GPDM_POSE_TRANS);
-            if (!want || codec->chan_state[c] != GPDM_POSE_COLUMN) continue;
-            codec->col_chan[j] = c;
-            codec->col_role[j] = r;
-            codec->col_mean[j] = codec->center ? codec->chan_const[c] : 0.0;
-            codec->chan_col[c] = j;
-            j++;
-        }
+    order_columns(codec);
     rc = make_data(codec, &f, data, err);
 
 done:
@@ -755,6 +782,103 @@ static double rewrap(double v, double lo, double hi)
     return w;
 }
 
+/* For a heading: the root's rotation axes in decomposition order, M = R(dax[0]) R(dax[1])
+ * R(dax[2]), and dchan[m] the channel that holds angle m. The root needs three distinct
+ * rotation axes and translations along x and z. */
+static int heading_axes(const gpdm_skel *s, int dax[3], int dchan[3], gpdm_err *err)
+{
+    const gpdm_joint *root = &s->joints[0];
+    int nrot = 0, rot_chan[6], rot_axis[6], has_t[3] = {0, 0, 0};
+    for (int k = 0; k < root->nchan; k++) {
+        if (root->chan[k] >= GPDM_CH_RX) {
+            rot_chan[nrot] = root->chan_first + k;
+            rot_axis[nrot++] = (int)root->chan[k] - GPDM_CH_RX;
+        } else {
+            has_t[root->chan[k]] = 1;
+        }
+    }
+    if (nrot != 3 || rot_axis[0] == rot_axis[1] || rot_axis[1] == rot_axis[2] ||
+        rot_axis[0] == rot_axis[2])
+        return gpdm_err_set(err, GPDM_ERR_UNSUPPORTED,
+                            "pose: a heading needs a root with three distinct rotation "
+                            "axes (%s has %d rotation channels)",
+                            root->name, nrot);
+    if (!has_t[0] || !has_t[2])
+        return gpdm_err_set(err, GPDM_ERR_UNSUPPORTED,
+                            "pose: a heading needs root translation channels along x and z");
+    int asf = s->kind == GPDM_SKEL_ASF; /* ASF: M = R(c3) R(c2) R(c1) */
+    for (int m = 0; m < 3; m++) {
+        int src = asf ? 2 - m : m;
+        dax[m] = rot_axis[src];
+        dchan[m] = rot_chan[src];
+    }
+    return GPDM_OK;
+}
+
+/* Channel values of frame t into row: column values of Y plus their mean, the constants
+ * elsewhere. Returns the first column that is not finite, -1 when all are. */
+static int decode_values(const gpdm_pose_codec *codec, const double *Y, int t, int ldy, double *row)
+{
+    for (int c = 0; c < codec->nchan; c++) {
+        int j = codec->chan_col[c];
+        double v = codec->chan_const[c];
+        if (j >= 0) {
+            v = Y[(size_t)t + (size_t)j * (size_t)ldy] + codec->col_mean[j];
+            if (!isfinite(v)) return j;
+        }
+        row[c] = v;
+    }
+    return -1;
+}
+
+/* The root path at frame t: pos[] starts at o's start and then adds the velocities in row
+ * (turned by Ry when turn); row's root translations get the position. */
+static void root_path(const gpdm_skel *s, const gpdm_pose_codec *codec,
+                      const gpdm_pose_decode_opts *o, int t, int turn, const double Ry[9],
+                      double pos[3], double *row)
+{
+    const gpdm_joint *root = &s->joints[0];
+    double vel[3] = {0, 0, 0};
+    for (int k = 0; k < root->nchan; k++)
+        if (root->chan[k] <= GPDM_CH_TZ) vel[root->chan[k]] = row[root->chan_first + k];
+    if (t == 0) {
+        pos[0] = o->start_x;
+        pos[1] = o->height_given ? o->start_y : codec->root_start[1];
+        pos[2] = o->start_z;
+    } else if (turn) {
+        for (int i = 0; i < 3; i++)
+            pos[i] += Ry[3 * i] * vel[0] + Ry[3 * i + 1] * vel[1] + Ry[3 * i + 2] * vel[2];
+    } else {
+        for (int i = 0; i < 3; i++)
+            pos[i] += vel[i];
+    }
+    for (int k = 0; k < root->nchan; k++)
+        if (root->chan[k] <= GPDM_CH_TZ)
+            row[root->chan_first + k] = pos[root->chan[k]] - root->offset[root->chan[k]];
+}
+
+/* Root orientation at frame t turned by the heading: L' = Ry L, back into the root's
+ * channels dchan (axes dax), the angles nearest those of the frame before (prev). */
+static void turn_root(const gpdm_skel *s, int t, const double Ry[9], const int dax[3],
+                      const int dchan[3], double prev[3], double *row)
+{
+    double C[9], CT[9];
+    memcpy(C, s->joints[0].C, sizeof C);
+    gpdm_mat3_transpose(C, CT);
+    double L[9], M[9], tr[3], ref[3], ang[3] = {0.0, 0.0, 0.0};
+    gpdm_skel_joint_local(s, 0, row, L, tr);
+    gpdm_mat3_mul(Ry, L, L);
+    gpdm_mat3_mul(CT, L, M);
+    gpdm_mat3_mul(M, C, M);
+    for (int m = 0; m < 3; m++)
+        ref[m] = t == 0 ? row[dchan[m]] : prev[m];
+    euler_decompose(dax, M, ref, ang);
+    for (int m = 0; m < 3; m++) {
+        row[dchan[m]] = ang[m];
+        prev[m] = ang[m];
+    }
+}
+
 int gpdm_pose_decode(const gpdm_pose_codec *codec, const gpdm_skel *s, const double *Y, int T,
                      int ldy, const gpdm_pose_decode_opts *o_in, gpdm_motion *out, gpdm_err *err)
 {
@@ -774,92 +898,27 @@ int gpdm_pose_decode(const gpdm_pose_codec *codec, const gpdm_skel *s, const dou
         !isfinite(o.heading_deg))
         return gpdm_err_set(err, GPDM_ERR_INVALID, "pose: non-finite start or heading");
 
-    const gpdm_joint *root = &s->joints[0];
-    int nrot = 0, rot_chan[6], rot_axis[6], has_t[3] = {0, 0, 0};
-    for (int k = 0; k < root->nchan; k++) {
-        if (root->chan[k] >= GPDM_CH_RX) {
-            rot_chan[nrot] = root->chan_first + k;
-            rot_axis[nrot++] = (int)root->chan[k] - GPDM_CH_RX;
-        } else {
-            has_t[root->chan[k]] = 1;
-        }
-    }
     int turn = o.heading_deg != 0.0;
     /* decomposition order: M = R(dax[0]) R(dax[1]) R(dax[2]), dchan[m] holds angle m */
     int dax[3] = {0, 0, 0}, dchan[3] = {0, 0, 0};
-    if (turn) {
-        if (nrot != 3 || rot_axis[0] == rot_axis[1] || rot_axis[1] == rot_axis[2] ||
-            rot_axis[0] == rot_axis[2])
-            return gpdm_err_set(err, GPDM_ERR_UNSUPPORTED,
-                                "pose: a heading needs a root with three distinct rotation "
-                                "axes (%s has %d rotation channels)",
-                                root->name, nrot);
-        if (!has_t[0] || !has_t[2])
-            return gpdm_err_set(err, GPDM_ERR_UNSUPPORTED,
-                                "pose: a heading needs root translation channels along x and z");
-        int asf = s->kind == GPDM_SKEL_ASF; /* ASF: M = R(c3) R(c2) R(c1) */
-        for (int m = 0; m < 3; m++) {
-            int src = asf ? 2 - m : m;
-            dax[m] = rot_axis[src];
-            dchan[m] = rot_chan[src];
-        }
-    }
+    if (turn && (rc = heading_axes(s, dax, dchan, err))) return rc;
     rc = gpdm_motion_alloc(out, T, s->nchan, codec->frame_time * codec->step, err);
     if (rc) return rc;
 
-    double Ry[9], C[9], CT[9];
+    double Ry[9];
     gpdm_rot_axis(1, o.heading_deg, Ry);
-    memcpy(C, root->C, sizeof C);
-    gpdm_mat3_transpose(C, CT);
     double pos[3], prev[3] = {0, 0, 0};
     int nchan = s->nchan;
     for (int t = 0; t < T; t++) {
         double *row = out->data + (size_t)t * (size_t)nchan;
-        for (int c = 0; c < nchan; c++) {
-            int j = codec->chan_col[c];
-            double v = codec->chan_const[c];
-            if (j >= 0) {
-                v = Y[(size_t)t + (size_t)j * (size_t)ldy] + codec->col_mean[j];
-                if (!isfinite(v)) {
-                    gpdm_motion_free(out);
-                    return gpdm_err_set(err, GPDM_ERR_NUMERIC,
-                                        "pose: decoded frame %d column %d is not finite", t + 1,
-                                        j);
-                }
-            }
-            row[c] = v;
+        int bad = decode_values(codec, Y, t, ldy, row);
+        if (bad >= 0) {
+            gpdm_motion_free(out);
+            return gpdm_err_set(err, GPDM_ERR_NUMERIC,
+                                "pose: decoded frame %d column %d is not finite", t + 1, bad);
         }
-        /* root path */
-        double vel[3] = {0, 0, 0};
-        for (int k = 0; k < root->nchan; k++)
-            if (root->chan[k] <= GPDM_CH_TZ) vel[root->chan[k]] = row[root->chan_first + k];
-        if (t == 0) {
-            pos[0] = o.start_x;
-            pos[1] = o.height_given ? o.start_y : codec->root_start[1];
-            pos[2] = o.start_z;
-        } else if (turn) {
-            for (int i = 0; i < 3; i++)
-                pos[i] += Ry[3 * i] * vel[0] + Ry[3 * i + 1] * vel[1] + Ry[3 * i + 2] * vel[2];
-        } else {
-            for (int i = 0; i < 3; i++) pos[i] += vel[i];
-        }
-        for (int k = 0; k < root->nchan; k++)
-            if (root->chan[k] <= GPDM_CH_TZ)
-                row[root->chan_first + k] = pos[root->chan[k]] - root->offset[root->chan[k]];
-        /* root orientation: L' = Ry L, back into the root's channels */
-        if (turn) {
-            double L[9], M[9], tr[3], ref[3], ang[3] = {0.0, 0.0, 0.0};
-            gpdm_skel_joint_local(s, 0, row, L, tr);
-            gpdm_mat3_mul(Ry, L, L);
-            gpdm_mat3_mul(CT, L, M);
-            gpdm_mat3_mul(M, C, M);
-            for (int m = 0; m < 3; m++) ref[m] = t == 0 ? row[dchan[m]] : prev[m];
-            euler_decompose(dax, M, ref, ang);
-            for (int m = 0; m < 3; m++) {
-                row[dchan[m]] = ang[m];
-                prev[m] = ang[m];
-            }
-        }
+        root_path(s, codec, &o, t, turn, Ry, pos, row);
+        if (turn) turn_root(s, t, Ry, dax, dchan, prev, row);
         if (o.rewrap)
             for (int c = 0; c < nchan; c++)
                 if (is_rot_role(codec->chan_role[c]))
@@ -938,22 +997,172 @@ static int parse_fail(gpdm_err *err, const char *path, int line, const char *fmt
 
 enum { K_NCHAN, K_STEP, K_FT, K_UNWRAP, K_CENTER, K_DROP, K_TOL, K_START, K_NCOL, K_COUNT };
 
+static const char *const k_codec_keys[K_COUNT] = {
+    "pose.nchan",         "pose.step",      "pose.frame_time", "pose.unwrap", "pose.center",
+    "pose.drop_constant", "pose.const_tol", "pose.root_start", "pose.ncol"};
+
+/* The codec readers below report a parse error at `line` of `path` through this. */
+#define CODEC_FAIL(...) return parse_fail(err, path, line, __VA_ARGS__)
+
+/* The first line, "pose_codec VERSION" (key and the rest p). */
+static int codec_read_header(const char *key, char *p, const char *path, int line, gpdm_err *err)
+{
+    long v;
+    if (strcmp(key, "pose_codec") != 0)
+        CODEC_FAIL("expected 'pose_codec %d', got '%s'", GPDM_POSE_CODEC_VERSION, key);
+    if (!get_int(&p, 0, 1000000, &v)) CODEC_FAIL("bad pose codec version");
+    if (v != GPDM_POSE_CODEC_VERSION)
+        CODEC_FAIL("pose codec version %ld is not supported (this program reads %d)", v,
+                   GPDM_POSE_CODEC_VERSION);
+    return GPDM_OK;
+}
+
+/* "pose.end" (p: the rest of the line): every key seen, ncol_read columns for c->D, as
+ * many channels in state 'col'. */
+static int codec_read_end(char *p, const int seen[K_COUNT], int ncol_read, const gpdm_pose_codec *c,
+                          const char *path, int line, gpdm_err *err)
+{
+    if (gpdm_tok(&p)) CODEC_FAIL("trailing text after 'pose.end'");
+    for (int k = 0; k < K_COUNT; k++)
+        if (!seen[k]) CODEC_FAIL("'pose.end' before '%s'", k_codec_keys[k]);
+    if (ncol_read != c->D) CODEC_FAIL("%d of %d 'pose.col' lines", ncol_read, c->D);
+    int ncolstate = 0;
+    for (int i = 0; i < c->nchan; i++)
+        ncolstate += c->chan_state[i] == GPDM_POSE_COLUMN;
+    if (ncolstate != c->D)
+        CODEC_FAIL("%d channels have state 'col' but there are %d columns", ncolstate, c->D);
+    return GPDM_OK;
+}
+
+/* "pose.chan I NAME ROLE STATE CONST LO HI" (p: after the key), channel I = nchan_read of
+ * out. */
+static int codec_read_chan(char *p, const int seen[K_COUNT], int nchan_read, gpdm_pose_codec *out,
+                           const char *path, int line, gpdm_err *err)
+{
+    long c;
+    if (!seen[K_NCHAN]) CODEC_FAIL("'pose.chan' before 'pose.nchan'");
+    if (seen[K_NCOL]) CODEC_FAIL("'pose.chan' after 'pose.ncol'");
+    if (!get_int(&p, 0, out->nchan - 1, &c) || c != nchan_read)
+        CODEC_FAIL("expected channel index %d", nchan_read);
+    char *name = gpdm_tok(&p);
+    if (!name || strlen(name) >= GPDM_POSE_NAME_MAX || !strchr(name, '.'))
+        CODEC_FAIL("bad channel name");
+    memcpy(out->chan_name[c], name, strlen(name) + 1);
+    if (!parse_role(gpdm_tok(&p), &out->chan_role[c]))
+        CODEC_FAIL("bad channel role (rootrot rootvel angle trans)");
+    if (!parse_state(gpdm_tok(&p), &out->chan_state[c]))
+        CODEC_FAIL("bad channel state (col drop out)");
+    if (!get_dbl(&p, &out->chan_const[c]) || !get_dbl(&p, &out->chan_lo[c]) ||
+        !get_dbl(&p, &out->chan_hi[c]))
+        CODEC_FAIL("channel %ld needs three finite numbers: constant, low, high", c);
+    if (out->chan_lo[c] > out->chan_hi[c]) CODEC_FAIL("channel %ld: low > high", c);
+    if (gpdm_tok(&p)) CODEC_FAIL("trailing text");
+    return GPDM_OK;
+}
+
+/* "pose.col J CHAN ROLE MEAN" (p: after the key), column J = ncol_read of out. */
+static int codec_read_col(char *p, const int seen[K_COUNT], int ncol_read, gpdm_pose_codec *out,
+                          const char *path, int line, gpdm_err *err)
+{
+    long j, c;
+    gpdm_pose_role r;
+    if (!seen[K_NCOL]) CODEC_FAIL("'pose.col' before 'pose.ncol'");
+    if (!get_int(&p, 0, out->D - 1, &j) || j != ncol_read)
+        CODEC_FAIL("expected column index %d", ncol_read);
+    if (!get_int(&p, 0, out->nchan - 1, &c)) CODEC_FAIL("bad channel index");
+    if (!parse_role(gpdm_tok(&p), &r)) CODEC_FAIL("bad column role");
+    if (!get_dbl(&p, &out->col_mean[j])) CODEC_FAIL("bad column mean");
+    if (gpdm_tok(&p)) CODEC_FAIL("trailing text");
+    if (out->chan_state[c] != GPDM_POSE_COLUMN)
+        CODEC_FAIL("column %ld: channel %ld has state '%s'", j, c, state_name(out->chan_state[c]));
+    if (out->chan_col[c] >= 0)
+        CODEC_FAIL("column %ld: channel %ld is already column %d", j, c, out->chan_col[c]);
+    if (r != out->chan_role[c])
+        CODEC_FAIL("column %ld has role '%s' but channel %ld has '%s'", j, role_name(r), c,
+                   role_name(out->chan_role[c]));
+    out->col_chan[j] = (int)c;
+    out->col_role[j] = r;
+    out->chan_col[c] = (int)j;
+    return GPDM_OK;
+}
+
+/* The value of key k (one of k_codec_keys, named key) from p into out; pose.nchan and
+ * pose.ncol allocate out's per-channel and per-column arrays. */
+static int codec_read_value(int k, const char *key, char **p, const int seen[K_COUNT],
+                            int nchan_read, gpdm_pose_codec *out, const char *path, int line,
+                            gpdm_err *err)
+{
+    long v;
+    double d;
+    switch (k) {
+    case K_NCHAN:
+        if (!get_int(p, 1, 100000, &v)) CODEC_FAIL("bad channel count (1..100000)");
+        if (codec_alloc_chan(out, (int)v))
+            return gpdm_err_set(err, GPDM_ERR_NOMEM, "%s: out of memory", path);
+        break;
+    case K_STEP:
+        if (!get_int(p, 1, 1000000, &v)) CODEC_FAIL("bad subsampling step (integer >= 1)");
+        out->step = (int)v;
+        break;
+    case K_FT:
+        if (!get_dbl(p, &d) || !(d > 0)) CODEC_FAIL("bad frame time (seconds > 0)");
+        out->frame_time = d;
+        break;
+    case K_UNWRAP:
+    case K_CENTER:
+    case K_DROP:
+        if (!get_int(p, 0, 1, &v)) CODEC_FAIL("'%s' must be 0 or 1", key);
+        if (k == K_UNWRAP) out->unwrap = (int)v;
+        if (k == K_CENTER) out->center = (int)v;
+        if (k == K_DROP) out->drop_constant = (int)v;
+        break;
+    case K_TOL:
+        if (!get_dbl(p, &d) || d < 0) CODEC_FAIL("bad constant tolerance");
+        out->const_tol = d;
+        break;
+    case K_START:
+        for (int i = 0; i < 3; i++)
+            if (!get_dbl(p, &out->root_start[i])) CODEC_FAIL("root start needs 3 numbers");
+        break;
+    case K_NCOL:
+        if (!seen[K_NCHAN]) CODEC_FAIL("'pose.ncol' before 'pose.nchan'");
+        if (nchan_read != out->nchan)
+            CODEC_FAIL("'pose.ncol' after %d of %d 'pose.chan' lines", nchan_read, out->nchan);
+        if (!get_int(p, 1, out->nchan, &v)) CODEC_FAIL("bad column count (1..%d)", out->nchan);
+        if (codec_alloc_col(out, (int)v))
+            return gpdm_err_set(err, GPDM_ERR_NOMEM, "%s: out of memory", path);
+        break;
+    }
+    return GPDM_OK;
+}
+
+/* A "pose.<key> value..." line (key, the rest p) for one of k_codec_keys, each at most
+ * once (seen). */
+static int codec_read_key(const char *key, char *p, int seen[K_COUNT], int nchan_read,
+                          gpdm_pose_codec *out, const char *path, int line, gpdm_err *err)
+{
+    int k;
+    for (k = 0; k < K_COUNT; k++)
+        if (strcmp(key, k_codec_keys[k]) == 0) break;
+    if (k == K_COUNT) CODEC_FAIL("unknown key '%s'", key);
+    if (seen[k]) CODEC_FAIL("'%s' given twice", key);
+    int rc = codec_read_value(k, key, &p, seen, nchan_read, out, path, line, err);
+    if (rc) return rc;
+    if (gpdm_tok(&p)) CODEC_FAIL("trailing text after '%s'", key);
+    seen[k] = 1;
+    return GPDM_OK;
+}
+
+#undef CODEC_FAIL
+
 int gpdm_pose_codec_read(gpdm_text *t, gpdm_pose_codec *out, gpdm_err *err)
 {
     gpdm_pose_codec_free(out);
     const char *path = (t && t->path) ? t->path : "(codec)";
-    static const char *keys[K_COUNT] = {"pose.nchan",  "pose.step",   "pose.frame_time",
-                                        "pose.unwrap", "pose.center", "pose.drop_constant",
-                                        "pose.const_tol", "pose.root_start", "pose.ncol"};
     int seen[K_COUNT] = {0};
     int nchan_read = 0, ncol_read = 0, header = 0, rc = GPDM_OK;
     char *line;
     if (!t) return gpdm_err_set(err, GPDM_ERR_INVALID, "pose: no text to read the codec from");
-#define FAIL(...)                                      \
-    do {                                               \
-        rc = parse_fail(err, path, t->line, __VA_ARGS__); \
-        goto fail;                                     \
-    } while (0)
     for (;;) {
         line = gpdm_text_next(t);
         if (!line) {
@@ -965,122 +1174,22 @@ int gpdm_pose_codec_read(gpdm_text *t, gpdm_pose_codec *out, gpdm_err *err)
         char *key = gpdm_tok(&p);
         if (!key || key[0] == '#') continue;
         if (!header) {
-            long v;
-            if (strcmp(key, "pose_codec") != 0) FAIL("expected 'pose_codec %d', got '%s'",
-                                                     GPDM_POSE_CODEC_VERSION, key);
-            if (!get_int(&p, 0, 1000000, &v)) FAIL("bad pose codec version");
-            if (v != GPDM_POSE_CODEC_VERSION)
-                FAIL("pose codec version %ld is not supported (this program reads %d)", v,
-                     GPDM_POSE_CODEC_VERSION);
-            header = 1;
+            rc = codec_read_header(key, p, path, t->line, err);
+            if (!rc) header = 1;
         } else if (strcmp(key, "pose.end") == 0) {
-            if (gpdm_tok(&p)) FAIL("trailing text after 'pose.end'");
-            for (int k = 0; k < K_COUNT; k++)
-                if (!seen[k]) FAIL("'pose.end' before '%s'", keys[k]);
-            if (ncol_read != out->D) FAIL("%d of %d 'pose.col' lines", ncol_read, out->D);
-            int ncolstate = 0;
-            for (int c = 0; c < out->nchan; c++) ncolstate += out->chan_state[c] == GPDM_POSE_COLUMN;
-            if (ncolstate != out->D)
-                FAIL("%d channels have state 'col' but there are %d columns", ncolstate, out->D);
-            return GPDM_OK;
+            rc = codec_read_end(p, seen, ncol_read, out, path, t->line, err);
+            if (!rc) return GPDM_OK;
         } else if (strcmp(key, "pose.chan") == 0) {
-            long c;
-            if (!seen[K_NCHAN]) FAIL("'pose.chan' before 'pose.nchan'");
-            if (seen[K_NCOL]) FAIL("'pose.chan' after 'pose.ncol'");
-            if (!get_int(&p, 0, out->nchan - 1, &c) || c != nchan_read)
-                FAIL("expected channel index %d", nchan_read);
-            char *name = gpdm_tok(&p);
-            if (!name || strlen(name) >= GPDM_POSE_NAME_MAX || !strchr(name, '.'))
-                FAIL("bad channel name");
-            memcpy(out->chan_name[c], name, strlen(name) + 1);
-            if (!parse_role(gpdm_tok(&p), &out->chan_role[c]))
-                FAIL("bad channel role (rootrot rootvel angle trans)");
-            if (!parse_state(gpdm_tok(&p), &out->chan_state[c]))
-                FAIL("bad channel state (col drop out)");
-            if (!get_dbl(&p, &out->chan_const[c]) || !get_dbl(&p, &out->chan_lo[c]) ||
-                !get_dbl(&p, &out->chan_hi[c]))
-                FAIL("channel %ld needs three finite numbers: constant, low, high", c);
-            if (out->chan_lo[c] > out->chan_hi[c]) FAIL("channel %ld: low > high", c);
-            if (gpdm_tok(&p)) FAIL("trailing text");
-            nchan_read++;
+            rc = codec_read_chan(p, seen, nchan_read, out, path, t->line, err);
+            if (!rc) nchan_read++;
         } else if (strcmp(key, "pose.col") == 0) {
-            long j, c;
-            gpdm_pose_role r;
-            if (!seen[K_NCOL]) FAIL("'pose.col' before 'pose.ncol'");
-            if (!get_int(&p, 0, out->D - 1, &j) || j != ncol_read)
-                FAIL("expected column index %d", ncol_read);
-            if (!get_int(&p, 0, out->nchan - 1, &c)) FAIL("bad channel index");
-            if (!parse_role(gpdm_tok(&p), &r)) FAIL("bad column role");
-            if (!get_dbl(&p, &out->col_mean[j])) FAIL("bad column mean");
-            if (gpdm_tok(&p)) FAIL("trailing text");
-            if (out->chan_state[c] != GPDM_POSE_COLUMN)
-                FAIL("column %ld: channel %ld has state '%s'", j, c,
-                     state_name(out->chan_state[c]));
-            if (out->chan_col[c] >= 0) FAIL("column %ld: channel %ld is already column %d", j, c,
-                                            out->chan_col[c]);
-            if (r != out->chan_role[c])
-                FAIL("column %ld has role '%s' but channel %ld has '%s'", j, role_name(r), c,
-                     role_name(out->chan_role[c]));
-            out->col_chan[j] = (int)c;
-            out->col_role[j] = r;
-            out->chan_col[c] = (int)j;
-            ncol_read++;
+            rc = codec_read_col(p, seen, ncol_read, out, path, t->line, err);
+            if (!rc) ncol_read++;
         } else {
-            int k;
-            for (k = 0; k < K_COUNT; k++)
-                if (strcmp(key, keys[k]) == 0) break;
-            if (k == K_COUNT) FAIL("unknown key '%s'", key);
-            if (seen[k]) FAIL("'%s' given twice", key);
-            long v;
-            double d;
-            switch (k) {
-            case K_NCHAN:
-                if (!get_int(&p, 1, 100000, &v)) FAIL("bad channel count (1..100000)");
-                if (codec_alloc_chan(out, (int)v)) {
-                    rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "%s: out of memory", path);
-                    goto fail;
-                }
-                break;
-            case K_STEP:
-                if (!get_int(&p, 1, 1000000, &v)) FAIL("bad subsampling step (integer >= 1)");
-                out->step = (int)v;
-                break;
-            case K_FT:
-                if (!get_dbl(&p, &d) || !(d > 0)) FAIL("bad frame time (seconds > 0)");
-                out->frame_time = d;
-                break;
-            case K_UNWRAP:
-            case K_CENTER:
-            case K_DROP:
-                if (!get_int(&p, 0, 1, &v)) FAIL("'%s' must be 0 or 1", key);
-                if (k == K_UNWRAP) out->unwrap = (int)v;
-                if (k == K_CENTER) out->center = (int)v;
-                if (k == K_DROP) out->drop_constant = (int)v;
-                break;
-            case K_TOL:
-                if (!get_dbl(&p, &d) || d < 0) FAIL("bad constant tolerance");
-                out->const_tol = d;
-                break;
-            case K_START:
-                for (int i = 0; i < 3; i++)
-                    if (!get_dbl(&p, &out->root_start[i])) FAIL("root start needs 3 numbers");
-                break;
-            case K_NCOL:
-                if (!seen[K_NCHAN]) FAIL("'pose.ncol' before 'pose.nchan'");
-                if (nchan_read != out->nchan)
-                    FAIL("'pose.ncol' after %d of %d 'pose.chan' lines", nchan_read, out->nchan);
-                if (!get_int(&p, 1, out->nchan, &v)) FAIL("bad column count (1..%d)", out->nchan);
-                if (codec_alloc_col(out, (int)v)) {
-                    rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "%s: out of memory", path);
-                    goto fail;
-                }
-                break;
-            }
-            if (gpdm_tok(&p)) FAIL("trailing text after '%s'", key);
-            seen[k] = 1;
+            rc = codec_read_key(key, p, seen, nchan_read, out, path, t->line, err);
         }
+        if (rc) goto fail;
     }
-#undef FAIL
 fail:
     gpdm_pose_codec_free(out);
     return rc ? rc : GPDM_ERR_PARSE;

@@ -343,6 +343,262 @@ static int read_value(const char *path, int line, kv *e, char *p, gpdm_err *err)
     return GPDM_OK;
 }
 
+/* The first line: "<magic> <version>" with a version this program reads. */
+static int read_magic(gpdm_text *t, const char *path, gpdm_err *err)
+{
+    char *line = gpdm_text_next(t);
+    char *p = line;
+    char *magic = gpdm_tok(&p);
+    long v;
+    if (!magic || strcmp(magic, GPDM_MODEL_MAGIC))
+        return pfail(err, path, t->line, "not a gpdm model (the first line must be '%s %d')",
+                     GPDM_MODEL_MAGIC, GPDM_MODEL_VERSION);
+    char *vt = gpdm_tok(&p);
+    if (!gpdm_parse_int(vt, &v) || v < 1 || gpdm_tok(&p))
+        return pfail(err, path, t->line, "bad model format version '%s'", vt ? vt : "");
+    if (v > GPDM_MODEL_VERSION)
+        return pfail(err, path, t->line,
+                     "model format version %ld is newer than this program reads (%d)", v,
+                     GPDM_MODEL_VERSION);
+    return GPDM_OK;
+}
+
+/* the first 4 are required; "curve" (the learning curve) is optional */
+enum { NMAT = 5, NMAT_REQUIRED = 4, MAT_CURVE = 4 };
+
+/* What gpdm_model_io_load has read besides the model's own fields. */
+typedef struct loaded {
+    kv tab[MAX_KEYS]; /* the keys, pointing into the model; .line once read */
+    int nk;
+    mat mats[NMAT];                      /* starts, W, X, Y, curve */
+    int nmot_read;                       /* 'motion' lines so far */
+    int codec_line;                      /* line of 'pose_codec', 0 = not read */
+    int end_line;                        /* line of 'end', 0 = not read */
+    char (*mpaths)[GPDM_MODEL_PATH_MAX]; /* the 'motion' paths ('motions' of them) */
+} loaded;
+
+/* "pose_codec ..." at line ln (key and the rest p, cut by gpdm_tok): the codec block, read
+ * by the codec reader from its first line on. */
+static int read_codec_block(gpdm_text *t, char *key, char *p, int ln, int *codec_line,
+                            gpdm_pose_codec *codec, const char *path, gpdm_err *err)
+{
+    if (*codec_line)
+        return pfail(err, path, ln, "'pose_codec' given twice (first on line %d)", *codec_line);
+    *codec_line = ln;
+    /* the codec reader wants its own first line: rebuild it from the tokens */
+    gpdm_text_unget(t);
+    /* gpdm_tok cut the line at the key: put the separator back */
+    if (p > key + strlen(key)) key[strlen(key)] = ' ';
+    return gpdm_pose_codec_read(t, codec, err);
+}
+
+/* "motion PATH" at line ln (p: the path): the next of the m->nmotion paths in ld. */
+static int read_motion_line(const char *p, int ln, const gpdm_model *m, loaded *ld,
+                            const char *path, gpdm_err *err)
+{
+    if (!line_of(ld->tab, ld->nk, &m->nmotion))
+        return pfail(err, path, ln, "'motion' before 'motions'");
+    if (ld->nmot_read >= m->nmotion)
+        return pfail(err, path, ln, "more 'motion' lines than 'motions' %d", m->nmotion);
+    if (strlen(p) >= GPDM_MODEL_PATH_MAX) return pfail(err, path, ln, "motion path too long");
+    memcpy(ld->mpaths[ld->nmot_read++], p, strlen(p) + 1);
+    return GPDM_OK;
+}
+
+/* "<key> ROWS COLS" at line ln (p: the shape) and the matrix body after it into mt. */
+static int read_matrix_block(gpdm_text *t, mat *mt, int integers, const char *key, char *p, int ln,
+                             const char *path, gpdm_err *err)
+{
+    long r, c;
+    if (mt->line)
+        return pfail(err, path, ln, "matrix '%s' given twice (first on line %d)", key, mt->line);
+    if (!gpdm_parse_int(gpdm_tok(&p), &r) || !gpdm_parse_int(gpdm_tok(&p), &c) || r < 1 || c < 1 ||
+        r > (1L << 24) || c > (1L << 24) || gpdm_tok(&p))
+        return pfail(err, path, ln, "matrix '%s' needs a shape 'ROWS COLS' (both >= 1)", key);
+    mt->rows = (int)r;
+    mt->cols = (int)c;
+    mt->line = ln;
+    return read_matrix(t, mt, integers, err);
+}
+
+/* "<key> value..." at line ln (p: the values) for a key of the table; 'motions' also makes
+ * room for the paths in ld->mpaths. */
+static int read_key_line(const gpdm_text *t, const char *key, char *p, int ln, const gpdm_model *m,
+                         loaded *ld, const char *path, gpdm_err *err)
+{
+    int k;
+    for (k = 0; k < ld->nk; k++)
+        if (!strcmp(key, ld->tab[k].key)) break;
+    if (k == ld->nk) return pfail(err, path, ln, "unknown key '%s'", key);
+    if (ld->tab[k].line)
+        return pfail(err, path, ln, "'%s' given twice (first on line %d)", key, ld->tab[k].line);
+    int rc = read_value(path, ln, &ld->tab[k], p, err);
+    if (rc) return rc;
+    ld->tab[k].line = ln;
+    if (ld->tab[k].ptr == &m->nmotion && m->nmotion > 0) {
+        /* each 'motion' line takes at least 8 bytes: refuse a count this file cannot
+         * hold before allocating nmotion paths of GPDM_MODEL_PATH_MAX bytes */
+        if ((size_t)m->nmotion > t->len / 8 + 1)
+            return pfail(err, path, ln, "'motions %d' is more than the file can hold (truncated?)",
+                         m->nmotion);
+        ld->mpaths = calloc((size_t)m->nmotion, sizeof *ld->mpaths);
+        if (!ld->mpaths) return gpdm_err_set(err, GPDM_ERR_NOMEM, "%s: out of memory", path);
+    }
+    return GPDM_OK;
+}
+
+/* The lines after the first, up to and including 'end', into m and ld. */
+static int read_lines(gpdm_text *t, gpdm_model *m, loaded *ld, const char *path, gpdm_err *err)
+{
+    char *line;
+    while ((line = gpdm_text_next(t))) {
+        int ln = t->line, rc;
+        char *p = line;
+        char *key = gpdm_tok(&p);
+        if (!key || key[0] == '#') continue;
+        if (ld->end_line) return pfail(err, path, ln, "text after 'end'");
+        if (!strcmp(key, "end")) {
+            if (gpdm_tok(&p)) return pfail(err, path, ln, "trailing text after 'end'");
+            ld->end_line = ln;
+            continue;
+        }
+        int mi;
+        for (mi = 0; mi < NMAT; mi++)
+            if (!strcmp(key, ld->mats[mi].name)) break;
+        if (!strcmp(key, "pose_codec"))
+            rc = read_codec_block(t, key, p, ln, &ld->codec_line, &m->codec, path, err);
+        else if (!strcmp(key, "motion"))
+            rc = read_motion_line(p, ln, m, ld, path, err);
+        else if (mi < NMAT)
+            rc = read_matrix_block(t, &ld->mats[mi], mi == 0, key, p, ln, path, err);
+        else
+            rc = read_key_line(t, key, p, ln, m, ld, path, err);
+        if (rc) return rc;
+    }
+    if (!ld->end_line) return pfail(err, path, t->line, "file ends without 'end' (truncated)");
+    return GPDM_OK;
+}
+
+/* Everything required is there (keys, codec, matrices, motion lines) with the shapes the
+ * model's sizes give. */
+static int check_complete(const gpdm_model *m, const loaded *ld, const char *path, gpdm_err *err)
+{
+    const int end_line = ld->end_line;
+    const mat *mats = ld->mats;
+    for (int k = 0; k < ld->nk; k++)
+        if (!ld->tab[k].line && !ld->tab[k].optional)
+            return pfail(err, path, end_line, "missing key '%s'", ld->tab[k].key);
+    if (!ld->codec_line)
+        return pfail(err, path, end_line, "missing the pose codec block ('pose_codec')");
+    for (int i = 0; i < NMAT_REQUIRED; i++)
+        if (!mats[i].line) return pfail(err, path, end_line, "missing matrix '%s'", mats[i].name);
+    if (ld->nmot_read != m->nmotion)
+        return pfail(err, path, end_line, "%d 'motion' lines, 'motions' says %d", ld->nmot_read,
+                     m->nmotion);
+    int want[4][2] = {{1, m->S + 1}, {1, m->D}, {m->N, m->q}, {m->N, m->D}};
+    for (int i = 0; i < 4; i++)
+        if (mats[i].rows != want[i][0] || mats[i].cols != want[i][1])
+            return pfail(err, path, mats[i].line, "matrix '%s' is %d x %d, the model needs %d x %d",
+                         mats[i].name, mats[i].rows, mats[i].cols, want[i][0], want[i][1]);
+    return GPDM_OK;
+}
+
+/* The learning curve cv, when there is one: see gpdm_model.h, LEARNING CURVE. */
+static int check_curve(const gpdm_model *m, const mat *cv, const char *path, gpdm_err *err)
+{
+    if (!cv->line) return GPDM_OK;
+    if (cv->cols != GPDM_MODEL_CURVE_COLS)
+        return pfail(err, path, cv->line,
+                     "matrix 'curve' has %d columns, it needs %d (iteration, L, |g|, rms)",
+                     cv->cols, GPDM_MODEL_CURVE_COLS);
+    for (int r = 0; r < cv->rows; r++) {
+        const double it = cv->a[r], gn = cv->a[r + 2 * (size_t)cv->rows],
+                     rms = cv->a[r + 3 * (size_t)cv->rows];
+        if (!(it >= 0) || it != floor(it) || it > m->iterations || (r > 0 && !(it > cv->a[r - 1])))
+            return pfail(err, path, cv->line,
+                         "curve row %d: iteration %.17g (whole numbers, increasing, at most "
+                         "'iterations' %d)",
+                         r + 1, it, m->iterations);
+        if (!(gn >= 0) || !(rms >= 0 || rms == -1))
+            return pfail(err, path, cv->line, "curve row %d: |g| %.17g or rms %.17g out of range",
+                         r + 1, gn, rms);
+    }
+    return GPDM_OK;
+}
+
+/* The values that must agree with each other: optimizer, codec width, q, S, the sequence
+ * starts and W. */
+static int check_values(const gpdm_model *m, const loaded *ld, const char *path, gpdm_err *err)
+{
+    const kv *tab = ld->tab;
+    const int nk = ld->nk;
+    const mat *mats = ld->mats;
+    if (strcmp(m->settings.optimizer, "scg") && strcmp(m->settings.optimizer, "lbfgs"))
+        return pfail(err, path, line_of(tab, nk, m->settings.optimizer),
+                     "'learn.optimizer' must be scg or lbfgs");
+    if (m->codec.D != m->D)
+        return pfail(err, path, ld->codec_line, "the pose codec has %d columns, D is %d",
+                     m->codec.D, m->D);
+    if (m->q > m->D)
+        return pfail(err, path, line_of(tab, nk, &m->q), "q = %d is larger than D = %d", m->q,
+                     m->D);
+    if (m->S > m->N)
+        return pfail(err, path, line_of(tab, nk, &m->S), "S = %d sequences for N = %d frames", m->S,
+                     m->N);
+    const double *st = mats[0].a;
+    if (st[0] != 0 || st[m->S] != m->N)
+        return pfail(err, path, mats[0].line, "sequence starts must begin at 0 and end at N = %d",
+                     m->N);
+    for (int s = 0; s < m->S; s++)
+        if (st[s + 1] - st[s] < 2)
+            return pfail(err, path, mats[0].line, "sequence %d has fewer than 2 frames", s + 1);
+    for (int i = 0; i < m->D; i++)
+        if (!(mats[1].a[i] > 0))
+            return pfail(err, path, mats[1].line, "W entry %d is %.17g (must be > 0)", i + 1,
+                         mats[1].a[i]);
+    return GPDM_OK;
+}
+
+/* Allocates the model at the sizes read and moves the matrices and motion paths of ld into
+ * it (ld->mpaths is the model's from then on, also on failure). */
+static int move_into_model(gpdm_model *m, loaded *ld, gpdm_err *err)
+{
+    const mat *mats = ld->mats;
+    gpdm_pose_codec keep = m->codec;
+    char(*mp)[GPDM_MODEL_PATH_MAX] = ld->mpaths;
+    int nm = m->nmotion;
+    int rc = gpdm_model_alloc(m, m->N, m->D, m->q, m->S, 0, err);
+    m->codec = keep;
+    m->nmotion = nm;
+    m->motion_path = mp;
+    ld->mpaths = NULL;
+    if (rc) return rc;
+    for (int s = 0; s <= m->S; s++)
+        m->starts[s] = (int)mats[0].a[s];
+    memcpy(m->w, mats[1].a, (size_t)m->D * sizeof *m->w);
+    memcpy(m->X, mats[2].a, (size_t)m->N * (size_t)m->q * sizeof *m->X);
+    memcpy(m->Y, mats[3].a, (size_t)m->N * (size_t)m->D * sizeof *m->Y);
+    const mat *cv = &mats[MAT_CURVE];
+    for (int r = 0; r < cv->rows && !rc; r++)
+        rc = gpdm_model_curve_push(m, cv->a[r], cv->a[r + (size_t)cv->rows],
+                                   cv->a[r + 2 * (size_t)cv->rows], cv->a[r + 3 * (size_t)cv->rows],
+                                   err);
+    return rc;
+}
+
+/* gpdm_model_check on the model read; its complaint becomes a parse error at end_line. */
+static int check_model(const gpdm_model *m, int end_line, const char *path, gpdm_err *err)
+{
+    int rc = gpdm_model_check(m, err);
+    if (rc) {
+        char msg[GPDM_ERR_MSG_MAX];
+        snprintf(msg, sizeof msg, "%s", err ? err->msg : "inconsistent model");
+        if (err) gpdm_err_clear(err);
+        return pfail(err, path, end_line, "%s", msg);
+    }
+    return GPDM_OK;
+}
+
 int gpdm_model_io_load(const char *path, gpdm_model *m, gpdm_err *err)
 {
     gpdm_model_free(m);
@@ -350,197 +606,29 @@ int gpdm_model_io_load(const char *path, gpdm_model *m, gpdm_err *err)
     gpdm_text t;
     int rc = gpdm_text_open(&t, path, 0, err);
     if (rc) return rc;
-    kv tab[MAX_KEYS];
-    int nk = build_table(m, tab);
+    loaded ld = {.mats = {{"starts", 0, 0, 0, NULL},
+                          {"W", 0, 0, 0, NULL},
+                          {"X", 0, 0, 0, NULL},
+                          {"Y", 0, 0, 0, NULL},
+                          {"curve", 0, 0, 0, NULL}}};
+    ld.nk = build_table(m, ld.tab);
     set_pre_key_values(m);
-    /* the first 4 are required; "curve" (the learning curve) is optional */
-    enum { NMAT = 5, NMAT_REQUIRED = 4, MAT_CURVE = 4 };
-    mat mats[NMAT] = {{"starts", 0, 0, 0, NULL},
-                      {"W", 0, 0, 0, NULL},
-                      {"X", 0, 0, 0, NULL},
-                      {"Y", 0, 0, 0, NULL},
-                      {"curve", 0, 0, 0, NULL}};
-    int nmot_read = 0, codec_line = 0, end_line = 0;
-    char(*mpaths)[GPDM_MODEL_PATH_MAX] = NULL;
-    char *line;
-#define FAIL(ln, ...)                                                                              \
-    do {                                                                                           \
-        rc = pfail(err, path, (ln), __VA_ARGS__);                                                  \
-        goto fail;                                                                                 \
-    } while (0)
 
-    /* magic line */
-    line = gpdm_text_next(&t);
-    {
-        char *p = line;
-        char *magic = gpdm_tok(&p);
-        long v;
-        if (!magic || strcmp(magic, GPDM_MODEL_MAGIC))
-            FAIL(t.line, "not a gpdm model (the first line must be '%s %d')", GPDM_MODEL_MAGIC,
-                 GPDM_MODEL_VERSION);
-        char *vt = gpdm_tok(&p);
-        if (!gpdm_parse_int(vt, &v) || v < 1 || gpdm_tok(&p))
-            FAIL(t.line, "bad model format version '%s'", vt ? vt : "");
-        if (v > GPDM_MODEL_VERSION)
-            FAIL(t.line, "model format version %ld is newer than this program reads (%d)", v,
-                 GPDM_MODEL_VERSION);
-    }
-    while ((line = gpdm_text_next(&t))) {
-        int ln = t.line;
-        char *p = line;
-        char *key = gpdm_tok(&p);
-        if (!key || key[0] == '#') continue;
-        if (end_line) FAIL(ln, "text after 'end'");
-        if (!strcmp(key, "end")) {
-            if (gpdm_tok(&p)) FAIL(ln, "trailing text after 'end'");
-            end_line = ln;
-            continue;
-        }
-        if (!strcmp(key, "pose_codec")) {
-            if (codec_line) FAIL(ln, "'pose_codec' given twice (first on line %d)", codec_line);
-            codec_line = ln;
-            /* the codec reader wants its own first line: rebuild it from the tokens */
-            gpdm_text_unget(&t);
-            /* gpdm_tok cut the line at the key: put the separator back */
-            if (p > key + strlen(key)) key[strlen(key)] = ' ';
-            rc = gpdm_pose_codec_read(&t, &m->codec, err);
-            if (rc) goto fail;
-            continue;
-        }
-        if (!strcmp(key, "motion")) {
-            if (!line_of(tab, nk, &m->nmotion)) FAIL(ln, "'motion' before 'motions'");
-            if (nmot_read >= m->nmotion)
-                FAIL(ln, "more 'motion' lines than 'motions' %d", m->nmotion);
-            if (strlen(p) >= GPDM_MODEL_PATH_MAX) FAIL(ln, "motion path too long");
-            memcpy(mpaths[nmot_read++], p, strlen(p) + 1);
-            continue;
-        }
-        int mi;
-        for (mi = 0; mi < NMAT; mi++)
-            if (!strcmp(key, mats[mi].name)) break;
-        if (mi < NMAT) {
-            mat *mt = &mats[mi];
-            long r, c;
-            if (mt->line) FAIL(ln, "matrix '%s' given twice (first on line %d)", key, mt->line);
-            if (!gpdm_parse_int(gpdm_tok(&p), &r) || !gpdm_parse_int(gpdm_tok(&p), &c) || r < 1 ||
-                c < 1 || r > (1L << 24) || c > (1L << 24) || gpdm_tok(&p))
-                FAIL(ln, "matrix '%s' needs a shape 'ROWS COLS' (both >= 1)", key);
-            mt->rows = (int)r;
-            mt->cols = (int)c;
-            mt->line = ln;
-            rc = read_matrix(&t, mt, mi == 0, err);
-            if (rc) goto fail;
-            continue;
-        }
-        int k;
-        for (k = 0; k < nk; k++)
-            if (!strcmp(key, tab[k].key)) break;
-        if (k == nk) FAIL(ln, "unknown key '%s'", key);
-        if (tab[k].line) FAIL(ln, "'%s' given twice (first on line %d)", key, tab[k].line);
-        rc = read_value(path, ln, &tab[k], p, err);
-        if (rc) goto fail;
-        tab[k].line = ln;
-        if (tab[k].ptr == &m->nmotion && m->nmotion > 0) {
-            /* each 'motion' line takes at least 8 bytes: refuse a count this file cannot
-             * hold before allocating nmotion paths of GPDM_MODEL_PATH_MAX bytes */
-            if ((size_t)m->nmotion > t.len / 8 + 1)
-                FAIL(ln, "'motions %d' is more than the file can hold (truncated?)", m->nmotion);
-            mpaths = calloc((size_t)m->nmotion, sizeof *mpaths);
-            if (!mpaths) {
-                rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "%s: out of memory", path);
-                goto fail;
-            }
-        }
-    }
-    if (!end_line) FAIL(t.line, "file ends without 'end' (truncated)");
-    for (int k = 0; k < nk; k++)
-        if (!tab[k].line && !tab[k].optional) FAIL(end_line, "missing key '%s'", tab[k].key);
-    if (!codec_line) FAIL(end_line, "missing the pose codec block ('pose_codec')");
-    for (int i = 0; i < NMAT_REQUIRED; i++)
-        if (!mats[i].line) FAIL(end_line, "missing matrix '%s'", mats[i].name);
-    if (nmot_read != m->nmotion)
-        FAIL(end_line, "%d 'motion' lines, 'motions' says %d", nmot_read, m->nmotion);
-    /* shapes */
-    {
-        int want[4][2] = {{1, m->S + 1}, {1, m->D}, {m->N, m->q}, {m->N, m->D}};
-        for (int i = 0; i < 4; i++)
-            if (mats[i].rows != want[i][0] || mats[i].cols != want[i][1])
-                FAIL(mats[i].line, "matrix '%s' is %d x %d, the model needs %d x %d", mats[i].name,
-                     mats[i].rows, mats[i].cols, want[i][0], want[i][1]);
-    }
-    if (mats[MAT_CURVE].line) { /* learning curve: see gpdm_model.h, LEARNING CURVE */
-        const mat *cv = &mats[MAT_CURVE];
-        if (cv->cols != GPDM_MODEL_CURVE_COLS)
-            FAIL(cv->line, "matrix 'curve' has %d columns, it needs %d (iteration, L, |g|, rms)",
-                 cv->cols, GPDM_MODEL_CURVE_COLS);
-        for (int r = 0; r < cv->rows; r++) {
-            const double it = cv->a[r], gn = cv->a[r + 2 * (size_t)cv->rows],
-                         rms = cv->a[r + 3 * (size_t)cv->rows];
-            if (!(it >= 0) || it != floor(it) || it > m->iterations ||
-                (r > 0 && !(it > cv->a[r - 1])))
-                FAIL(cv->line, "curve row %d: iteration %.17g (whole numbers, increasing, at most "
-                     "'iterations' %d)", r + 1, it, m->iterations);
-            if (!(gn >= 0) || !(rms >= 0 || rms == -1))
-                FAIL(cv->line, "curve row %d: |g| %.17g or rms %.17g out of range", r + 1, gn, rms);
-        }
-    }
-    if (strcmp(m->settings.optimizer, "scg") && strcmp(m->settings.optimizer, "lbfgs"))
-        FAIL(line_of(tab, nk, m->settings.optimizer), "'learn.optimizer' must be scg or lbfgs");
-    if (m->codec.D != m->D)
-        FAIL(codec_line, "the pose codec has %d columns, D is %d", m->codec.D, m->D);
-    if (m->q > m->D) FAIL(line_of(tab, nk, &m->q), "q = %d is larger than D = %d", m->q, m->D);
-    if (m->S > m->N)
-        FAIL(line_of(tab, nk, &m->S), "S = %d sequences for N = %d frames", m->S, m->N);
-    {
-        const double *st = mats[0].a;
-        if (st[0] != 0 || st[m->S] != m->N)
-            FAIL(mats[0].line, "sequence starts must begin at 0 and end at N = %d", m->N);
-        for (int s = 0; s < m->S; s++)
-            if (st[s + 1] - st[s] < 2)
-                FAIL(mats[0].line, "sequence %d has fewer than 2 frames", s + 1);
-        for (int i = 0; i < m->D; i++)
-            if (!(mats[1].a[i] > 0))
-                FAIL(mats[1].line, "W entry %d is %.17g (must be > 0)", i + 1, mats[1].a[i]);
-    }
-    {
-        /* move the matrices into the model (sizes are the ones read) */
-        gpdm_pose_codec keep = m->codec;
-        char(*mp)[GPDM_MODEL_PATH_MAX] = mpaths;
-        int nm = m->nmotion;
-        rc = gpdm_model_alloc(m, m->N, m->D, m->q, m->S, 0, err);
-        m->codec = keep;
-        m->nmotion = nm;
-        m->motion_path = mp;
-        mpaths = NULL;
-        if (rc) goto fail;
-        for (int s = 0; s <= m->S; s++)
-            m->starts[s] = (int)mats[0].a[s];
-        memcpy(m->w, mats[1].a, (size_t)m->D * sizeof *m->w);
-        memcpy(m->X, mats[2].a, (size_t)m->N * (size_t)m->q * sizeof *m->X);
-        memcpy(m->Y, mats[3].a, (size_t)m->N * (size_t)m->D * sizeof *m->Y);
-        const mat *cv = &mats[MAT_CURVE];
-        for (int r = 0; r < cv->rows && !rc; r++)
-            rc = gpdm_model_curve_push(m, cv->a[r], cv->a[r + (size_t)cv->rows],
-                                       cv->a[r + 2 * (size_t)cv->rows],
-                                       cv->a[r + 3 * (size_t)cv->rows], err);
-        if (rc) goto fail;
-    }
-    rc = gpdm_model_check(m, err);
-    if (rc) {
-        char msg[GPDM_ERR_MSG_MAX];
-        snprintf(msg, sizeof msg, "%s", err ? err->msg : "inconsistent model");
-        if (err) gpdm_err_clear(err);
-        FAIL(end_line, "%s", msg);
-    }
-#undef FAIL
+    if ((rc = read_magic(&t, path, err))) goto fail;
+    if ((rc = read_lines(&t, m, &ld, path, err))) goto fail;
+    if ((rc = check_complete(m, &ld, path, err))) goto fail;
+    if ((rc = check_curve(m, &ld.mats[MAT_CURVE], path, err))) goto fail;
+    if ((rc = check_values(m, &ld, path, err))) goto fail;
+    if ((rc = move_into_model(m, &ld, err))) goto fail;
+    if ((rc = check_model(m, ld.end_line, path, err))) goto fail;
     for (int i = 0; i < NMAT; i++)
-        free(mats[i].a);
+        free(ld.mats[i].a);
     gpdm_text_close(&t);
     return GPDM_OK;
 fail:
     for (int i = 0; i < NMAT; i++)
-        free(mats[i].a);
-    free(mpaths);
+        free(ld.mats[i].a);
+    free(ld.mpaths);
     gpdm_text_close(&t);
     gpdm_model_free(m);
     return rc ? rc : GPDM_ERR_PARSE;
