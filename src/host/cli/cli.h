@@ -25,6 +25,7 @@ int gpdm_cli_report(int argc, char **argv);
 int gpdm_cli_learn(int argc, char **argv);
 int gpdm_cli_sample(int argc, char **argv);
 int gpdm_cli_crowd(int argc, char **argv);
+int gpdm_cli_quality(int argc, char **argv);
 /* `gpdm info MODEL` for .gpdm model files (cli_info_model.c): summary + every term of L,
  * text or JSON on stdout. Returns the exit status (0, or 1 after printing 'gpdm: ...'). */
 int gpdm_cli_info_model(const char *path, int json);

@@ -15,6 +15,7 @@ const gpdm_cli_cmd gpdm_cli_commands[] = {
     {"crowd", gpdm_cli_crowd, "a placed crowd scene (BVH per agent, glTF scene, previews)"},
     {"preview", gpdm_cli_preview, "draw motions as a filmstrip (PNG/SVG) or an animation (MP4)"},
     {"report", gpdm_cli_report, "write an HTML page of a run folder's pictures and numbers"},
+    {"quality", gpdm_cli_quality, "measure generated motions against their training clip"},
     {NULL, NULL, NULL},
 };
 
