@@ -5,6 +5,7 @@
 #include <string.h>
 
 #include "cli/cli.h"
+#include "gen/cycle.h"
 #include "core/gpdm_json.h"
 #include "model/gpdm_model.h"
 #include "model/model_io.h"
@@ -40,6 +41,42 @@ static void wrange(const gpdm_model *m, double *lo, double *hi)
     }
 }
 
+/* Whether each training sequence closes into a loop (gen/cycle.h): text or JSON. */
+static void model_cycles(const gpdm_model *m, gpdm_json *j /* NULL: text */)
+{
+    const double ft = m->codec.frame_time * m->codec.step > 0 ? m->codec.frame_time * m->codec.step
+                                                             : 1.0 / 120;
+    if (j) gpdm_json_arr_begin(j, "sequences");
+    for (int q = 0; q < m->S; q++) {
+        gpdm_cycle c;
+        gpdm_err err;
+        if (gpdm_cycle_find(m, q, ft, &c, &err)) continue;
+        const int n = c.last - c.first + 1;
+        if (!j) {
+            if (c.cyclic)
+                printf("cycle       sequence %d (%d frames): cyclic, frames %d..%d repeat (period "
+                       "%.3g s, loop gap %.2f steps): loops for any length\n",
+                       q + 1, n, c.loop_start - c.first, c.loop_end - c.first - 1, c.period_s,
+                       c.gap_steps);
+            else
+                printf("cycle       sequence %d (%d frames, %.3g s): not cyclic (best loop gap %.3g "
+                       "steps > %g): generated motions are at most as long as the clip\n",
+                       q + 1, n, n * ft, c.gap_steps, GPDM_CYCLE_GAP);
+            continue;
+        }
+        gpdm_json_obj_begin(j, NULL);
+        gpdm_json_int(j, "frames", n);
+        gpdm_json_num(j, "seconds", n * ft);
+        gpdm_json_bool(j, "cyclic", c.cyclic);
+        gpdm_json_int(j, "loop_start", c.loop_end < 0 ? -1 : c.loop_start - c.first);
+        gpdm_json_int(j, "loop_end", c.loop_end < 0 ? -1 : c.loop_end - c.first);
+        gpdm_json_num(j, "loop_gap_steps", c.gap_steps);
+        gpdm_json_num(j, "period_s", c.period_s);
+        gpdm_json_obj_end(j);
+    }
+    if (j) gpdm_json_arr_end(j);
+}
+
 int gpdm_cli_info_model(const char *path, int json)
 {
     gpdm_err err;
@@ -69,6 +106,7 @@ int gpdm_cli_info_model(const char *path, int json)
         printf("\n");
         printf("frames      N %d in %d sequence(s), %d dynamics pairs, subsample %d\n", m.N, m.S,
                t.Nd, m.codec.step);
+        model_cycles(&m, NULL);
         printf("pose dim    D %d (of %d skeleton channels; dofs %s)\n", m.D, m.codec.nchan,
                s->dofs);
         printf("latent dim  q %d\n", m.q);
@@ -108,6 +146,7 @@ int gpdm_cli_info_model(const char *path, int json)
         gpdm_json_int(&j, "S", m.S);
         gpdm_json_int(&j, "Nd", t.Nd);
         gpdm_json_int(&j, "subsample", m.codec.step);
+        model_cycles(&m, &j);
         gpdm_json_int(&j, "channels", m.codec.nchan);
         gpdm_json_str(&j, "dofs", s->dofs);
         gpdm_json_num(&j, "lambda", m.lambda);

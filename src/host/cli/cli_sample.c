@@ -35,7 +35,6 @@ static void usage(FILE *f)
             "                        1000-2000 with 50 HMC iterations gives 1.3-1.9 deg and\n"
             "                        stays close to the clip: docs/variety.md, gpdm crowd\n"
             "                        --variety)\n"
-            "                        motions (default 1)\n"
             "      --seed S          random seed, unsigned (default 1)\n"
             "      --start-frame K   start from training frames K, K+1 (0-based, one sequence),\n"
             "                        or 'random': a random training frame per chain (default 0)\n"
@@ -65,6 +64,9 @@ static void usage(FILE *f)
             "      --no-draws        keep no draws (less memory; no R-hat/ESS, no fallback to an\n"
             "                        earlier draw; default: kept)\n"
             "      --threads N       threads of the ref energy (default 0 = all cores)\n"
+            "      --smooth S        low-pass each written latent trajectory over time, Gaussian\n"
+            "                        sd S frames, before reconstruction (default 0: none, the\n"
+            "                        paper's form; docs/variety.md)\n"
             "  -q, --quiet           print nothing on success\n"
             "  -v, --verbose         also print the set-up\n"
             "  -h, --help            this help\n"
@@ -123,7 +125,9 @@ enum {
     O_NOMASS,
     O_SHARED,
     O_NODRAWS,
-    O_THREADS
+    O_THREADS,
+    O_SMOOTH,
+    O_INIT
 };
 
 /* The command line of `gpdm sample`, parsed. */
@@ -201,6 +205,19 @@ static int parse_chain_option(int c, const char *arg, gpdm_sample_settings *s)
         if (!gpdm_parse_double(arg, &v) || v < 0)
             return gpdm_cli_usage_error("sample", "--perturb needs a number >= 0, got '%s'", arg);
         s->perturb = v;
+        return GO_ON;
+    case O_INIT:
+        if (!strcmp(arg, "mean"))
+            s->init = GPDM_SAMPLE_INIT_MEAN;
+        else if (!strcmp(arg, "training"))
+            s->init = GPDM_SAMPLE_INIT_TRAINING;
+        else
+            return gpdm_cli_usage_error("sample", "--init must be mean or training, got '%s'", arg);
+        return GO_ON;
+    case O_SMOOTH:
+        if (!gpdm_parse_double(arg, &v) || !(v >= 0 && v <= 1000))
+            return gpdm_cli_usage_error("sample", "--smooth needs frames 0 .. 1000, got '%s'", arg);
+        s->smooth = v;
         return GO_ON;
     case O_OPTIT:
         if (!parse_int_opt(arg, 0, 100000000, &s->opt_iters))
@@ -297,6 +314,8 @@ static int parse_args(int argc, char **argv, sample_cli *o)
                                          {"shared-step", no_argument, 0, O_SHARED},
                                          {"no-draws", no_argument, 0, O_NODRAWS},
                                          {"threads", required_argument, 0, O_THREADS},
+                                         {"smooth", required_argument, 0, O_SMOOTH},
+                                         {"init", required_argument, 0, O_INIT},
                                          {"quiet", no_argument, 0, 'q'},
                                          {"verbose", no_argument, 0, 'v'},
                                          {"help", no_argument, 0, 'h'},

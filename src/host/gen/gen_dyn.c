@@ -642,6 +642,19 @@ int gpdm_dyn_optimise(const gpdm_dyn *d, gpdm_dyn_mode mode, const double *x1, c
     if (st) return st;
     if (!Xh) return gpdm_err_set(err, GPDM_ERR_INVALID, "gen_dyn: NULL argument");
     if ((st = gpdm_dyn_mean(d, x1, x2, T, Xh, NULL, NULL, err))) return st;
+    return gpdm_dyn_optimise_from(d, mode, T, params, Xh, info, err);
+}
+
+int gpdm_dyn_optimise_from(const gpdm_dyn *d, gpdm_dyn_mode mode, int T,
+                           const gpdm_opt_params *params, double *Xh, gpdm_dyn_opt_info *info,
+                           gpdm_err *err)
+{
+    int st = dyn_ok(d, err);
+    if (st) return st;
+    if (!Xh) return gpdm_err_set(err, GPDM_ERR_INVALID, "gen_dyn: NULL argument");
+    for (size_t i = 0; i < (size_t)T * d->q; i++)
+        if (!isfinite(Xh[i]))
+            return gpdm_err_set(err, GPDM_ERR_INVALID, "gen_dyn: non-finite start trajectory");
     gpdm_dyn_opt_info loc;
     if (!info) info = &loc;
     memset(info, 0, sizeof *info);

@@ -172,5 +172,11 @@ int gpdm_dyn_optimise(const gpdm_dyn *d, gpdm_dyn_mode mode, const double *x1,
                       const double *x2, int T, const gpdm_opt_params *params,
                       double *Xh /* OUT */, gpdm_dyn_opt_info *info /* OUT, may be NULL */,
                       gpdm_err *err);
+/* The same from a given start trajectory: Xh (IN/OUT, frame-major T x q, finite) holds the
+ * start - x1, x2 in its first two frames, which stay - and gets the best trajectory found;
+ * info->E_start is E at the given start. */
+int gpdm_dyn_optimise_from(const gpdm_dyn *d, gpdm_dyn_mode mode, int T,
+                           const gpdm_opt_params *params, double *Xh /* IN/OUT */,
+                           gpdm_dyn_opt_info *info /* OUT, may be NULL */, gpdm_err *err);
 
 #endif

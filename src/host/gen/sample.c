@@ -14,6 +14,7 @@
 #include "cl/gen_cl.h"
 #include "cl/hmc_cl.h"
 #include "core/gpdm_rng.h"
+#include "gen/cycle.h"
 #include "gen/hmc_adapt.h"
 #include "gen/mcmc_diag.h"
 #include "gen/recon.h"
@@ -75,6 +76,8 @@ int gpdm_sample_settings_check(const gpdm_sample_settings *s, gpdm_err *err)
         return gpdm_err_set(err, GPDM_ERR_INVALID, "sample: no (or an unknown) output format");
     if (!isfinite(s->perturb) || s->perturb < 0)
         return gpdm_err_set(err, GPDM_ERR_INVALID, "sample: perturbation must be >= 0");
+    if (s->init != GPDM_SAMPLE_INIT_MEAN && s->init != GPDM_SAMPLE_INIT_TRAINING)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "sample: unknown start trajectory");
     if (s->opt_iters < 0)
         return gpdm_err_set(err, GPDM_ERR_INVALID, "sample: optimisation iterations must be >= 0");
     if (s->place != GPDM_SAMPLE_PLACE_SAME && s->place != GPDM_SAMPLE_PLACE_LINE)
@@ -93,6 +96,8 @@ int gpdm_sample_settings_check(const gpdm_sample_settings *s, gpdm_err *err)
         return gpdm_err_set(err, GPDM_ERR_INVALID,
                             "sample: more than one draw per chain needs "
                             "kept draws");
+    if (!(s->smooth >= 0 && s->smooth <= 1000))
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "sample: smoothing must be 0 .. 1000 frames");
     if (s->threads < 0 || s->threads > MAX_THREADS)
         return gpdm_err_set(err, GPDM_ERR_INVALID, "sample: threads must be 0 .. %d", MAX_THREADS);
     if ((size_t)s->chains * (size_t)s->draws_out * (size_t)s->frames > (size_t)1 << 28)
@@ -236,6 +241,14 @@ static int valid_frame(const gpdm_model *m, int k)
     return -1;
 }
 
+/* the sequence holding row K */
+static int seq_of(const gpdm_model *m, int K)
+{
+    for (int s = 0; s < m->S; s++)
+        if (K < m->starts[s + 1]) return s;
+    return m->S - 1;
+}
+
 static int frame_ok(const gpdm_model *m, int K)
 {
     for (int s = 0; s < m->S; s++)
@@ -251,10 +264,42 @@ typedef struct opt_job {
     const gpdm_sample_settings *s;
     gpdm_sample_result *res;
     double *sd; /* nopt x n: one-step predictive sd at the optimised trajectory */
+    gpdm_cycle *cycles; /* S: each sequence's loop (init TRAINING), else NULL */
     int done;
     pthread_mutex_t mu;
     int cancelled;
 } opt_job;
+
+static int nomem(gpdm_err *err) { return gpdm_err_set(err, GPDM_ERR_NOMEM, "sample: out of memory"); }
+
+/* The model's frame time (seconds per training row), 1/120 s when the codec has none. */
+static double model_frame_time(const gpdm_model *m)
+{
+    const double ft = m->codec.frame_time * m->codec.step;
+    return ft > 0 ? ft : 1.0 / 120;
+}
+
+/* The training trajectory from frame K (frame-major T x q into Xh): a walk along K's
+ * sequence that wraps around its loop when the sequence is cyclic (cycle.h), continued past
+ * the sequence's end by the mean prediction from its last two frames. */
+static int training_start(const gpdm_dyn *dyn, const gpdm_model *m, const gpdm_cycle *cyc, int K,
+                          int T, double *Xh, gpdm_err *err)
+{
+    const int q = m->q;
+    int have = 0;
+    for (int f = K; f >= 0 && have < T; f = gpdm_cycle_next(cyc, f), have++)
+        for (int k = 0; k < q; k++) Xh[(size_t)have * q + k] = m->X[f + (size_t)k * m->N];
+    if (have >= T) return GPDM_OK;
+    /* the rest: mean prediction of T - have + 2 frames from the last two training frames */
+    const int rest = T - have + 2;
+    double *tail = malloc((size_t)rest * q * sizeof *tail);
+    if (!tail) return nomem(err);
+    int rc = gpdm_dyn_mean(dyn, Xh + (size_t)(have - 2) * q, Xh + (size_t)(have - 1) * q, rest,
+                           tail, NULL, NULL, err);
+    if (!rc) memcpy(Xh + (size_t)have * q, tail + 2 * q, (size_t)(T - have) * q * sizeof *tail);
+    free(tail);
+    return rc;
+}
 
 static int opt_one(void *inst, int j, int tid, gpdm_err *err)
 {
@@ -273,19 +318,19 @@ static int opt_one(void *inst, int j, int tid, gpdm_err *err)
     par.max_iter = o->s->opt_iters;
     gpdm_dyn_opt_info info;
     memset(&info, 0, sizeof info);
-    int rc;
+    int rc = o->s->init == GPDM_SAMPLE_INIT_TRAINING
+                 ? training_start(dyn, m, &o->cycles[seq_of(m, K)], K, T, Xh, err)
+                 : gpdm_dyn_mean(dyn, x1, x2, T, Xh, NULL, NULL, err);
+    if (rc) return rc;
     if (o->s->opt_iters > 0) {
-        rc = gpdm_dyn_optimise(dyn, o->s->mode, x1, x2, T, &par, Xh, &info, err);
+        rc = gpdm_dyn_optimise_from(dyn, o->s->mode, T, &par, Xh, &info, err);
     } else {
-        rc = gpdm_dyn_mean(dyn, x1, x2, T, Xh, NULL, NULL, err);
-        if (!rc) {
-            gpdm_dyn_work w;
-            memset(&w, 0, sizeof w);
-            rc = gpdm_dyn_work_init(&w, dyn, T, 1, err);
-            if (!rc) rc = gpdm_dyn_energy(dyn, o->s->mode, Xh, T, &info.E_start, NULL, &w, err);
-            info.E_end = info.E_start;
-            gpdm_dyn_work_free(&w);
-        }
+        gpdm_dyn_work w;
+        memset(&w, 0, sizeof w);
+        rc = gpdm_dyn_work_init(&w, dyn, T, 1, err);
+        if (!rc) rc = gpdm_dyn_energy(dyn, o->s->mode, Xh, T, &info.E_start, NULL, &w, err);
+        info.E_end = info.E_start;
+        gpdm_dyn_work_free(&w);
     }
     if (rc) return rc;
     o->res->opt_E0[j] = info.E_start;
@@ -548,10 +593,6 @@ static void state_latent(const gpdm_sample_result *res, const double *x12, const
     memcpy(out + (size_t)2 * q, src, (size_t)n * sizeof *out);
 }
 
-static int nomem(gpdm_err *err)
-{
-    return gpdm_err_set(err, GPDM_ERR_NOMEM, "sample: out of memory");
-}
 
 /* The model and settings can run: latent size, dynamics pairs, the start frame, and a memory
  * estimate (refuse runs that cannot fit rather than let the allocator overcommit). */
@@ -681,10 +722,17 @@ static int stage_optimise(const gpdm_model *m, const gpdm_sample_settings *s, co
     oj.s = s;
     oj.res = res;
     oj.sd = sd;
+    if (s->init == GPDM_SAMPLE_INIT_TRAINING) {
+        oj.cycles = calloc((size_t)m->S, sizeof *oj.cycles);
+        if (!oj.cycles) return nomem(err);
+        for (int q = 0; q < m->S && !rc; q++)
+            rc = gpdm_cycle_find(m, q, model_frame_time(m), &oj.cycles[q], err);
+    }
     pthread_mutex_init(&oj.mu, NULL);
-    rc = par_run(nth, res->nopt, opt_one, &oj, err);
+    if (!rc) rc = par_run(nth, res->nopt, opt_one, &oj, err);
     if (!rc && oj.cancelled) rc = gpdm_err_set(err, GPDM_ERR_CANCELLED, "sample: cancelled");
     pthread_mutex_destroy(&oj.mu);
+    free(oj.cycles);
     return rc;
 }
 
@@ -906,6 +954,43 @@ static void stage_select_states(const gpdm_sample_settings *s, const double *x12
         }
 }
 
+/* Stage 6b (settings.smooth > 0): the deviation of each selected latent trajectory (T x q,
+ * frame-major in res->latent) from its chain's optimised trajectory, low-passed over time
+ * with a Gaussian of sd `smooth` frames, truncated at 3 sd and renormalised at the ends:
+ * x~ = x* + G (x - x*) (PIPELINE 6 in sample.h). The optimised trajectory keeps the
+ * dynamics' own accelerations; the sampler's frame-to-frame noise is removed. */
+static int stage_smooth_states(double smooth, const int *chain_opt, gpdm_sample_result *res,
+                               gpdm_err *err)
+{
+    if (!(smooth > 0)) return GPDM_OK;
+    const int T = res->T, q = res->q, R = (int)ceil(3 * smooth);
+    double *w = malloc((size_t)(2 * R + 1) * sizeof *w), *dev = malloc((size_t)T * q * sizeof *dev);
+    if (!w || !dev) {
+        free(w);
+        free(dev);
+        return nomem(err);
+    }
+    for (int d = -R; d <= R; d++) w[d + R] = exp(-(double)d * d / (2 * smooth * smooth));
+    for (int o = 0; o < res->M; o++) {
+        double *X = res->latent + (size_t)o * T * q;
+        const double *Xs = res->opt + (size_t)chain_opt[res->motion[o].chain] * T * q;
+        for (size_t i = 0; i < (size_t)T * q; i++) dev[i] = X[i] - Xs[i];
+        for (int t = 0; t < T; t++) {
+            const int lo = t - R < 0 ? 0 : t - R, hi = t + R >= T ? T - 1 : t + R;
+            double ws = 0, acc[64] = {0};
+            for (int u = lo; u <= hi; u++) {
+                const double wu = w[u - t + R];
+                ws += wu;
+                for (int k = 0; k < q; k++) acc[k] += wu * dev[(size_t)u * q + k];
+            }
+            for (int k = 0; k < q; k++) X[(size_t)t * q + k] = Xs[(size_t)t * q + k] + acc[k] / ws;
+        }
+    }
+    free(w);
+    free(dev);
+    return GPDM_OK;
+}
+
 /* Poses and sigma^2 of every selected state (res->latent -> res->poses, res->sigma2): on the
  * device for a cl run (rcl created here on dev's context), else one state at a time - a
  * state's poses must not depend on how many states are reconstructed with it: OpenBLAS
@@ -1101,6 +1186,8 @@ int gpdm_sample_run(const gpdm_model *m, const gpdm_sample_settings *s, gpdm_sam
     res->t_diag = gpdm_sample_now_s() - t0;
 
     stage_select_states(s, x12, xfinal, Efinal, chain_opt, res);
+    rc = stage_smooth_states(s->smooth, chain_opt, res, err);
+    if (rc) goto done;
     t0 = gpdm_sample_now_s();
     rc = stage_reconstruct(m, s, x12, xfinal, chain_opt, &dev, res, err);
     if (rc) goto done;

@@ -8,8 +8,9 @@
  *      K and K+1 must lie in one training sequence), or GPDM_SAMPLE_START_RANDOM: chain c
  *      draws K uniformly among the N - S valid frames from u32 0 of (seed, c, iteration 0,
  *      INIT_FRAME): K = the floor(u * (N - S) / 2^32)-th valid frame in frame order.
- *   3. For every distinct start frame: mean prediction and trajectory optimisation (SCG on
- *      E, gpdm_dyn_optimise, at most opt_iters iterations); distinct starts run in threads.
+ *   3. For every distinct start frame: mean prediction (or, init = TRAINING, the training
+ *      trajectory from K on) and trajectory optimisation from it (SCG on E,
+ *      gpdm_dyn_optimise_from, at most opt_iters iterations); distinct starts run in threads.
  *   4. HMC start of chain c: its optimised trajectory (free frames 3..T) plus a perturbation
  *      (gpdm_hmc_perturb with centre 0, then the centre added): coordinate k of frame t
  *      moves by perturb * sqrt(sigma^2(u^_t)) * z, the one-step predictive sd of the
@@ -22,11 +23,16 @@
  *      fixed blocks of GPDM_SAMPLE_BLOCK chains (the last block padded with copies of its
  *      first chain), spread over `threads` POSIX threads, each with its own workspace.
  *      Backend "cl": the energy on the device (gen_cl.h) for all chains in one launch set,
- *      and the HMC transitions on the device too (hmc_cl.h, the same options and draws);
- *      a build without hmc_cl.h runs gpdm_hmc on the host with the provider's evaluation
- *      as its callback.
+ *      and the HMC transitions on the device too (hmc_cl.h, the same options and draws).
  *   6. The state to write for chain c: its final state (draws_out = 1) or draws_out states
- *      spaced evenly over the kept sampling draws, the last one always included.
+ *      spaced evenly over the kept sampling draws, the last one always included. With
+ *      smooth = s > 0 (an extension, docs/variety.md; 0 = the paper's form, the default)
+ *      the deviation of each written latent trajectory x from its chain's optimised
+ *      trajectory x* is low-passed over time before reconstruction:
+ *      x~_t = x*_t + sum_u w(u - t) (x_u - x*_u) / sum_u w(u - t),
+ *      w(d) = exp(-d^2 / (2 s^2)), |d| <= 3 s, over the frames of the trajectory (its ends
+ *      averaged one-sided): the dynamics' own accelerations stay, the sampler's
+ *      frame-to-frame noise goes.
  *   7. Reconstruction of every frame of every written state (recon.h; on the device for
  *      backend cl): poses and sigma_Y^2, then the distance of each frame to the nearest
  *      training pose (RMS over the angle columns - root orientation and joint angles - in
@@ -98,6 +104,14 @@
 #define GPDM_SAMPLE_MAX_BYTES (16.0 * 1073741824.0)
 
 typedef enum gpdm_sample_backend { GPDM_SAMPLE_REF = 0, GPDM_SAMPLE_CL } gpdm_sample_backend;
+/* Where the trajectory optimisation (PIPELINE 3) starts: the mean prediction from the two
+ * start frames (the paper's form, default), or the training trajectory itself from the
+ * start frame on (an extension, docs/variety.md: the learned dynamics of a one-shot,
+ * non-cyclic clip - a kick, a jump - are unstable off the training path, so their mean
+ * prediction leaves it within a second; the training path is a low-energy point the
+ * optimiser and HMC then stay near), continued by the mean prediction past the end of the
+ * start frame's sequence. */
+typedef enum gpdm_sample_init { GPDM_SAMPLE_INIT_MEAN = 0, GPDM_SAMPLE_INIT_TRAINING } gpdm_sample_init;
 typedef enum gpdm_sample_place {
     GPDM_SAMPLE_PLACE_SAME = 0,
     GPDM_SAMPLE_PLACE_LINE
@@ -136,12 +150,15 @@ typedef struct gpdm_sample_settings {
     int adapt_mass;       /* 1: windowed diagonal mass matrix in warm-up (default 1) */
     double perturb;       /* start perturbation in one-step sd units (default 0.5) */
     int opt_iters;        /* SCG iteration cap of the trajectory optimisation (default 200) */
+    gpdm_sample_init init; /* its start trajectory (default GPDM_SAMPLE_INIT_MEAN) */
     gpdm_sample_place place; /* default GPDM_SAMPLE_PLACE_SAME */
     double spacing;       /* PLACE_LINE distance between neighbours, file units (0: height) */
     const double *placement; /* NULL, or C x 3 (start x, start z, heading deg): borrowed */
     int keep_draws;       /* 1: keep all sampling draws (diagnostics, fallback; default 1) */
     int draws_out;        /* states written per chain, 1..iters (default 1: the final) */
     int threads;          /* ref energy threads, 0 = online CPUs up to 16 (default 0) */
+    double smooth;        /* temporal low-pass of the written latents, Gaussian sd in
+                             frames, 0 .. 1000 (default 0: none; PIPELINE 6) */
     gpdm_sample_progress progress; /* NULL: none */
     void *progress_inst;
 } gpdm_sample_settings;

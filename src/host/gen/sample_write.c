@@ -238,6 +238,8 @@ static void json_settings(gpdm_json *j, const gpdm_sample_settings *s)
     gpdm_json_num(j, "spacing", s->spacing);
     gpdm_json_bool(j, "keep_draws", s->keep_draws);
     gpdm_json_int(j, "draws_out", s->draws_out);
+    gpdm_json_num(j, "smooth", s->smooth);
+    gpdm_json_str(j, "init", s->init == GPDM_SAMPLE_INIT_TRAINING ? "training" : "mean");
     gpdm_json_obj_end(j);
 }
 
