@@ -38,7 +38,12 @@ static void usage(FILE *f)
             "\n"
             "  -o, --output DIR        output folder (required; created if missing)\n"
             "  -n, --agents N          number of agents (default %d)\n"
-            "  -T, --frames T          frames of the scene, >= 3 (default %d)\n"
+            "  -T, --frames T          frames of the scene, >= 3 (default: 2 s of a cyclic clip -\n"
+            "                          a walk - or the whole clip when it is not cyclic - a\n"
+            "                          kick, a jump: `gpdm info MODEL` says which; a longer\n"
+            "                          request for a clip that is not cyclic is refused)\n"
+            "      --extrapolate       allow -T beyond the end of a clip that is not cyclic (the\n"
+            "                          learned dynamics then run past what they were shown)\n"
             "      --layout L          grid (marching block, default), line (one rank),\n"
             "                          random (scattered), circle (a ring walking round)\n"
             "      --spacing M         distance between neighbours in metres (default %g)\n"
@@ -80,6 +85,17 @@ static void usage(FILE *f)
             "      --backend B         ref (default) or cl\n"
             "      --device SPEC       OpenCL device for --backend cl\n"
             "      --threads N         threads of the ref energy (default 0 = all cores)\n"
+            "      --smooth S          low-pass each agent's latent trajectory over time,\n"
+            "                          Gaussian sd S frames of the model's rate, before\n"
+            "                          reconstruction: keeps the slow variety, removes the\n"
+            "                          sampler's frame-to-frame tremble (default %g; 0: none;\n"
+            "                          docs/variety.md)\n"
+            "      --no-foot-lock      leave the root as sampled (default: feet in ground contact\n"
+            "                          are kept in place by moving the root; crowd/footlock.h)\n"
+            "      --foot-contact M    contact band above a foot's lowest height, metres\n"
+            "                          (default %g)\n"
+            "      --foot-lock-smooth F  low-pass of the root correction, sd in frames\n"
+            "                          (default %g)\n"
             "      --skeleton FILE     skeleton to decode on (default: the one the model names)\n"
             "      --no-previews       write no previews and no report page\n"
             "      --no-videos         previews without the MP4 animations\n"
@@ -91,9 +107,10 @@ static void usage(FILE *f)
             "\n"
             "Exit status: 0 ok, 1 failure (one line 'gpdm: ...'; also when the agents cannot be\n"
             "placed apart), 2 usage error.\n",
-            GPDM_CROWD_AGENTS, GPDM_SAMPLE_FRAMES, GPDM_CROWD_SPACING_M, GPDM_CROWD_MIN_DIST_M,
+            GPDM_CROWD_AGENTS, GPDM_CROWD_SPACING_M, GPDM_CROWD_MIN_DIST_M,
             GPDM_CROWD_HEADING_DEG, GPDM_CROWD_VARIETY, GPDM_CROWD_MAX_DRIFT, GPDM_CROWD_REDRAW,
-            GPDM_SAMPLE_WARMUP, GPDM_SAMPLE_ITERS, GPDM_SAMPLE_LEAPFROG);
+            GPDM_SAMPLE_WARMUP, GPDM_SAMPLE_ITERS, GPDM_SAMPLE_LEAPFROG, GPDM_CROWD_SMOOTH,
+            GPDM_FOOTLOCK_CONTACT_M, GPDM_FOOTLOCK_SMOOTH);
 }
 
 static int parse_int_opt(const char *s, long lo, long hi, int *out)
@@ -150,7 +167,13 @@ enum {
     O_NOVID,
     O_MAXDRIFT,
     O_REDRAW,
-    O_VARIETY
+    O_VARIETY,
+    O_SMOOTH,
+    O_INIT,
+    O_NOLOCK,
+    O_EXTRAP,
+    O_CONTACT,
+    O_LOCKSMOOTH
 };
 
 /* The command line of `gpdm crowd`, parsed. */
@@ -176,6 +199,24 @@ static int parse_scene_option(int c, const char *arg, gpdm_crowd_settings *s)
 {
     double v;
     switch (c) {
+    case O_NOLOCK: s->foot_lock = 0; return GO_ON;
+    case O_EXTRAP: s->extrapolate = 1; return GO_ON;
+    case O_CONTACT: {
+        double v;
+        if (!gpdm_parse_double(arg, &v) || !(v > 0 && v <= 1))
+            return gpdm_cli_usage_error("crowd", "--foot-contact needs metres in (0, 1], got '%s'",
+                                        arg);
+        s->lock.contact_m = v;
+        return GO_ON;
+    }
+    case O_LOCKSMOOTH: {
+        double v;
+        if (!gpdm_parse_double(arg, &v) || !(v >= 0 && v <= 1000))
+            return gpdm_cli_usage_error("crowd", "--foot-lock-smooth needs frames 0 .. 1000, got '%s'",
+                                        arg);
+        s->lock.smooth = v;
+        return GO_ON;
+    }
     case 'n':
         if (!parse_int_opt(arg, 1, 100000, &s->agents))
             return gpdm_cli_usage_error("crowd", "-n needs an integer 1 .. 100000, got '%s'", arg);
@@ -297,6 +338,21 @@ static int parse_sample_option(int c, const char *arg, gpdm_sample_settings *s)
             return gpdm_cli_usage_error("crowd", "--threads needs an integer 0 .. 16, got '%s'",
                                         arg);
         return GO_ON;
+    case O_INIT:
+        if (!strcmp(arg, "mean"))
+            s->init = GPDM_SAMPLE_INIT_MEAN;
+        else if (!strcmp(arg, "training"))
+            s->init = GPDM_SAMPLE_INIT_TRAINING;
+        else
+            return gpdm_cli_usage_error("crowd", "--init must be mean or training, got '%s'", arg);
+        return GO_ON;
+    case O_SMOOTH: {
+        double v;
+        if (!gpdm_parse_double(arg, &v) || !(v >= 0 && v <= 1000))
+            return gpdm_cli_usage_error("crowd", "--smooth needs frames 0 .. 1000, got '%s'", arg);
+        s->smooth = v;
+        return GO_ON;
+    }
     default: return NOT_MINE;
     }
 }
@@ -325,6 +381,12 @@ static int parse_args(int argc, char **argv, crowd_cli *o)
                                          {"backend", required_argument, 0, O_BACKEND},
                                          {"device", required_argument, 0, O_DEVICE},
                                          {"threads", required_argument, 0, O_THREADS},
+                                         {"smooth", required_argument, 0, O_SMOOTH},
+                                         {"init", required_argument, 0, O_INIT},
+                                         {"no-foot-lock", no_argument, 0, O_NOLOCK},
+                                         {"extrapolate", no_argument, 0, O_EXTRAP},
+                                         {"foot-contact", required_argument, 0, O_CONTACT},
+                                         {"foot-lock-smooth", required_argument, 0, O_LOCKSMOOTH},
                                          {"skeleton", required_argument, 0, O_SKEL},
                                          {"no-previews", no_argument, 0, O_NOPREV},
                                          {"no-videos", no_argument, 0, O_NOVID},
@@ -376,7 +438,8 @@ static int parse_args(int argc, char **argv, crowd_cli *o)
 static int check_settings(gpdm_crowd_settings *set, gpdm_err *err)
 {
     set->sample.chains = set->agents;
-    set->sample.frames = set->frames;
+    set->sample.frames = set->frames > 0 ? set->frames : 3; /* 0: the crowd's own rule; the
+                                                               check here is of the rest */
     if (gpdm_sample_settings_check(&set->sample, err))
         return gpdm_cli_usage_error("crowd", "%s",
                                     err->msg + (strncmp(err->msg, "sample: ", 8) ? 0 : 8));
@@ -412,10 +475,10 @@ static int build_crowd(crowd_cli *o, const gpdm_model *m, const gpdm_skel *skel,
     const gpdm_sample_settings *ss = &o->set.sample;
     if (o->verbosity > 0)
         fprintf(stderr,
-                "gpdm: crowd of %d agents x %d frames from %s (N %d, q %d): sampling (warm-up %d, "
+                "gpdm: crowd of %d agents from %s (N %d, q %d): sampling (warm-up %d, "
                 "%d iterations x %d leapfrog steps, %s backend) ...\n",
-                o->set.agents, o->set.frames, o->model_path, m->N, m->q, ss->warmup, ss->iters,
-                ss->leapfrog, ss->backend == GPDM_SAMPLE_CL ? "cl" : "ref");
+                o->set.agents, o->model_path, m->N, m->q, ss->warmup, ss->iters, ss->leapfrog,
+                ss->backend == GPDM_SAMPLE_CL ? "cl" : "ref");
     o->set.sample.progress = on_progress;
     o->set.sample.progress_inst = &o->verbosity;
     int rc = gpdm_crowd_build(m, skel, &o->set, cr, err);

@@ -391,9 +391,12 @@ void gpdm_crowd_settings_init(gpdm_crowd_settings *s)
 {
     memset(s, 0, sizeof *s);
     s->agents = GPDM_CROWD_AGENTS;
-    s->frames = GPDM_SAMPLE_FRAMES;
+    s->frames = 0;
     gpdm_crowd_place_opts_init(&s->place);
     gpdm_sample_settings_init(&s->sample);
+    s->sample.smooth = GPDM_CROWD_SMOOTH;
+    s->foot_lock = 1;
+    gpdm_footlock_opts_init(&s->lock);
     s->max_drift = GPDM_CROWD_MAX_DRIFT;
     s->redraw = GPDM_CROWD_REDRAW;
     s->tau_auto = 1;
@@ -412,6 +415,8 @@ void gpdm_crowd_free(gpdm_crowd *c)
     gpdm_sample_result_free(&c->res);
     gpdm_crowd_placement_free(&c->place);
     free(c->rel);
+    free(c->lock);
+    free(c->lock_stat);
     gpdm_skel_free(&c->skel);
     if (c->motion)
         for (int i = 0; i < c->n; i++)
@@ -568,7 +573,8 @@ static int redraw_drifted(const gpdm_model *m, const gpdm_crowd_settings *s,
 static int crowd_settings_check(const gpdm_crowd_settings *s, gpdm_err *err)
 {
     if (s->agents < 1) return gpdm_err_set(err, GPDM_ERR_INVALID, "crowd: agents must be >= 1");
-    if (s->frames < 3) return gpdm_err_set(err, GPDM_ERR_INVALID, "crowd: frames must be >= 3");
+    if (s->frames != 0 && s->frames < 3)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "crowd: frames must be >= 3 (or 0: the default)");
     if (s->phase_max < 0 || s->phase_max > 1000000)
         return gpdm_err_set(err, GPDM_ERR_INVALID,
                             "crowd: phase offset must be 0 .. 1000000 frames");
@@ -583,15 +589,50 @@ static int crowd_settings_check(const gpdm_crowd_settings *s, gpdm_err *err)
     return GPDM_OK;
 }
 
+/* THE LENGTH (crowd.h): the start frame's sequence and whether it is cyclic into c->cycle,
+ * c->avail, and the scene frames c->T (c->max_offset set before). */
+static int crowd_length(const gpdm_model *m, const gpdm_crowd_settings *s, gpdm_crowd *c,
+                        gpdm_err *err)
+{
+    const int K = s->sample.start_frame >= 0 ? s->sample.start_frame : 0;
+    int seq = 0;
+    while (seq + 1 < m->S && K >= m->starts[seq + 1]) seq++;
+    int rc = gpdm_cycle_find(m, seq, c->frame_time, &c->cycle, err);
+    if (rc) return rc;
+    c->avail = m->starts[seq + 1] - K;
+    if (s->frames > 0) {
+        c->T = s->frames;
+        c->length_rule = "given";
+    } else if (c->cycle.cyclic) {
+        c->T = (int)lround(GPDM_CROWD_CYCLIC_S / c->frame_time);
+        c->length_rule = "2 s (cyclic clip)";
+    } else {
+        c->T = c->avail - c->max_offset;
+        c->length_rule = "the clip's length";
+    }
+    if (c->T < 3)
+        return gpdm_err_set(err, GPDM_ERR_INVALID,
+                            "crowd: the clip has %d frames from start frame %d, %d of them phase "
+                            "offsets: fewer than 3 left",
+                            c->avail, K, c->max_offset);
+    if (!c->cycle.cyclic && !s->extrapolate && c->T + c->max_offset > c->avail)
+        return gpdm_err_set(err, GPDM_ERR_INVALID,
+                            "crowd: the clip is not cyclic (its best loop is %.3g steps off, "
+                            "cyclic needs <= %g; gpdm info MODEL): at most %d frames from start "
+                            "frame %d, asked %d + %d phase offset; ask for fewer with -T, or "
+                            "--extrapolate to let the dynamics run past its end",
+                            c->cycle.gap_steps, GPDM_CYCLE_GAP, c->avail, K, c->T, c->max_offset);
+    return GPDM_OK;
+}
+
 /* The scene's sizes (agents, frames, unit, frame time, phase offsets) into c, and the
  * sampler's settings for it into *ss: one chain per agent, c->len frames each (the phase
  * offsets' lead-in included), at the crowd's temperature, progress through pw. */
-static void crowd_setup(const gpdm_model *m, const gpdm_skel *skel, const gpdm_crowd_settings *s,
-                        prog_wrap *pw, gpdm_crowd *c, gpdm_sample_settings *ss /* OUT */)
+static int crowd_setup(const gpdm_model *m, const gpdm_skel *skel, const gpdm_crowd_settings *s,
+                       prog_wrap *pw, gpdm_crowd *c, gpdm_sample_settings *ss /* OUT */,
+                       gpdm_err *err)
 {
-    const int n = s->agents, T = s->frames;
-    c->n = n;
-    c->T = T;
+    c->n = s->agents;
     c->unit_m = scene_unit(skel, s->unit_m);
     c->layout = s->place.layout;
     c->min_dist = s->place.min_dist;
@@ -600,19 +641,22 @@ static void crowd_setup(const gpdm_model *m, const gpdm_skel *skel, const gpdm_c
     c->max_offset = 0;
     if (s->phase_jitter)
         c->max_offset = s->phase_max > 0 ? s->phase_max : (int)lround(1.0 / c->frame_time);
-    c->len = T + c->max_offset;
+    int rc = crowd_length(m, s, c, err);
+    if (rc) return rc;
+    c->len = c->T + c->max_offset;
 
     *ss = s->sample;
     c->step = 0;
     if (s->tau_auto) ss->tau = gpdm_crowd_auto_tau(m, s->variety, ss->warmup + ss->iters, &c->step);
     c->tau = ss->tau;
-    ss->chains = n;
+    ss->chains = c->n;
     ss->frames = c->len;
     ss->placement = NULL;
     ss->place = GPDM_SAMPLE_PLACE_SAME;
     ss->draws_out = 1;
     ss->progress = on_progress;
     ss->progress_inst = pw;
+    return GPDM_OK;
 }
 
 /* The agents' latent trajectories and poses (c->res, one chain each), the warm-up traces
@@ -653,12 +697,18 @@ static int crowd_sample(const gpdm_model *m, const gpdm_crowd_settings *s,
 /* Each agent's root path at heading 0 relative to its first frame, metres, into c->rel
  * (n x len x 2: x, z), and the travel direction: the mean displacement over the agents
  * (walking in place: 0). */
-static int crowd_root_paths(const gpdm_model *m, const gpdm_skel *skel, gpdm_crowd *c,
-                            gpdm_err *err)
+static int crowd_root_paths(const gpdm_model *m, const gpdm_skel *skel,
+                            const gpdm_crowd_settings *s, gpdm_crowd *c, gpdm_err *err)
 {
     const int n = c->n;
     c->rel = malloc(sizeof(double) * 2 * (size_t)n * (size_t)c->len);
     if (!c->rel) return gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
+    if (s->foot_lock) {
+        c->lock = malloc(sizeof(double) * 2 * (size_t)n * (size_t)c->len);
+        c->lock_stat = calloc((size_t)n, sizeof *c->lock_stat);
+        if (!c->lock || !c->lock_stat)
+            return gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
+    }
     double sx = 0, sz = 0;
     gpdm_motion mot;
     memset(&mot, 0, sizeof mot);
@@ -670,12 +720,19 @@ static int crowd_root_paths(const gpdm_model *m, const gpdm_skel *skel, gpdm_cro
             gpdm_motion_free(&mot);
             return rc;
         }
+        double *lk = c->lock ? c->lock + (size_t)i * c->len * 2 : NULL;
+        if (lk) rc = gpdm_footlock_offsets(skel, &mot, c->unit_m, &s->lock, lk, &c->lock_stat[i], err);
+        if (rc) {
+            gpdm_motion_free(&mot);
+            return rc;
+        }
         double p0[3], p[3];
         gpdm_pose_root_position(skel, mot.data, p0);
         for (int f = 0; f < c->len; f++) {
             gpdm_pose_root_position(skel, mot.data + (size_t)f * mot.nchan, p);
-            c->rel[((size_t)i * c->len + f) * 2] = (p[0] - p0[0]) * c->unit_m;
-            c->rel[((size_t)i * c->len + f) * 2 + 1] = (p[2] - p0[2]) * c->unit_m;
+            c->rel[((size_t)i * c->len + f) * 2] = (p[0] - p0[0]) * c->unit_m + (lk ? lk[2 * f] : 0);
+            c->rel[((size_t)i * c->len + f) * 2 + 1] =
+                (p[2] - p0[2]) * c->unit_m + (lk ? lk[2 * f + 1] : 0);
         }
         sx += c->rel[((size_t)i * c->len + c->len - 1) * 2];
         sz += c->rel[((size_t)i * c->len + c->len - 1) * 2 + 1];
@@ -683,6 +740,27 @@ static int crowd_root_paths(const gpdm_model *m, const gpdm_skel *skel, gpdm_cro
     }
     c->travel_yaw = hypot(sx, sz) > 1e-3 * n ? atan2(sx, sz) * (180.0 / M_PI) : 0;
     return GPDM_OK;
+}
+
+/* Agent i's foot-lock offsets (at heading 0, from its frame `offset` on) turned with its
+ * heading and added to the root translation of its BVH motion bm (metres). */
+static void add_lock(const gpdm_skel *bs, const gpdm_crowd *c, int i, gpdm_motion *bm)
+{
+    const gpdm_joint *r = &bs->joints[0];
+    int cx = -1, cz = -1;
+    for (int k = 0; k < r->nchan; k++) {
+        if (r->chan[k] == GPDM_CH_TX) cx = r->chan_first + k;
+        if (r->chan[k] == GPDM_CH_TZ) cz = r->chan_first + k;
+    }
+    if (cx < 0 || cz < 0) return;
+    const gpdm_crowd_agent *a = &c->place.agent[i];
+    const double *lk = c->lock + (size_t)i * c->len * 2;
+    for (int t = 0; t < bm->nframes; t++) {
+        double dx, dz;
+        rot_y(a->heading_deg, lk[2 * (t + a->offset)], lk[2 * (t + a->offset) + 1], &dx, &dz);
+        bm->data[(size_t)t * bm->nchan + cx] += dx;
+        bm->data[(size_t)t * bm->nchan + cz] += dz;
+    }
 }
 
 /* Agent i decoded at its placed start and heading, trimmed to its T frames from its phase
@@ -714,6 +792,7 @@ static int crowd_decode_placed(const gpdm_model *m, const gpdm_skel *skel, int i
     rc = gpdm_convert_to_bvh(skel, &trim, c->unit_m, &bs, &c->motion[i], err);
     gpdm_motion_free(&trim);
     if (rc) return rc;
+    if (c->lock) add_lock(&bs, c, i, &c->motion[i]);
     if (i == 0)
         c->skel = bs;
     else
@@ -759,13 +838,13 @@ int gpdm_crowd_build(const gpdm_model *m, const gpdm_skel *skel, const gpdm_crow
     const double t0 = now_s();
     prog_wrap pw = {s->sample.progress, s->sample.progress_inst, c};
     gpdm_sample_settings ss;
-    crowd_setup(m, skel, s, &pw, c, &ss);
-    rc = crowd_sample(m, s, &ss, c, err);
+    rc = crowd_setup(m, skel, s, &pw, c, &ss, err);
+    if (!rc) rc = crowd_sample(m, s, &ss, c, err);
     if (rc) goto fail;
     c->t_sample = now_s() - t0;
 
     const double t1 = now_s();
-    rc = crowd_root_paths(m, skel, c, err);
+    rc = crowd_root_paths(m, skel, s, c, err);
     if (rc) goto fail;
     gpdm_crowd_place_opts po = s->place;
     po.seed = s->sample.seed;
@@ -876,6 +955,12 @@ static void manifest_sampling(gpdm_json *j, const gpdm_model *m, const gpdm_crow
     gpdm_json_int(j, "warmup", s->sample.warmup);
     gpdm_json_int(j, "iters", s->sample.iters);
     gpdm_json_int(j, "leapfrog", s->sample.leapfrog);
+    gpdm_json_num(j, "smooth_frames", s->sample.smooth);
+    gpdm_json_bool(j, "foot_lock", s->foot_lock);
+    if (s->foot_lock) {
+        gpdm_json_num(j, "foot_contact_m", s->lock.contact_m);
+        gpdm_json_num(j, "foot_lock_smooth_frames", s->lock.smooth);
+    }
     gpdm_json_str(j, "mode", s->sample.mode == GPDM_DYN_MARKOV ? "markov" : "joint");
     gpdm_json_str(j, "backend", c->res.backend_desc);
     gpdm_json_num(j, "mean_accept", c->res.hmc.mean_accept);
@@ -935,6 +1020,14 @@ static void manifest_agent(gpdm_json *j, const gpdm_crowd_settings *s, const gpd
                   mo->fallback == 0 ? "none"
                                     : (mo->fallback == 1 ? "earlier-draw" : "optimised-start"));
     gpdm_json_obj_end(j);
+    if (c->lock_stat) {
+        const gpdm_footlock_stat *ls = &c->lock_stat[i];
+        gpdm_json_obj_begin(j, "foot_lock");
+        gpdm_json_int(j, "contact_frame_pairs", ls->contact_pairs);
+        gpdm_json_num(j, "slide_before_mps", ls->slide_before);
+        gpdm_json_num(j, "max_root_offset_m", ls->max_offset_m);
+        gpdm_json_obj_end(j);
+    }
     if (c->diag) {
         const gpdm_crowd_diag *dg = &c->diag[i];
         gpdm_json_obj_begin(j, "variety");
@@ -1004,6 +1097,15 @@ static int write_manifest(const char *path, const char *model_path, const char *
     gpdm_json_int(&j, "frames", c->T);
     gpdm_json_num(&j, "frame_time", c->frame_time);
     gpdm_json_num(&j, "fps", 1.0 / c->frame_time);
+    gpdm_json_obj_begin(&j, "clip");
+    gpdm_json_bool(&j, "cyclic", c->cycle.cyclic);
+    gpdm_json_int(&j, "frames_from_start", c->avail);
+    gpdm_json_num(&j, "loop_gap_steps", c->cycle.gap_steps);
+    gpdm_json_int(&j, "loop_start", c->cycle.loop_end < 0 ? -1 : c->cycle.loop_start - c->cycle.first);
+    gpdm_json_int(&j, "loop_end", c->cycle.loop_end < 0 ? -1 : c->cycle.loop_end - c->cycle.first);
+    gpdm_json_num(&j, "period_s", c->cycle.period_s);
+    gpdm_json_str(&j, "length_rule", c->length_rule ? c->length_rule : "given");
+    gpdm_json_obj_end(&j);
     manifest_placement(&j, s, c);
     manifest_sampling(&j, m, s, c, seed);
     gpdm_json_arr_begin(&j, "agents");

@@ -47,6 +47,13 @@
  * GPDM_RNG_PLACEMENT (sub-stream 0: k = 0 heading, 1 offset, 2-3 nudge; sub-stream 1: the
  * random layout's darts, iteration = dart): the same inputs give the same placement.
  *
+ * THE LENGTH. A crowd of a cyclic clip (a walk: its training sequence closes into a loop,
+ * gen/cycle.h) is 2 s long by default and may be any length: the sampler starts from the
+ * training path wrapped around its loop (sample.h GPDM_SAMPLE_INIT_TRAINING). A clip that is
+ * not cyclic (a kick, a jump) is as long as the clip by default - its frames from the start
+ * frame on, less the largest phase offset - and a longer request is refused (one line that
+ * names the limit) unless settings.extrapolate, when the dynamics run past the clip's end.
+ *
  * VARIETY AND DRIFT (crowd_variety.c). Two agents "move alike but never identically" when
  * their joint angles differ by a visible amount after the better of their phases is found:
  * the distance between agents a and b is min over shifts s in [-S, S] (S = max_shift) of
@@ -92,6 +99,8 @@
 #include "model/gpdm_model.h"
 #include "core/gpdm_status.h"
 #include "mocap/mocap_skel.h"
+#include "crowd/footlock.h"
+#include "gen/cycle.h"
 #include "gen/sample.h"
 
 typedef enum gpdm_crowd_layout {
@@ -171,6 +180,9 @@ double gpdm_crowd_min_distance(const double *xz, int n, int T, int *a, int *b, i
 #define GPDM_CROWD_ALIGN_S       0.5   /* max_shift of the crowd's measure: half a second */
 #define GPDM_CROWD_MAX_DRIFT     0.5   /* default drift guard, in l (docs/variety.md) */
 #define GPDM_CROWD_VARIETY       0.2   /* default R of THE TEMPERATURE (docs/variety.md) */
+#define GPDM_CROWD_CYCLIC_S      2.0   /* default length of a cyclic clip's crowd, seconds */
+#define GPDM_CROWD_SMOOTH        0.0   /* default temporal low-pass of the agents' latents,
+                                          Gaussian sd in frames (sample.h PIPELINE 6) */
 #define GPDM_CROWD_VARIETY_ITERS 50    /* K0 of THE TEMPERATURE */
 #define GPDM_CROWD_REDRAW        3     /* default redraw rounds */
 
@@ -215,7 +227,9 @@ int gpdm_crowd_variety_compute(const gpdm_model *m, const gpdm_sample_result *re
 /* ---- the whole scene ------------------------------------------------------------------- */
 typedef struct gpdm_crowd_settings {
     int agents;                  /* >= 1 (default GPDM_CROWD_AGENTS) */
-    int frames;                  /* scene frames T >= 3 (default GPDM_SAMPLE_FRAMES) */
+    int frames;                  /* scene frames T >= 3, or 0 (default): THE LENGTH */
+    int extrapolate;             /* 1: a non-cyclic clip may be asked for more frames than it
+                                  * has (the dynamics run past its end); 0 (default): refused */
     gpdm_crowd_place_opts place; /* seed: sample.seed is used */
     int phase_jitter;            /* 1: start-time offsets (default 0) */
     int phase_max;               /* max offset in frames; 0 (default): 1 s of motion */
@@ -229,6 +243,9 @@ typedef struct gpdm_crowd_settings {
                                   * TEMPERATURE); 0: sample.tau as given */
     double variety;              /* R >= 0 of THE TEMPERATURE (default GPDM_CROWD_VARIETY) */
     double unit_m;               /* metres per file unit; 0 (default): see UNITS */
+    int foot_lock;               /* 1 (default): feet in ground contact kept in place by
+                                  * moving the root (footlock.h), before placement; 0: off */
+    gpdm_footlock_opts lock;     /* its contact band and smoothing */
     gpdm_sample_settings sample; /* seed, tau, warm-up, iterations, leapfrog, backend, ...;
                                   * chains, frames and placement are set by the crowd */
 } gpdm_crowd_settings;
@@ -236,6 +253,10 @@ void gpdm_crowd_settings_init(gpdm_crowd_settings *s /* OUT */);
 
 typedef struct gpdm_crowd {
     int n, T, len;     /* agents, scene frames, sampled frames (T + max offset) */
+    gpdm_cycle cycle;  /* the start frame's training sequence: cyclic or not (gen/cycle.h) */
+    int avail;         /* training frames from the start frame to its sequence's end */
+    const char *length_rule; /* how T was chosen (THE LENGTH): "given", "2 s (cyclic clip)",
+                              * "the clip's length" */
     double tau;        /* the sampling temperature used (THE TEMPERATURE) */
     double step;       /* s of THE TEMPERATURE (0 when tau was given) */
     double unit_m;     /* metres per model file unit */
@@ -246,7 +267,11 @@ typedef struct gpdm_crowd {
     double min_dist;          /* as asked, metres */
     gpdm_sample_result res;   /* the sampling run (chain c = agent c) */
     gpdm_crowd_placement place;
-    double *rel;         /* n x len x 2: root paths at heading 0, metres (owned) */
+    double *rel;         /* n x len x 2: root paths at heading 0, metres (owned); with
+                          * foot_lock the locked paths */
+    double *lock;        /* n x len x 2: foot-lock root offsets at heading 0, metres (owned;
+                          * NULL when off) */
+    gpdm_footlock_stat *lock_stat; /* n (owned; NULL when off) */
     gpdm_skel skel;      /* the scene skeleton: BVH kind, metres (owned) */
     gpdm_motion *motion; /* n placed motions on skel, T frames, metres (owned) */
     double closest;      /* re-measured on the final motions (FK roots) */

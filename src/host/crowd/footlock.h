@@ -1,0 +1,63 @@
+/* footlock: planted feet for generated motions. A sampled motion's root path and its legs
+ * come out of the pose GP separately (the root velocity is one pose column among the
+ * others), so where the sampler moves them a little apart, a foot that should stand still
+ * slides. Foot locking moves the root so that every foot in ground contact stays where it
+ * is. Owner: crowd (footlock.h, footlock.c; used by crowd.c, gpdm crowd --foot-lock).
+ *
+ * CONTACT. Foot joint j (lfoot, ltoes, rfoot, rtoes - the CMU names - or LeftFoot,
+ * LeftToeBase, RightFoot, RightToeBase, case-insensitive; those the skeleton has) is in
+ * contact over the frame pair (t-1, t) when its height is within contact_m of its own
+ * lowest height in the motion in both frames: the same rule as quality.h's foot-skate
+ * measure, with a band a little wider than the measure's 3 cm by default so that the
+ * frames the measure counts are all locked.
+ *
+ * CORRECTION. With P_t the feet in contact over (t-1, t) and d_j(t) the horizontal (x, z)
+ * step of foot j from t-1 to t in world space, the root moves by
+ *     delta_t = - mean_{j in P_t} d_j(t)     (0 when P_t is empty: swing, flight)
+ * which leaves the mean contact foot exactly in place (every joint moves with the root).
+ * delta is low-passed over time (Gaussian, sd smooth frames, truncated at 3 sd, renormalised
+ * at the ends) so that contacts starting and ending do not jolt the root, and summed:
+ *     offset_0 = 0, offset_t = offset_{t-1} + delta~_t      (metres, x and z)
+ * The agent's travel then comes from its legs, as a person's does. The caller adds offset_t
+ * to the root translation of frame t (rotated with the agent's heading); crowd.c does it
+ * before placing the agents, so the placement's spacing guarantee holds for the locked
+ * paths.
+ *
+ * Vertical positions and the legs' joint angles are not changed. */
+#ifndef GPDM_CROWD_FOOTLOCK_H
+#define GPDM_CROWD_FOOTLOCK_H
+
+#include "core/gpdm_status.h"
+#include "mocap/mocap_skel.h"
+
+#define GPDM_FOOTLOCK_NFEET     4
+#define GPDM_FOOTLOCK_CONTACT_M 0.04 /* contact band above a foot's lowest height, metres */
+#define GPDM_FOOTLOCK_SMOOTH    1.5  /* sd of the correction's low-pass, frames */
+
+typedef struct gpdm_footlock_opts {
+    double contact_m; /* > 0 (default GPDM_FOOTLOCK_CONTACT_M) */
+    double smooth;    /* >= 0 frames; 0: no low-pass (default GPDM_FOOTLOCK_SMOOTH) */
+} gpdm_footlock_opts;
+
+void gpdm_footlock_opts_init(gpdm_footlock_opts *o /* OUT */);
+
+/* The foot joints of s (up to GPDM_FOOTLOCK_NFEET indices, in the order lfoot, ltoes,
+ * rfoot, rtoes; missing ones left out). Returns how many were found. */
+int gpdm_footlock_feet(const gpdm_skel *s, int feet[GPDM_FOOTLOCK_NFEET] /* OUT */);
+
+/* What the lock did to one motion. */
+typedef struct gpdm_footlock_stat {
+    int contact_pairs; /* frame pairs with at least one foot in contact */
+    double max_offset_m; /* largest |offset_t| */
+    double slide_before; /* mean horizontal speed of the contact feet before (m/s) */
+} gpdm_footlock_stat;
+
+/* The root offsets (nframes x 2: x, z, metres, frame-major) that lock the feet of motion
+ * mot on skeleton s (unit_m metres per file unit > 0). A skeleton without feet, or a motion
+ * of fewer than 2 frames, gives zero offsets. stat may be NULL. GPDM_ERR_INVALID on bad
+ * arguments or options, GPDM_ERR_NOMEM. */
+int gpdm_footlock_offsets(const gpdm_skel *s, const gpdm_motion *mot, double unit_m,
+                          const gpdm_footlock_opts *o, double *offset /* OUT nframes x 2 */,
+                          gpdm_footlock_stat *stat /* OUT, may be NULL */, gpdm_err *err);
+
+#endif
