@@ -5,6 +5,8 @@
 #ifndef GPDM_CLI_H
 #define GPDM_CLI_H
 
+#include <stdint.h>
+
 #include <stdio.h>
 
 #include "core/gpdm_status.h"
@@ -26,6 +28,10 @@ int gpdm_cli_learn(int argc, char **argv);
 int gpdm_cli_sample(int argc, char **argv);
 int gpdm_cli_crowd(int argc, char **argv);
 int gpdm_cli_quality(int argc, char **argv);
+/* Option values: an integer in lo..hi into *out; a seed (an unsigned integer, decimal or
+ * 0x hex, no sign, no leading blank). 1 when s is one, else 0 (*out unchanged). */
+int gpdm_cli_parse_int(const char *s, long lo, long hi, int *out);
+int gpdm_cli_parse_seed(const char *s, uint64_t *out);
 /* `gpdm info MODEL` for .gpdm model files (cli_info_model.c): summary + every term of L,
  * text or JSON on stdout. Returns the exit status (0, or 1 after printing 'gpdm: ...'). */
 int gpdm_cli_info_model(const char *path, int json);

@@ -1,8 +1,10 @@
 /* cli_common: the subcommand table and error printing shared by all subcommands. */
 #include <stdarg.h>
 #include <stdio.h>
+#include <stdlib.h>
 
 #include "cli/cli.h"
+#include "core/gpdm_io.h"
 
 int gpdm_cli_verbosity = 1;
 
@@ -37,4 +39,22 @@ int gpdm_cli_usage_error(const char *cmd, const char *fmt, ...)
     va_end(ap);
     fprintf(stderr, " (try 'gpdm %s --help')\n", cmd);
     return 2;
+}
+
+int gpdm_cli_parse_int(const char *s, long lo, long hi, int *out)
+{
+    long v;
+    if (!gpdm_parse_int(s, &v) || v < lo || v > hi) return 0;
+    *out = (int)v;
+    return 1;
+}
+
+int gpdm_cli_parse_seed(const char *s, uint64_t *out)
+{
+    char *end;
+    if (!*s || *s == '-' || *s == '+' || *s == ' ') return 0;
+    unsigned long long v = strtoull(s, &end, 0);
+    if (*end) return 0;
+    *out = v;
+    return 1;
 }

@@ -85,11 +85,15 @@ static void usage(FILE *f)
             "      --backend B         ref (default) or cl\n"
             "      --device SPEC       OpenCL device for --backend cl\n"
             "      --threads N         threads of the ref energy (default 0 = all cores)\n"
-            "      --smooth S          low-pass each agent's latent trajectory over time,\n"
-            "                          Gaussian sd S frames of the model's rate, before\n"
+            "      --smooth S          low-pass each agent's deviation from its optimised\n"
+            "                          trajectory over time, Gaussian sd S seconds, before\n"
             "                          reconstruction: keeps the slow variety, removes the\n"
             "                          sampler's frame-to-frame tremble (default %g; 0: none;\n"
             "                          docs/variety.md)\n"
+            "      --init I            start of the trajectory optimisation: training (the\n"
+            "                          training path from the start frame, around its loop when\n"
+            "                          the clip is cyclic; default) or mean (the mean prediction,\n"
+            "                          the paper's form: it leaves the path of a kick or a jump)\n"
             "      --no-foot-lock      leave the root as sampled (default: feet in ground contact\n"
             "                          are kept in place by moving the root; crowd/footlock.h)\n"
             "      --foot-contact M    contact band above a foot's lowest height, metres\n"
@@ -109,16 +113,8 @@ static void usage(FILE *f)
             "placed apart), 2 usage error.\n",
             GPDM_CROWD_AGENTS, GPDM_CROWD_SPACING_M, GPDM_CROWD_MIN_DIST_M,
             GPDM_CROWD_HEADING_DEG, GPDM_CROWD_VARIETY, GPDM_CROWD_MAX_DRIFT, GPDM_CROWD_REDRAW,
-            GPDM_SAMPLE_WARMUP, GPDM_SAMPLE_ITERS, GPDM_SAMPLE_LEAPFROG, GPDM_CROWD_SMOOTH,
+            GPDM_SAMPLE_WARMUP, GPDM_SAMPLE_ITERS, GPDM_SAMPLE_LEAPFROG, GPDM_CROWD_SMOOTH_S,
             GPDM_FOOTLOCK_CONTACT_M, GPDM_FOOTLOCK_SMOOTH);
-}
-
-static int parse_int_opt(const char *s, long lo, long hi, int *out)
-{
-    long v;
-    if (!gpdm_parse_int(s, &v) || v < lo || v > hi) return 0;
-    *out = (int)v;
-    return 1;
 }
 
 static int on_progress(void *inst, const gpdm_sample_report *r)
@@ -183,22 +179,18 @@ typedef struct crowd_cli {
     gpdm_crowd_settings set;
 } crowd_cli;
 
-/* --seed: an unsigned integer (no sign, no leading blank). 0 when s is not one. */
-static int parse_seed(const char *s, uint64_t *out)
-{
-    char *end;
-    if (!*s || *s == '-' || *s == '+' || *s == ' ') return 0;
-    unsigned long long sv = strtoull(s, &end, 0);
-    if (*end) return 0;
-    *out = sv;
-    return 1;
-}
-
 /* The scene's options (agents, frames, placement, variety, drift guard) into s. */
 static int parse_scene_option(int c, const char *arg, gpdm_crowd_settings *s)
 {
     double v;
     switch (c) {
+    case O_SMOOTH: {
+        double v;
+        if (!gpdm_parse_double(arg, &v) || !(v >= 0 && v <= 100))
+            return gpdm_cli_usage_error("crowd", "--smooth needs seconds 0 .. 100, got '%s'", arg);
+        s->smooth_s = v;
+        return GO_ON;
+    }
     case O_NOLOCK: s->foot_lock = 0; return GO_ON;
     case O_EXTRAP: s->extrapolate = 1; return GO_ON;
     case O_CONTACT: {
@@ -218,11 +210,11 @@ static int parse_scene_option(int c, const char *arg, gpdm_crowd_settings *s)
         return GO_ON;
     }
     case 'n':
-        if (!parse_int_opt(arg, 1, 100000, &s->agents))
+        if (!gpdm_cli_parse_int(arg, 1, 100000, &s->agents))
             return gpdm_cli_usage_error("crowd", "-n needs an integer 1 .. 100000, got '%s'", arg);
         return GO_ON;
     case 'T':
-        if (!parse_int_opt(arg, 3, 1000000, &s->frames))
+        if (!gpdm_cli_parse_int(arg, 3, 1000000, &s->frames))
             return gpdm_cli_usage_error("crowd", "-T needs an integer 3 .. 1000000, got '%s'", arg);
         return GO_ON;
     case O_LAYOUT:
@@ -248,7 +240,7 @@ static int parse_scene_option(int c, const char *arg, gpdm_crowd_settings *s)
         return GO_ON;
     case O_PHASE: s->phase_jitter = 1; return GO_ON;
     case O_PHMAX:
-        if (!parse_int_opt(arg, 1, 1000000, &s->phase_max))
+        if (!gpdm_cli_parse_int(arg, 1, 1000000, &s->phase_max))
             return gpdm_cli_usage_error("crowd", "--phase-max needs frames >= 1, got '%s'", arg);
         s->phase_jitter = 1;
         return GO_ON;
@@ -277,7 +269,7 @@ static int parse_scene_option(int c, const char *arg, gpdm_crowd_settings *s)
         s->max_drift = v;
         return GO_ON;
     case O_REDRAW:
-        if (!parse_int_opt(arg, 0, 1000, &s->redraw))
+        if (!gpdm_cli_parse_int(arg, 0, 1000, &s->redraw))
             return gpdm_cli_usage_error("crowd", "--redraw needs an integer 0 .. 1000, got '%s'",
                                         arg);
         return GO_ON;
@@ -290,26 +282,26 @@ static int parse_sample_option(int c, const char *arg, gpdm_sample_settings *s)
 {
     switch (c) {
     case O_SEED:
-        if (!parse_seed(arg, &s->seed))
+        if (!gpdm_cli_parse_seed(arg, &s->seed))
             return gpdm_cli_usage_error("crowd", "--seed needs an unsigned integer, got '%s'", arg);
         return GO_ON;
     case O_START:
         if (!strcmp(arg, "random"))
             s->start_frame = GPDM_SAMPLE_START_RANDOM;
-        else if (!parse_int_opt(arg, 0, 100000000, &s->start_frame))
+        else if (!gpdm_cli_parse_int(arg, 0, 100000000, &s->start_frame))
             return gpdm_cli_usage_error(
                 "crowd", "--start-frame needs a frame number >= 0 or 'random', got '%s'", arg);
         return GO_ON;
     case O_WARMUP:
-        if (!parse_int_opt(arg, 0, 100000000, &s->warmup))
+        if (!gpdm_cli_parse_int(arg, 0, 100000000, &s->warmup))
             return gpdm_cli_usage_error("crowd", "--warmup needs an integer >= 0, got '%s'", arg);
         return GO_ON;
     case O_ITERS:
-        if (!parse_int_opt(arg, 1, 100000000, &s->iters))
+        if (!gpdm_cli_parse_int(arg, 1, 100000000, &s->iters))
             return gpdm_cli_usage_error("crowd", "--iters needs an integer >= 1, got '%s'", arg);
         return GO_ON;
     case O_LEAP:
-        if (!parse_int_opt(arg, 1, 1000000, &s->leapfrog))
+        if (!gpdm_cli_parse_int(arg, 1, 1000000, &s->leapfrog))
             return gpdm_cli_usage_error("crowd", "--leapfrog needs an integer >= 1, got '%s'", arg);
         return GO_ON;
     case O_MODE:
@@ -334,7 +326,7 @@ static int parse_sample_option(int c, const char *arg, gpdm_sample_settings *s)
         snprintf(s->device, sizeof s->device, "%s", arg);
         return GO_ON;
     case O_THREADS:
-        if (!parse_int_opt(arg, 0, 16, &s->threads))
+        if (!gpdm_cli_parse_int(arg, 0, 16, &s->threads))
             return gpdm_cli_usage_error("crowd", "--threads needs an integer 0 .. 16, got '%s'",
                                         arg);
         return GO_ON;
@@ -346,13 +338,6 @@ static int parse_sample_option(int c, const char *arg, gpdm_sample_settings *s)
         else
             return gpdm_cli_usage_error("crowd", "--init must be mean or training, got '%s'", arg);
         return GO_ON;
-    case O_SMOOTH: {
-        double v;
-        if (!gpdm_parse_double(arg, &v) || !(v >= 0 && v <= 1000))
-            return gpdm_cli_usage_error("crowd", "--smooth needs frames 0 .. 1000, got '%s'", arg);
-        s->smooth = v;
-        return GO_ON;
-    }
     default: return NOT_MINE;
     }
 }

@@ -101,14 +101,6 @@ static void usage(FILE *f)
             GPDM_CKPT_EVERY);
 }
 
-static int parse_int_opt(const char *s, long lo, long hi, int *out)
-{
-    long v;
-    if (!gpdm_parse_int(s, &v) || v < lo || v > hi) return 0;
-    *out = (int)v;
-    return 1;
-}
-
 /* LIST of n items, each a positive number (held at it) or '-' (free). 0 on a bad list. */
 static int parse_fix(const char *arg, int n, double *vals, unsigned *mask)
 {
@@ -495,17 +487,6 @@ static void note_option(int c, learn_cli *o)
     o->device_given |= c == O_DEVICE;
 }
 
-/* --seed: an unsigned integer (no sign). 0 when s is not one. */
-static int parse_seed(const char *s, unsigned long long *out)
-{
-    char *end;
-    if (!*s || *s == '-') return 0;
-    unsigned long long v = strtoull(s, &end, 0);
-    if (*end) return 0;
-    *out = v;
-    return 1;
-}
-
 /* --plateau K,TOL (or off / 0: none) into s. 0 on a bad argument. */
 static int parse_plateau(const char *arg, gpdm_learn_settings *s)
 {
@@ -524,7 +505,7 @@ static int parse_plateau(const char *arg, gpdm_learn_settings *s)
     } else {
         kbuf[0] = '\0';
     }
-    if (!kbuf[0] || !parse_int_opt(kbuf, 1, 100000000, &s->plateau_k) ||
+    if (!kbuf[0] || !gpdm_cli_parse_int(kbuf, 1, 100000000, &s->plateau_k) ||
         !gpdm_parse_double(comma + 1, &v) || !(v > 0))
         return 0;
     s->plateau_tol = v;
@@ -538,7 +519,7 @@ static int parse_model_option(int c, const char *arg, gpdm_learn_settings *s)
     double v;
     switch (c) {
     case 'd':
-        if (!parse_int_opt(arg, 1, 1000000, &s->q))
+        if (!gpdm_cli_parse_int(arg, 1, 1000000, &s->q))
             return gpdm_cli_usage_error("learn", "--q-dim needs an integer >= 1, got '%s'", arg);
         return GO_ON;
     case O_DOFS:
@@ -547,7 +528,7 @@ static int parse_model_option(int c, const char *arg, gpdm_learn_settings *s)
         snprintf(s->dofs, sizeof s->dofs, "%s", arg);
         return GO_ON;
     case O_SUB:
-        if (!parse_int_opt(arg, 1, 1000000, &s->subsample))
+        if (!gpdm_cli_parse_int(arg, 1, 1000000, &s->subsample))
             return gpdm_cli_usage_error("learn", "--subsample needs an integer >= 1, got '%s'",
                                         arg);
         return GO_ON;
@@ -559,7 +540,7 @@ static int parse_model_option(int c, const char *arg, gpdm_learn_settings *s)
         return GO_ON;
     case O_NOW: s->use_w = 0; return GO_ON;
     case O_WEVERY:
-        if (!parse_int_opt(arg, 0, 1000000, &s->w_every))
+        if (!gpdm_cli_parse_int(arg, 0, 1000000, &s->w_every))
             return gpdm_cli_usage_error("learn", "--w-every needs an integer >= 0, got '%s'", arg);
         return GO_ON;
     case O_FIXA:
@@ -572,10 +553,13 @@ static int parse_model_option(int c, const char *arg, gpdm_learn_settings *s)
             return gpdm_cli_usage_error(
                 "learn", "--fix-b takes B1,B2,B3 (numbers > 0 or '-'), got '%s'", arg);
         return GO_ON;
-    case O_SEED:
-        if (!parse_seed(arg, &s->seed))
+    case O_SEED: {
+        uint64_t v;
+        if (!gpdm_cli_parse_seed(arg, &v))
             return gpdm_cli_usage_error("learn", "--seed needs an unsigned integer, got '%s'", arg);
+        s->seed = v;
         return GO_ON;
+    }
     default: return NOT_MINE;
     }
 }
@@ -587,7 +571,7 @@ static int parse_opt_option(int c, const char *arg, gpdm_learn_settings *s)
     double v;
     switch (c) {
     case O_ITERS:
-        if (!parse_int_opt(arg, 0, 100000000, &s->max_iter))
+        if (!gpdm_cli_parse_int(arg, 0, 100000000, &s->max_iter))
             return gpdm_cli_usage_error("learn", "--iters needs an integer >= 0, got '%s'", arg);
         return GO_ON;
     case O_GTOL:
@@ -650,7 +634,7 @@ static int parse_io_option(int c, const char *arg, const char *word, learn_cli *
         o->ckpt = arg;
         return GO_ON;
     case O_CKPT_EVERY:
-        if (!parse_int_opt(arg, 0, 100000000, &o->ckpt_every))
+        if (!gpdm_cli_parse_int(arg, 0, 100000000, &o->ckpt_every))
             return gpdm_cli_usage_error("learn",
                                         "--checkpoint-every needs an integer >= 0, got '%s'", arg);
         return GO_ON;

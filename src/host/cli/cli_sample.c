@@ -64,9 +64,14 @@ static void usage(FILE *f)
             "      --no-draws        keep no draws (less memory; no R-hat/ESS, no fallback to an\n"
             "                        earlier draw; default: kept)\n"
             "      --threads N       threads of the ref energy (default 0 = all cores)\n"
-            "      --smooth S        low-pass each written latent trajectory over time, Gaussian\n"
-            "                        sd S frames, before reconstruction (default 0: none, the\n"
-            "                        paper's form; docs/variety.md)\n"
+            "      --smooth S        low-pass each written latent trajectory's deviation from\n"
+            "                        its optimised trajectory over time, Gaussian sd S seconds,\n"
+            "                        before reconstruction (default 0: none, the paper's form;\n"
+            "                        docs/variety.md)\n"
+            "      --init I          start of the trajectory optimisation: mean (the mean\n"
+            "                        prediction from the start frames, the paper's form,\n"
+            "                        default) or training (the training path from the start\n"
+            "                        frame, around its loop when the clip is cyclic)\n"
             "  -q, --quiet           print nothing on success\n"
             "  -v, --verbose         also print the set-up\n"
             "  -h, --help            this help\n"
@@ -74,14 +79,6 @@ static void usage(FILE *f)
             "Exit status: 0 ok, 1 bad model or failure (one line 'gpdm: ...'), 2 usage error.\n",
             GPDM_SAMPLE_CHAINS, GPDM_SAMPLE_FRAMES, GPDM_SAMPLE_WARMUP, GPDM_SAMPLE_ITERS,
             GPDM_SAMPLE_LEAPFROG, GPDM_SAMPLE_PERTURB, GPDM_SAMPLE_OPT_ITERS);
-}
-
-static int parse_int_opt(const char *s, long lo, long hi, int *out)
-{
-    long v;
-    if (!gpdm_parse_int(s, &v) || v < lo || v > hi) return 0;
-    *out = (int)v;
-    return 1;
 }
 
 typedef struct prog_ctx {
@@ -137,29 +134,18 @@ typedef struct sample_cli {
     gpdm_sample_settings set;
 } sample_cli;
 
-/* --seed: an unsigned integer (no sign, no leading blank). 0 when s is not one. */
-static int parse_seed(const char *s, uint64_t *out)
-{
-    char *end;
-    if (!*s || *s == '-' || *s == '+' || *s == ' ') return 0;
-    unsigned long long sv = strtoull(s, &end, 0);
-    if (*end) return 0;
-    *out = sv;
-    return 1;
-}
-
 /* The chains' options (sizes, start, HMC, energy) into s. */
 static int parse_chain_option(int c, const char *arg, gpdm_sample_settings *s)
 {
     double v;
     switch (c) {
     case 'n':
-        if (!parse_int_opt(arg, 1, 1000000, &s->chains))
+        if (!gpdm_cli_parse_int(arg, 1, 1000000, &s->chains))
             return gpdm_cli_usage_error("sample", "-n needs an integer 1 .. 1000000, got '%s'",
                                         arg);
         return GO_ON;
     case 'T':
-        if (!parse_int_opt(arg, 3, 1000000, &s->frames))
+        if (!gpdm_cli_parse_int(arg, 3, 1000000, &s->frames))
             return gpdm_cli_usage_error("sample", "-T needs an integer 3 .. 1000000, got '%s'",
                                         arg);
         return GO_ON;
@@ -169,27 +155,27 @@ static int parse_chain_option(int c, const char *arg, gpdm_sample_settings *s)
         s->tau = v;
         return GO_ON;
     case O_SEED:
-        if (!parse_seed(arg, &s->seed))
+        if (!gpdm_cli_parse_seed(arg, &s->seed))
             return gpdm_cli_usage_error("sample", "--seed needs an unsigned integer, got '%s'",
                                         arg);
         return GO_ON;
     case O_START:
         if (!strcmp(arg, "random"))
             s->start_frame = GPDM_SAMPLE_START_RANDOM;
-        else if (!parse_int_opt(arg, 0, 100000000, &s->start_frame))
+        else if (!gpdm_cli_parse_int(arg, 0, 100000000, &s->start_frame))
             return gpdm_cli_usage_error(
                 "sample", "--start-frame needs a frame number >= 0 or 'random', got '%s'", arg);
         return GO_ON;
     case O_WARMUP:
-        if (!parse_int_opt(arg, 0, 100000000, &s->warmup))
+        if (!gpdm_cli_parse_int(arg, 0, 100000000, &s->warmup))
             return gpdm_cli_usage_error("sample", "--warmup needs an integer >= 0, got '%s'", arg);
         return GO_ON;
     case O_ITERS:
-        if (!parse_int_opt(arg, 1, 100000000, &s->iters))
+        if (!gpdm_cli_parse_int(arg, 1, 100000000, &s->iters))
             return gpdm_cli_usage_error("sample", "--iters needs an integer >= 1, got '%s'", arg);
         return GO_ON;
     case O_LEAP:
-        if (!parse_int_opt(arg, 1, 1000000, &s->leapfrog))
+        if (!gpdm_cli_parse_int(arg, 1, 1000000, &s->leapfrog))
             return gpdm_cli_usage_error("sample", "--leapfrog needs an integer >= 1, got '%s'",
                                         arg);
         return GO_ON;
@@ -216,11 +202,11 @@ static int parse_chain_option(int c, const char *arg, gpdm_sample_settings *s)
         return GO_ON;
     case O_SMOOTH:
         if (!gpdm_parse_double(arg, &v) || !(v >= 0 && v <= 1000))
-            return gpdm_cli_usage_error("sample", "--smooth needs frames 0 .. 1000, got '%s'", arg);
-        s->smooth = v;
+            return gpdm_cli_usage_error("sample", "--smooth needs seconds 0 .. 1000, got '%s'", arg);
+        s->smooth = v; /* seconds until the model is loaded (run_sample) */
         return GO_ON;
     case O_OPTIT:
-        if (!parse_int_opt(arg, 0, 100000000, &s->opt_iters))
+        if (!gpdm_cli_parse_int(arg, 0, 100000000, &s->opt_iters))
             return gpdm_cli_usage_error("sample", "--opt-iters needs an integer >= 0, got '%s'",
                                         arg);
         return GO_ON;
@@ -275,11 +261,11 @@ static int parse_output_option(int c, const char *arg, gpdm_sample_settings *s)
         s->spacing = v;
         return GO_ON;
     case O_DRAWS:
-        if (!parse_int_opt(arg, 1, 1000000, &s->draws_out))
+        if (!gpdm_cli_parse_int(arg, 1, 1000000, &s->draws_out))
             return gpdm_cli_usage_error("sample", "--draws needs an integer >= 1, got '%s'", arg);
         return GO_ON;
     case O_THREADS:
-        if (!parse_int_opt(arg, 0, 16, &s->threads))
+        if (!gpdm_cli_parse_int(arg, 0, 16, &s->threads))
             return gpdm_cli_usage_error("sample", "--threads needs an integer 0 .. 16, got '%s'",
                                         arg);
         return GO_ON;
@@ -417,6 +403,11 @@ static int run_sample(sample_cli *o, gpdm_err *err)
     char skel_used[GPDM_MODEL_PATH_MAX];
     skel_used[0] = '\0';
     int rc = load_inputs(o, &m, &skel, skel_used, err);
+    if (!rc && o->set.smooth > 0) { /* seconds -> frames of the model's rate */
+        const double ft = m.codec.frame_time * m.codec.step;
+        o->set.smooth /= ft > 0 ? ft : 1.0 / 120;
+        if (o->set.smooth > 1000) o->set.smooth = 1000;
+    }
     if (!rc && o->verbosity > 1)
         fprintf(stderr,
                 "gpdm: model %s (N %d, D %d, q %d), skeleton %s; %d chains x %d frames, tau %g, "

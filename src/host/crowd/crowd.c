@@ -394,7 +394,8 @@ void gpdm_crowd_settings_init(gpdm_crowd_settings *s)
     s->frames = 0;
     gpdm_crowd_place_opts_init(&s->place);
     gpdm_sample_settings_init(&s->sample);
-    s->sample.smooth = GPDM_CROWD_SMOOTH;
+    s->smooth_s = GPDM_CROWD_SMOOTH_S;
+    s->sample.init = GPDM_SAMPLE_INIT_TRAINING;
     s->foot_lock = 1;
     gpdm_footlock_opts_init(&s->lock);
     s->max_drift = GPDM_CROWD_MAX_DRIFT;
@@ -582,6 +583,8 @@ static int crowd_settings_check(const gpdm_crowd_settings *s, gpdm_err *err)
         return gpdm_err_set(err, GPDM_ERR_INVALID, "crowd: unit must be > 0 metres");
     if (s->tau_auto && (!(s->variety >= 0) || !(s->variety <= 100)))
         return gpdm_err_set(err, GPDM_ERR_INVALID, "crowd: variety %g (0 .. 100)", s->variety);
+    if (!(s->smooth_s >= 0 && s->smooth_s <= 100))
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "crowd: smoothing must be 0 .. 100 s");
     if (!(s->max_drift >= 0) || !isfinite(s->max_drift) || s->redraw < 0 || s->redraw > 1000)
         return gpdm_err_set(err, GPDM_ERR_INVALID,
                             "crowd: drift guard %g length scales, %d rounds (>= 0, 0..1000)",
@@ -649,6 +652,7 @@ static int crowd_setup(const gpdm_model *m, const gpdm_skel *skel, const gpdm_cr
     c->step = 0;
     if (s->tau_auto) ss->tau = gpdm_crowd_auto_tau(m, s->variety, ss->warmup + ss->iters, &c->step);
     c->tau = ss->tau;
+    ss->smooth = fmin(s->smooth_s / c->frame_time, 1000);
     ss->chains = c->n;
     ss->frames = c->len;
     ss->placement = NULL;
@@ -955,7 +959,8 @@ static void manifest_sampling(gpdm_json *j, const gpdm_model *m, const gpdm_crow
     gpdm_json_int(j, "warmup", s->sample.warmup);
     gpdm_json_int(j, "iters", s->sample.iters);
     gpdm_json_int(j, "leapfrog", s->sample.leapfrog);
-    gpdm_json_num(j, "smooth_frames", s->sample.smooth);
+    gpdm_json_num(j, "smooth_s", s->smooth_s);
+    gpdm_json_str(j, "init", s->sample.init == GPDM_SAMPLE_INIT_TRAINING ? "training" : "mean");
     gpdm_json_bool(j, "foot_lock", s->foot_lock);
     if (s->foot_lock) {
         gpdm_json_num(j, "foot_contact_m", s->lock.contact_m);

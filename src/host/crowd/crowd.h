@@ -180,9 +180,10 @@ double gpdm_crowd_min_distance(const double *xz, int n, int T, int *a, int *b, i
 #define GPDM_CROWD_ALIGN_S       0.5   /* max_shift of the crowd's measure: half a second */
 #define GPDM_CROWD_MAX_DRIFT     0.5   /* default drift guard, in l (docs/variety.md) */
 #define GPDM_CROWD_VARIETY       0.2   /* default R of THE TEMPERATURE (docs/variety.md) */
+#define GPDM_CROWD_NN_SKIP       3     /* THE TEMPERATURE's s: time neighbours left out, frames */
 #define GPDM_CROWD_CYCLIC_S      2.0   /* default length of a cyclic clip's crowd, seconds */
-#define GPDM_CROWD_SMOOTH        0.0   /* default temporal low-pass of the agents' latents,
-                                          Gaussian sd in frames (sample.h PIPELINE 6) */
+#define GPDM_CROWD_SMOOTH_S      0.15  /* default low-pass of the agents' latent deviations,
+                                          Gaussian sd in seconds (sample.h PIPELINE 6) */
 #define GPDM_CROWD_VARIETY_ITERS 50    /* K0 of THE TEMPERATURE */
 #define GPDM_CROWD_REDRAW        3     /* default redraw rounds */
 
@@ -243,6 +244,9 @@ typedef struct gpdm_crowd_settings {
                                   * TEMPERATURE); 0: sample.tau as given */
     double variety;              /* R >= 0 of THE TEMPERATURE (default GPDM_CROWD_VARIETY) */
     double unit_m;               /* metres per file unit; 0 (default): see UNITS */
+    double smooth_s;             /* temporal low-pass of the agents' latent deviations, sd in
+                                  * seconds (sample.h PIPELINE 6; default GPDM_CROWD_SMOOTH_S;
+                                  * 0: none); sample.smooth is set from it */
     int foot_lock;               /* 1 (default): feet in ground contact kept in place by
                                   * moving the root (footlock.h), before placement; 0: off */
     gpdm_footlock_opts lock;     /* its contact band and smoothing */

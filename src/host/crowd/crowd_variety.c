@@ -75,18 +75,28 @@ static int cmp_dbl(const void *a, const void *b)
 
 double gpdm_crowd_auto_tau(const gpdm_model *m, double R, int iterations, double *step)
 {
+    /* s = the median, over the training latents, of the distance to the nearest training
+     * latent that is not one of its own neighbours in time (|i - j| > GPDM_CROWD_NN_SKIP
+     * frames of the same sequence): how far apart the parts of the training path lie */
     const int N = m->N, q = m->q;
     double *d = malloc(sizeof(double) * (size_t)(N > 1 ? N : 1));
     int k = 0;
-    for (int sq = 0; d && sq < m->S; sq++)
-        for (int i = m->starts[sq]; i + 1 < m->starts[sq + 1]; i++) {
+    for (int i = 0; d && i < N; i++) {
+        int si = 0;
+        while (si + 1 < m->S && i >= m->starts[si + 1]) si++;
+        double best = INFINITY;
+        for (int j = 0; j < N; j++) {
+            if (j >= m->starts[si] && j < m->starts[si + 1] && abs(i - j) <= GPDM_CROWD_NN_SKIP)
+                continue;
             double d2 = 0;
-            for (int e = 0; e < q; e++) {
-                const double u = m->X[i + 1 + (size_t)e * N] - m->X[i + (size_t)e * N];
+            for (int e = 0; e < q && d2 < best; e++) {
+                const double u = m->X[j + (size_t)e * N] - m->X[i + (size_t)e * N];
                 d2 += u * u;
             }
-            d[k++] = sqrt(d2);
+            if (d2 < best) best = d2;
         }
+        if (isfinite(best)) d[k++] = sqrt(best);
+    }
     double s = 0;
     if (k > 0) {
         qsort(d, (size_t)k, sizeof *d, cmp_dbl);

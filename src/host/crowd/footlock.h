@@ -8,8 +8,8 @@
  * LeftToeBase, RightFoot, RightToeBase, case-insensitive; those the skeleton has) is in
  * contact over the frame pair (t-1, t) when its height is within contact_m of its own
  * lowest height in the motion in both frames: the same rule as quality.h's foot-skate
- * measure, with a band a little wider than the measure's 3 cm by default so that the
- * frames the measure counts are all locked.
+ * measure and its 3 cm band by default (a wider band, 4 cm, also locks the frames of
+ * heel strike and toe-off and moved 07_01's skate ratio from 1.54 to 1.76; 2 cm: 1.77).
  *
  * CORRECTION. With P_t the feet in contact over (t-1, t) and d_j(t) the horizontal (x, z)
  * step of foot j from t-1 to t in world space, the root moves by
@@ -31,7 +31,7 @@
 #include "mocap/mocap_skel.h"
 
 #define GPDM_FOOTLOCK_NFEET     4
-#define GPDM_FOOTLOCK_CONTACT_M 0.04 /* contact band above a foot's lowest height, metres */
+#define GPDM_FOOTLOCK_CONTACT_M 0.03 /* contact band above a foot's lowest height, metres */
 #define GPDM_FOOTLOCK_SMOOTH    1.5  /* sd of the correction's low-pass, frames */
 
 typedef struct gpdm_footlock_opts {

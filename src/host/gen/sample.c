@@ -954,41 +954,48 @@ static void stage_select_states(const gpdm_sample_settings *s, const double *x12
         }
 }
 
-/* Stage 6b (settings.smooth > 0): the deviation of each selected latent trajectory (T x q,
- * frame-major in res->latent) from its chain's optimised trajectory, low-passed over time
- * with a Gaussian of sd `smooth` frames, truncated at 3 sd and renormalised at the ends:
- * x~ = x* + G (x - x*) (PIPELINE 6 in sample.h). The optimised trajectory keeps the
- * dynamics' own accelerations; the sampler's frame-to-frame noise is removed. */
-static int stage_smooth_states(double smooth, const int *chain_opt, gpdm_sample_result *res,
-                               gpdm_err *err)
+int gpdm_sample_smooth_deviation(double *X, const double *Xs, int T, int q, double sd,
+                                 gpdm_err *err)
 {
-    if (!(smooth > 0)) return GPDM_OK;
-    const int T = res->T, q = res->q, R = (int)ceil(3 * smooth);
+    if (!X || !Xs || T < 1 || q < 1 || q > 64 || !(sd >= 0) || sd > 1000)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "sample: bad smoothing arguments");
+    if (!(sd > 0)) return GPDM_OK;
+    const int R = (int)ceil(3 * sd);
     double *w = malloc((size_t)(2 * R + 1) * sizeof *w), *dev = malloc((size_t)T * q * sizeof *dev);
     if (!w || !dev) {
         free(w);
         free(dev);
         return nomem(err);
     }
-    for (int d = -R; d <= R; d++) w[d + R] = exp(-(double)d * d / (2 * smooth * smooth));
-    for (int o = 0; o < res->M; o++) {
-        double *X = res->latent + (size_t)o * T * q;
-        const double *Xs = res->opt + (size_t)chain_opt[res->motion[o].chain] * T * q;
-        for (size_t i = 0; i < (size_t)T * q; i++) dev[i] = X[i] - Xs[i];
-        for (int t = 0; t < T; t++) {
-            const int lo = t - R < 0 ? 0 : t - R, hi = t + R >= T ? T - 1 : t + R;
-            double ws = 0, acc[64] = {0};
-            for (int u = lo; u <= hi; u++) {
-                const double wu = w[u - t + R];
-                ws += wu;
-                for (int k = 0; k < q; k++) acc[k] += wu * dev[(size_t)u * q + k];
-            }
-            for (int k = 0; k < q; k++) X[(size_t)t * q + k] = Xs[(size_t)t * q + k] + acc[k] / ws;
+    for (int d = -R; d <= R; d++) w[d + R] = exp(-(double)d * d / (2 * sd * sd));
+    for (size_t i = 0; i < (size_t)T * q; i++) dev[i] = X[i] - Xs[i];
+    for (int t = 0; t < T; t++) {
+        const int lo = t - R < 0 ? 0 : t - R, hi = t + R >= T ? T - 1 : t + R;
+        double ws = 0, acc[64] = {0};
+        for (int u = lo; u <= hi; u++) {
+            const double wu = w[u - t + R];
+            ws += wu;
+            for (int k = 0; k < q; k++) acc[k] += wu * dev[(size_t)u * q + k];
         }
+        for (int k = 0; k < q; k++) X[(size_t)t * q + k] = Xs[(size_t)t * q + k] + acc[k] / ws;
     }
     free(w);
     free(dev);
     return GPDM_OK;
+}
+
+/* Stage 6b (settings.smooth > 0): each selected latent trajectory's deviation from its
+ * chain's optimised trajectory low-passed over time (PIPELINE 6 in sample.h). */
+static int stage_smooth_states(double smooth, const int *chain_opt, gpdm_sample_result *res,
+                               gpdm_err *err)
+{
+    const size_t Tq = (size_t)res->T * res->q;
+    int rc = GPDM_OK;
+    for (int o = 0; o < res->M && !rc && smooth > 0; o++)
+        rc = gpdm_sample_smooth_deviation(res->latent + o * Tq,
+                                          res->opt + (size_t)chain_opt[res->motion[o].chain] * Tq,
+                                          res->T, res->q, smooth, err);
+    return rc;
 }
 
 /* Poses and sigma^2 of every selected state (res->latent -> res->poses, res->sigma2): on the

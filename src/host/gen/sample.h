@@ -163,6 +163,12 @@ typedef struct gpdm_sample_settings {
     void *progress_inst;
 } gpdm_sample_settings;
 
+/* PIPELINE 6's low-pass: X (IN/OUT, T x q frame-major, q <= 64) <- Xs + G (X - Xs), G the
+ * Gaussian of sd frames (>= 0; 0: X unchanged) truncated at 3 sd and renormalised at the
+ * ends. GPDM_ERR_INVALID on bad arguments, GPDM_ERR_NOMEM. */
+int gpdm_sample_smooth_deviation(double *X, const double *Xs, int T, int q, double sd,
+                                 gpdm_err *err);
+
 void gpdm_sample_settings_init(gpdm_sample_settings *s /* OUT */);
 /* Checks the settings that do not need the model (one-line GPDM_ERR_INVALID). */
 int gpdm_sample_settings_check(const gpdm_sample_settings *s, gpdm_err *err);
