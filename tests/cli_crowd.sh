@@ -309,5 +309,40 @@ rc=$?
 [ $rc -eq 1 ] && [ "$(wc -l <"$T/e")" -eq 1 ] && grep -q "cannot keep 4 agents 5 m apart" "$T/e" &&
   [ ! -e "$T/imp/crowd.json" ] && ok || { bad "impossible placement (rc $rc)"; cat "$T/e"; }
 
+# --- THE LENGTH: 2 s of a cyclic clip, the whole clip otherwise; longer refused ---
+KICK=$T/kick.gpdm
+"$GPDM" learn -a "$D/cmu/10.asf" -m "$D/cmu/10_03.amc" --subsample 4 --iters 3 -o "$KICK" -q ||
+  bad "learn the kick"
+"$GPDM" info "$KICK" | grep -q "^cycle .*not cyclic" && ok || bad "info: the kick is not cyclic"
+"$GPDM" info "$MODEL" | grep -q "^cycle .*: cyclic" && ok || bad "info: the walk is cyclic"
+"$GPDM" info "$KICK" --json | python3 -c "
+import json, sys; j = json.load(sys.stdin); s = j['sequences'][0]
+assert s['cyclic'] is False and s['frames'] == j['N'] and s['loop_gap_steps'] > 2, s" && ok ||
+  bad "info --json: sequences"
+"$GPDM" crowd "$KICK" -o "$T/k" -n 2 --warmup 4 --iters 2 --leapfrog 3 --no-previews -q >"$T/o" 2>"$T/e" &&
+  python3 -c "
+import json, sys; j = json.load(open(sys.argv[1])); c = j['clip']
+assert c['cyclic'] is False and j['frames'] == c['frames_from_start'] == int(sys.argv[2]), (j['frames'], c)
+assert c['length_rule'] == \"the clip's length\", c" "$T/k/crowd.json" \
+    "$(python3 -c "import json,sys; print(json.load(sys.stdin)['N'])" < <("$GPDM" info "$KICK" --json))" &&
+  ok || { bad "kick: default length = the clip's"; cat "$T/e"; }
+"$GPDM" crowd "$KICK" -o "$T/k2" -n 2 -T 500 --warmup 4 --iters 2 -q >"$T/o" 2>"$T/e"
+rc=$?
+[ $rc -eq 1 ] && [ "$(wc -l <"$T/e")" -eq 1 ] && grep -q "not cyclic.*--extrapolate" "$T/e" &&
+  [ ! -e "$T/k2/crowd.json" ] && ok || { bad "kick: -T past the clip refused (rc $rc)"; cat "$T/e"; }
+"$GPDM" crowd "$KICK" -o "$T/k3" -n 2 -T 60 --extrapolate --warmup 4 --iters 2 --leapfrog 3 \
+  --no-previews -q >"$T/o" 2>"$T/e" && ok || { bad "kick: --extrapolate runs"; cat "$T/e"; }
+"$GPDM" crowd "$MODEL" -o "$T/w" -n 2 --warmup 4 --iters 2 --leapfrog 3 --no-previews -q >"$T/o" 2>"$T/e" &&
+  python3 -c "
+import json, sys; j = json.load(open(sys.argv[1])); c = j['clip']
+assert c['cyclic'] is True and abs(j['frames'] * j['frame_time'] - 2.0) < 0.5 * j['frame_time'], (j['frames'], c)
+assert j['sampling']['init'] == 'training' and j['sampling']['foot_lock'] is True, j['sampling']
+assert all('foot_lock' in a for a in j['agents']), 'per-agent foot lock'" "$T/w/crowd.json" &&
+  ok || { bad "walk: default 2 s, training start, foot lock"; cat "$T/e"; }
+for args in "--smooth -1" "--init x" "--foot-contact 0" "--foot-lock-smooth -2"; do
+  "$GPDM" crowd "$MODEL" -o "$T/x" $args >"$T/o" 2>"$T/e"
+  [ $? -eq 2 ] && grep -q "^gpdm: crowd: " "$T/e" && ok || bad "bad option '$args'"
+done
+
 echo "$pass passed, $fail failed"
 [ $fail -eq 0 ]

@@ -675,15 +675,21 @@ static void test_variety(void)
     CHECK(spread[1] > 3 * spread[0] && spread[0] > 0,
           "tau 256 spreads the agents more than tau 1 (%g vs %g deg)", spread[1], spread[0]);
 
-    /* THE TEMPERATURE: tau = max(1, a4 (R s)^2), s the median consecutive latent distance */
+    /* THE TEMPERATURE: tau = max(1, a4 (R s)^2), s the median over the training latents of
+     * the distance to the nearest one that is not within GPDM_CROWD_NN_SKIP frames of it in
+     * its sequence (brute force here; one sequence) */
     {
         double st[4096], step;
         int k = 0;
-        for (int i = 0; i + 1 < m.N && k < 4096; i++) {
-            double d2 = 0;
-            for (int e = 0; e < m.q; e++)
-                d2 += pow(m.X[i + 1 + e * m.N] - m.X[i + e * m.N], 2);
-            st[k++] = sqrt(d2);
+        for (int i = 0; i < m.N && k < 4096; i++) {
+            double best = INFINITY;
+            for (int j = 0; j < m.N; j++) {
+                if (abs(i - j) <= GPDM_CROWD_NN_SKIP) continue;
+                double d2 = 0;
+                for (int e = 0; e < m.q; e++) d2 += pow(m.X[j + e * m.N] - m.X[i + e * m.N], 2);
+                best = fmin(best, d2);
+            }
+            st[k++] = sqrt(best);
         }
         int below = 0, above = 0;
         const int K = s.sample.warmup + s.sample.iters;

@@ -179,7 +179,7 @@ double gpdm_crowd_min_distance(const double *xz, int n, int T, int *a, int *b, i
 #define GPDM_CROWD_VARIETY_PAIRS 20000 /* pairs evaluated at most */
 #define GPDM_CROWD_ALIGN_S       0.5   /* max_shift of the crowd's measure: half a second */
 #define GPDM_CROWD_MAX_DRIFT     0.5   /* default drift guard, in l (docs/variety.md) */
-#define GPDM_CROWD_VARIETY       0.2   /* default R of THE TEMPERATURE (docs/variety.md) */
+#define GPDM_CROWD_VARIETY       0.25  /* default R of THE TEMPERATURE (docs/variety.md) */
 #define GPDM_CROWD_NN_SKIP       3     /* THE TEMPERATURE's s: time neighbours left out, frames */
 #define GPDM_CROWD_CYCLIC_S      2.0   /* default length of a cyclic clip's crowd, seconds */
 #define GPDM_CROWD_SMOOTH_S      0.15  /* default low-pass of the agents' latent deviations,
