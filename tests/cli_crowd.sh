@@ -339,6 +339,12 @@ assert c['cyclic'] is True and abs(j['frames'] * j['frame_time'] - 2.0) < 0.5 * 
 assert j['sampling']['init'] == 'training' and j['sampling']['foot_lock'] is True, j['sampling']
 assert all('foot_lock' in a for a in j['agents']), 'per-agent foot lock'" "$T/w/crowd.json" &&
   ok || { bad "walk: default 2 s, training start, foot lock"; cat "$T/e"; }
+"$GPDM" crowd "$MODEL" -o "$T/qq" -n 3 --warmup 4 --iters 2 --leapfrog 3 --no-previews >"$T/o" 2>"$T/e" &&
+  grep -q "^  quality (vs the clip at 30 fps" "$T/o" && python3 -c "
+import json, sys; j = json.load(open(sys.argv[1])); q = j['quality']
+assert q['agents'] == 3 and q['subsample'] == 4 and q['jitter']['ratio'] > 0 and 0 <= q['coverage']['share'] <= 1, q
+assert all(a['quality']['nearest_mean_cm'] >= 0 for a in j['agents']), 'per agent'" "$T/qq/crowd.json" &&
+  ok || { bad "quality in the summary and the manifest"; cat "$T/o" "$T/e"; }
 for args in "--smooth -1" "--init x" "--foot-contact 0" "--foot-lock-smooth -2"; do
   "$GPDM" crowd "$MODEL" -o "$T/x" $args >"$T/o" 2>"$T/e"
   [ $? -eq 2 ] && grep -q "^gpdm: crowd: " "$T/e" && ok || bad "bad option '$args'"

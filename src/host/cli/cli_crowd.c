@@ -7,6 +7,7 @@
 #include <time.h>
 
 #include "cli/cli.h"
+#include "mocap/mocap.h"
 #include "crowd/crowd.h"
 #include "core/gpdm_io.h"
 #include "model/model_io.h"
@@ -521,10 +522,39 @@ static void print_summary(const crowd_cli *o, const gpdm_crowd *cr, double t_pre
     if (cr->redrawn)
         printf("  redrawn: %d agent(s) had drifted beyond %g length scales\n", cr->redrawn,
                set->max_drift);
+    if (cr->has_quality) {
+        const gpdm_quality_result *q = &cr->quality;
+        printf("  quality (vs the clip at %.0f fps; crowd/quality.h): jitter x%.2f, foot skate "
+               "x%.2f of the clip's, nearest training pose %.2f cm, agents %.2f cm apart (closest "
+               "pair %.2f), coverage %.0f %%\n",
+               q->fps, q->jitter_ratio, q->skate_ratio, q->nearest_mean_cm, q->pair_mean_cm,
+               q->pair_min_cm, 100 * q->coverage);
+    }
 }
 
 /* Loads the model and its skeleton, builds the crowd, writes it (and the previews) and
  * prints the summary. Returns the exit status. */
+/* The agents against the model's (first) training clip (crowd/quality.h), into cr's
+ * manifest; a clip that cannot be read or measured gets one warning line and no figures. */
+static void measure_crowd(const crowd_cli *o, const gpdm_model *m, gpdm_crowd *cr)
+{
+    if (m->nmotion < 1) return;
+    gpdm_skel ts;
+    gpdm_motion tm;
+    gpdm_err e;
+    memset(&ts, 0, sizeof ts);
+    memset(&tm, 0, sizeof tm);
+    const char *asf = m->skel_path[0] ? m->skel_path : NULL;
+    if (gpdm_mocap_load(asf, m->motion_path[0], &ts, &tm, &e) &&
+        (!m->skel_abspath[0] || gpdm_mocap_load(m->skel_abspath, m->motion_path[0], &ts, &tm, &e)))
+        fprintf(stderr, "gpdm: warning: no quality figures: %s\n", e.msg);
+    else if (gpdm_crowd_measure(cr, m, &ts, &tm, m->motion_path[0], &e))
+        fprintf(stderr, "gpdm: warning: no quality figures: %s\n", e.msg);
+    (void)o;
+    gpdm_skel_free(&ts);
+    gpdm_motion_free(&tm);
+}
+
 static int run_crowd(crowd_cli *o, gpdm_err *err)
 {
     const double t0 = now_s();
@@ -540,6 +570,7 @@ static int run_crowd(crowd_cli *o, gpdm_err *err)
     if (!rc)
         rc = gpdm_sample_load_skeleton(&m, o->model_path, o->skel_override, &skel, skel_used, err);
     if (!rc) rc = build_crowd(o, &m, &skel, &cr, err);
+    if (!rc) measure_crowd(o, &m, &cr);
     if (!rc) rc = gpdm_crowd_write(o->out, o->model_path, skel_used, &m, &o->set, &cr, err);
     double t_prev = 0;
     if (!rc && o->previews) rc = write_previews(o, &m, &skel, &cr, &t_prev, err);

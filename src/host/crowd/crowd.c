@@ -418,6 +418,7 @@ void gpdm_crowd_free(gpdm_crowd *c)
     free(c->rel);
     free(c->lock);
     free(c->lock_stat);
+    gpdm_quality_result_free(&c->quality);
     gpdm_skel_free(&c->skel);
     if (c->motion)
         for (int i = 0; i < c->n; i++)
@@ -1025,6 +1026,17 @@ static void manifest_agent(gpdm_json *j, const gpdm_crowd_settings *s, const gpd
                   mo->fallback == 0 ? "none"
                                     : (mo->fallback == 1 ? "earlier-draw" : "optimised-start"));
     gpdm_json_obj_end(j);
+    if (c->has_quality) {
+        const gpdm_quality_agent *qa = &c->quality.agent[i];
+        gpdm_json_obj_begin(j, "quality");
+        gpdm_json_num(j, "jitter_mps2", qa->jitter);
+        gpdm_json_num(j, "skate_mps", qa->skate);
+        gpdm_json_num(j, "nearest_mean_cm", qa->nearest_mean_cm);
+        gpdm_json_num(j, "nearest_max_cm", qa->nearest_max_cm);
+        gpdm_json_int(j, "most_similar_agent", qa->closest);
+        gpdm_json_num(j, "most_similar_cm", qa->closest_cm);
+        gpdm_json_obj_end(j);
+    }
     if (c->lock_stat) {
         const gpdm_footlock_stat *ls = &c->lock_stat[i];
         gpdm_json_obj_begin(j, "foot_lock");
@@ -1118,6 +1130,11 @@ static int write_manifest(const char *path, const char *model_path, const char *
         manifest_agent(&j, s, c, i);
     gpdm_json_arr_end(&j);
     if (c->diag) manifest_variety(&j, s, c);
+    if (c->has_quality) {
+        gpdm_json_obj_begin(&j, "quality");
+        gpdm_quality_json(&j, &c->quality, NULL, c->quality_train, NULL);
+        gpdm_json_obj_end(&j);
+    }
     gpdm_json_obj_begin(&j, "timings");
     gpdm_json_num(&j, "sample_s", c->t_sample);
     gpdm_json_num(&j, "place_s", c->t_place);
@@ -1127,6 +1144,32 @@ static int write_manifest(const char *path, const char *model_path, const char *
     gpdm_json_obj_end(&j);
     fputc('\n', f.fp);
     return gpdm_afile_commit(&f, err);
+}
+
+int gpdm_crowd_measure(gpdm_crowd *c, const gpdm_model *m, const gpdm_skel *ts,
+                       const gpdm_motion *train, const char *train_name, gpdm_err *err)
+{
+    if (!c || !m || !ts || !train || !c->motion)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "crowd: nothing to measure");
+    gpdm_quality_input *in = calloc((size_t)c->n, sizeof *in);
+    if (!in) return gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
+    for (int i = 0; i < c->n; i++) {
+        in[i].skel = &c->skel;
+        in[i].motion = &c->motion[i];
+        in[i].unit_m = 1.0; /* the agents are written in metres */
+    }
+    gpdm_quality_input ti = {ts, train, c->unit_m, train_name};
+    gpdm_quality_opts o;
+    gpdm_quality_opts_default(&o);
+    o.subsample = m->codec.step > 0 ? m->codec.step : 1;
+    gpdm_quality_result_free(&c->quality);
+    c->has_quality = 0;
+    int rc = gpdm_quality_measure(&ti, in, c->n, &o, &c->quality, err);
+    free(in);
+    if (rc) return rc;
+    c->has_quality = 1;
+    snprintf(c->quality_train, sizeof c->quality_train, "%s", train_name ? train_name : "");
+    return GPDM_OK;
 }
 
 int gpdm_crowd_write(const char *dir, const char *model_path, const char *skel_path,

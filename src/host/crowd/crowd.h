@@ -100,6 +100,7 @@
 #include "core/gpdm_status.h"
 #include "mocap/mocap_skel.h"
 #include "crowd/footlock.h"
+#include "crowd/quality.h"
 #include "gen/cycle.h"
 #include "gen/sample.h"
 
@@ -293,6 +294,9 @@ typedef struct gpdm_crowd {
     int redrawn; /* agents redrawn at least once */
     int rounds;  /* redraw rounds run (<= settings.redraw) */
     int drifted; /* agents still beyond max_drift after the last round (0 when off) */
+    int has_quality;              /* 1 after gpdm_crowd_measure */
+    gpdm_quality_result quality;  /* the agents against the training clip (owned) */
+    char quality_train[GPDM_NAME_MAX * 4]; /* the training clip measured against */
     double t_sample, t_place, t_build; /* seconds */
 } gpdm_crowd;
 void gpdm_crowd_init(gpdm_crowd *c);
@@ -306,6 +310,14 @@ int gpdm_crowd_build(const gpdm_model *m, const gpdm_skel *skel, const gpdm_crow
 /* Writes into dir (created if missing): agents/agent_NNN.bvh (metres), scene.gltf +
  * scene.bin (glTF 2.0), crowd.json (the manifest). Every file atomically. model_path and
  * skel_path are recorded (may be NULL). */
+/* The crowd's agents (c->motion on c->skel, metres) measured against the training clip
+ * (skeleton ts, motion train; train_name for the manifest) at the model's frame rate
+ * (quality.h: the clip subsampled by the model's step) into c->quality; the manifest then
+ * carries it ("quality", and each agent's own figures). A model of several clips is measured
+ * against the clip given here. */
+int gpdm_crowd_measure(gpdm_crowd *c, const gpdm_model *m, const gpdm_skel *ts,
+                       const gpdm_motion *train, const char *train_name, gpdm_err *err);
+
 int gpdm_crowd_write(const char *dir, const char *model_path, const char *skel_path,
                      const gpdm_model *m, const gpdm_crowd_settings *s, const gpdm_crowd *c,
                      gpdm_err *err);
