@@ -91,6 +91,11 @@ static void usage(FILE *f)
             "                          reconstruction: keeps the slow variety, removes the\n"
             "                          sampler's frame-to-frame tremble (default %g; 0: none;\n"
             "                          docs/variety.md)\n"
+            "      --tempo A           each agent on its own clock, 0 .. 0.5: a walk's agents each\n"
+            "                          at their own pace (1 +- A) with a little modulation; a\n"
+            "                          kick's faster in some phases and slower in others (local\n"
+            "                          tempo 1 +- 1.5 A), on time at the end (default %g; 0: off;\n"
+            "                          crowd.h THE TEMPO)\n"
             "      --init I            start of the trajectory optimisation: training (the\n"
             "                          training path from the start frame, around its loop when\n"
             "                          the clip is cyclic; default) or mean (the mean prediction,\n"
@@ -114,7 +119,7 @@ static void usage(FILE *f)
             "placed apart), 2 usage error.\n",
             GPDM_CROWD_AGENTS, GPDM_CROWD_SPACING_M, GPDM_CROWD_MIN_DIST_M,
             GPDM_CROWD_HEADING_DEG, GPDM_CROWD_VARIETY, GPDM_CROWD_MAX_DRIFT, GPDM_CROWD_REDRAW,
-            GPDM_SAMPLE_WARMUP, GPDM_SAMPLE_ITERS, GPDM_SAMPLE_LEAPFROG, GPDM_CROWD_SMOOTH_S,
+            GPDM_SAMPLE_WARMUP, GPDM_SAMPLE_ITERS, GPDM_SAMPLE_LEAPFROG, GPDM_CROWD_SMOOTH_S, GPDM_CROWD_TEMPO,
             GPDM_FOOTLOCK_CONTACT_M, GPDM_FOOTLOCK_SMOOTH);
 }
 
@@ -169,6 +174,7 @@ enum {
     O_INIT,
     O_NOLOCK,
     O_EXTRAP,
+    O_TEMPO,
     O_CONTACT,
     O_LOCKSMOOTH
 };
@@ -194,6 +200,13 @@ static int parse_scene_option(int c, const char *arg, gpdm_crowd_settings *s)
     }
     case O_NOLOCK: s->foot_lock = 0; return GO_ON;
     case O_EXTRAP: s->extrapolate = 1; return GO_ON;
+    case O_TEMPO: {
+        double v;
+        if (!gpdm_parse_double(arg, &v) || !(v >= 0 && v <= 0.5))
+            return gpdm_cli_usage_error("crowd", "--tempo needs a number 0 .. 0.5, got '%s'", arg);
+        s->tempo = v;
+        return GO_ON;
+    }
     case O_CONTACT: {
         double v;
         if (!gpdm_parse_double(arg, &v) || !(v > 0 && v <= 1))
@@ -371,6 +384,7 @@ static int parse_args(int argc, char **argv, crowd_cli *o)
                                          {"init", required_argument, 0, O_INIT},
                                          {"no-foot-lock", no_argument, 0, O_NOLOCK},
                                          {"extrapolate", no_argument, 0, O_EXTRAP},
+                                         {"tempo", required_argument, 0, O_TEMPO},
                                          {"foot-contact", required_argument, 0, O_CONTACT},
                                          {"foot-lock-smooth", required_argument, 0, O_LOCKSMOOTH},
                                          {"skeleton", required_argument, 0, O_SKEL},

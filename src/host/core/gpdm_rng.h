@@ -54,6 +54,7 @@ typedef enum gpdm_rng_purpose {
                                   GPDM_RNG_SUB(GPDM_RNG_EPS_INIT, attempt) */
     GPDM_RNG_INIT_FRAME = 6,   /* choice of a start frame per chain: u32 0 */
     GPDM_RNG_PLACEMENT = 7,    /* crowd placement per agent (crowd.h): uniforms */
+    GPDM_RNG_TEMPO = 8,        /* crowd tempo warp per agent (crowd.h THE TEMPO): uniforms 0..2 */
     GPDM_RNG_TEST = 255        /* tests only */
 } gpdm_rng_purpose;
 

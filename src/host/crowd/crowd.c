@@ -395,6 +395,7 @@ void gpdm_crowd_settings_init(gpdm_crowd_settings *s)
     gpdm_crowd_place_opts_init(&s->place);
     gpdm_sample_settings_init(&s->sample);
     s->smooth_s = GPDM_CROWD_SMOOTH_S;
+    s->tempo = GPDM_CROWD_TEMPO;
     s->sample.init = GPDM_SAMPLE_INIT_TRAINING;
     s->foot_lock = 1;
     gpdm_footlock_opts_init(&s->lock);
@@ -584,6 +585,8 @@ static int crowd_settings_check(const gpdm_crowd_settings *s, gpdm_err *err)
         return gpdm_err_set(err, GPDM_ERR_INVALID, "crowd: unit must be > 0 metres");
     if (s->tau_auto && (!(s->variety >= 0) || !(s->variety <= 100)))
         return gpdm_err_set(err, GPDM_ERR_INVALID, "crowd: variety %g (0 .. 100)", s->variety);
+    if (!(s->tempo >= 0 && s->tempo <= 0.5))
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "crowd: tempo variation must be 0 .. 0.5");
     if (!(s->smooth_s >= 0 && s->smooth_s <= 100))
         return gpdm_err_set(err, GPDM_ERR_INVALID, "crowd: smoothing must be 0 .. 100 s");
     if (!(s->max_drift >= 0) || !isfinite(s->max_drift) || s->redraw < 0 || s->redraw > 1000)
@@ -648,6 +651,8 @@ static int crowd_setup(const gpdm_model *m, const gpdm_skel *skel, const gpdm_cr
     int rc = crowd_length(m, s, c, err);
     if (rc) return rc;
     c->len = c->T + c->max_offset;
+    /* THE TEMPO: a cyclic clip's agents may run up to 1 + A times faster: sample that much */
+    const int nsampled = s->tempo > 0 && c->cycle.cyclic ? (int)ceil(c->len * (1 + s->tempo)) + 1 : c->len;
 
     *ss = s->sample;
     c->step = 0;
@@ -655,7 +660,7 @@ static int crowd_setup(const gpdm_model *m, const gpdm_skel *skel, const gpdm_cr
     c->tau = ss->tau;
     ss->smooth = fmin(s->smooth_s / c->frame_time, 1000);
     ss->chains = c->n;
-    ss->frames = c->len;
+    ss->frames = nsampled;
     ss->placement = NULL;
     ss->place = GPDM_SAMPLE_PLACE_SAME;
     ss->draws_out = 1;
@@ -699,6 +704,60 @@ static int crowd_sample(const gpdm_model *m, const gpdm_crowd_settings *s,
     return rc;
 }
 
+void gpdm_crowd_tempo_clock(double A, int cyclic, uint64_t seed, int chain, int len,
+                            double *tau, double *rate)
+{
+    const double L = len > 1 ? len - 1 : 1;
+    const gpdm_rng r = gpdm_rng_make(seed, (uint32_t)chain);
+    const int k = gpdm_rng_uniform(r, 0, GPDM_RNG_TEMPO, 0) < 0.5 ? 1 : 2;
+    const double u = 2 * gpdm_rng_uniform(r, 0, GPDM_RNG_TEMPO, 1) - 1;
+    const double phi = 2 * M_PI * gpdm_rng_uniform(r, 0, GPDM_RNG_TEMPO, 2);
+    const double pace = cyclic ? 1 + A * (2 * gpdm_rng_uniform(r, 0, GPDM_RNG_TEMPO, 3) - 1) : 1;
+    const double a = (cyclic ? 0.5 : 1.5) * A * u;
+    const double w = 2 * M_PI * k / L, amp = a / w;
+    for (int t = 0; t < len; t++) {
+        tau[t] = pace * t + amp * (sin(w * t + phi) - sin(phi));
+        rate[t] = pace + a * cos(w * t + phi);
+    }
+}
+
+/* THE TEMPO (crowd.h): agent i's poses (column-major, ld MT, rows from its first) and
+ * latents (q per frame) replayed on its own clock over its first c->len frames; buf holds
+ * 3 c->len values. */
+static void tempo_warp(const gpdm_model *m, const gpdm_crowd_settings *s, gpdm_crowd *c, int i,
+                       double *buf)
+{
+    const int len = c->len, ns = c->res.T, q = c->res.q, D = c->res.D;
+    double *tau = buf + len, *rate = buf + 2 * (size_t)len;
+    gpdm_crowd_tempo_clock(s->tempo, c->cycle.cyclic, c->src_seed[i], c->src_chain[i], len, tau,
+                           rate);
+    const size_t MT = (size_t)c->res.M * ns, o = (size_t)i * ns;
+    for (int j = -q; j < D; j++) { /* latent coordinates, then pose columns */
+        double *v = j < 0 ? c->res.latent + o * q + (j + q) : c->res.poses + o + (size_t)j * MT;
+        const size_t st = j < 0 ? (size_t)q : 1;
+        const int vel = j >= 0 && m->codec.col_role[j] == GPDM_POSE_ROOT_VEL;
+        for (int t = 0; t < len; t++) {
+            const double tt = fmin(fmax(tau[t], 0), ns - 1);
+            const int t0 = (int)floor(tt), t1 = t0 + 1 < ns ? t0 + 1 : t0;
+            const double f = tt - t0;
+            buf[t] = (1 - f) * v[(size_t)t0 * st] + f * v[(size_t)t1 * st];
+            if (vel) buf[t] *= rate[t];
+        }
+        for (int t = 0; t < len; t++) v[(size_t)t * st] = buf[t];
+    }
+}
+
+static int crowd_tempo(const gpdm_model *m, const gpdm_crowd_settings *s, gpdm_crowd *c,
+                       gpdm_err *err)
+{
+    if (!(s->tempo > 0) || c->len < 3) return GPDM_OK;
+    double *buf = malloc(sizeof(double) * 3 * (size_t)c->len);
+    if (!buf) return gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
+    for (int i = 0; i < c->n; i++) tempo_warp(m, s, c, i, buf);
+    free(buf);
+    return GPDM_OK;
+}
+
 /* Each agent's root path at heading 0 relative to its first frame, metres, into c->rel
  * (n x len x 2: x, z), and the travel direction: the mean displacement over the agents
  * (walking in place: 0). */
@@ -726,7 +785,9 @@ static int crowd_root_paths(const gpdm_model *m, const gpdm_skel *skel,
             return rc;
         }
         double *lk = c->lock ? c->lock + (size_t)i * c->len * 2 : NULL;
-        if (lk) rc = gpdm_footlock_offsets(skel, &mot, c->unit_m, &s->lock, lk, &c->lock_stat[i], err);
+        gpdm_motion view = mot; /* its first len frames (the sampler may have made more) */
+        view.nframes = c->len < mot.nframes ? c->len : mot.nframes;
+        if (lk) rc = gpdm_footlock_offsets(skel, &view, c->unit_m, &s->lock, lk, &c->lock_stat[i], err);
         if (rc) {
             gpdm_motion_free(&mot);
             return rc;
@@ -849,7 +910,8 @@ int gpdm_crowd_build(const gpdm_model *m, const gpdm_skel *skel, const gpdm_crow
     c->t_sample = now_s() - t0;
 
     const double t1 = now_s();
-    rc = crowd_root_paths(m, skel, s, c, err);
+    rc = crowd_tempo(m, s, c, err);
+    if (!rc) rc = crowd_root_paths(m, skel, s, c, err);
     if (rc) goto fail;
     gpdm_crowd_place_opts po = s->place;
     po.seed = s->sample.seed;
@@ -961,6 +1023,7 @@ static void manifest_sampling(gpdm_json *j, const gpdm_model *m, const gpdm_crow
     gpdm_json_int(j, "iters", s->sample.iters);
     gpdm_json_int(j, "leapfrog", s->sample.leapfrog);
     gpdm_json_num(j, "smooth_s", s->smooth_s);
+    gpdm_json_num(j, "tempo", s->tempo);
     gpdm_json_str(j, "init", s->sample.init == GPDM_SAMPLE_INIT_TRAINING ? "training" : "mean");
     gpdm_json_bool(j, "foot_lock", s->foot_lock);
     if (s->foot_lock) {

@@ -54,6 +54,20 @@
  * frame on, less the largest phase offset - and a longer request is refused (one line that
  * names the limit) unless settings.extrapolate, when the dynamics run past the clip's end.
  *
+ * THE TEMPO (settings.tempo = A > 0, an extension: docs/variety.md). People doing the same
+ * thing do not keep the same time: every agent's sampled motion is replayed on its own clock
+ *     tau(t) = r t + c (sin(2 pi k t / L + phi) - sin phi),   c = a L / (2 pi k),
+ * L = len - 1, k in {1, 2}, phi uniform in [0, 2 pi), drawn from the agent's own stream
+ * (GPDM_RNG_TEMPO of its seed and chain). A cyclic clip: its own pace r uniform in
+ * [1 - A, 1 + A] (the sampler makes (1 + A) len frames so the fastest has enough) and a
+ * modulation a uniform in [-A/2, A/2]; a clip that is not cyclic: r = 1 (it ends on time,
+ * tau(L) = L) and a uniform in [-1.5 A, 1.5 A]. The local tempo tau'(t) = r + a cos(...)
+ * stays positive (A <= 0.5). The pose vectors (and latents) are interpolated linearly at tau(t) - the angles
+ * are unwrapped along time, the frames 1/60 s apart - and the root velocity columns scaled
+ * by tau'(t), so the path keeps its shape and the feet their contacts. Poses stay training
+ * poses: unlike temperature, the tempo adds variety without taking the agents off the
+ * clip. 0: off.
+ *
  * VARIETY AND DRIFT (crowd_variety.c). Two agents "move alike but never identically" when
  * their joint angles differ by a visible amount after the better of their phases is found:
  * the distance between agents a and b is min over shifts s in [-S, S] (S = max_shift) of
@@ -182,6 +196,7 @@ double gpdm_crowd_min_distance(const double *xz, int n, int T, int *a, int *b, i
 #define GPDM_CROWD_MAX_DRIFT     0.5   /* default drift guard, in l (docs/variety.md) */
 #define GPDM_CROWD_VARIETY       0.25  /* default R of THE TEMPERATURE (docs/variety.md) */
 #define GPDM_CROWD_NN_SKIP       3     /* THE TEMPERATURE's s: time neighbours left out, frames */
+#define GPDM_CROWD_TEMPO         0.2   /* default THE TEMPO A (docs/variety.md) */
 #define GPDM_CROWD_CYCLIC_S      2.0   /* default length of a cyclic clip's crowd, seconds */
 #define GPDM_CROWD_SMOOTH_S      0.15  /* default low-pass of the agents' latent deviations,
                                           Gaussian sd in seconds (sample.h PIPELINE 6) */
@@ -245,6 +260,7 @@ typedef struct gpdm_crowd_settings {
                                   * TEMPERATURE); 0: sample.tau as given */
     double variety;              /* R >= 0 of THE TEMPERATURE (default GPDM_CROWD_VARIETY) */
     double unit_m;               /* metres per file unit; 0 (default): see UNITS */
+    double tempo;                /* THE TEMPO's A in [0, 0.5] (default GPDM_CROWD_TEMPO; 0: off) */
     double smooth_s;             /* temporal low-pass of the agents' latent deviations, sd in
                                   * seconds (sample.h PIPELINE 6; default GPDM_CROWD_SMOOTH_S;
                                   * 0: none); sample.smooth is set from it */
@@ -310,6 +326,11 @@ int gpdm_crowd_build(const gpdm_model *m, const gpdm_skel *skel, const gpdm_crow
 /* Writes into dir (created if missing): agents/agent_NNN.bvh (metres), scene.gltf +
  * scene.bin (glTF 2.0), crowd.json (the manifest). Every file atomically. model_path and
  * skel_path are recorded (may be NULL). */
+/* THE TEMPO's clock of one agent (seed, chain; A; the clip cyclic or not) over len frames:
+ * tau[t] (source frame shown at frame t) and rate[t] = tau'(t). */
+void gpdm_crowd_tempo_clock(double A, int cyclic, uint64_t seed, int chain, int len,
+                            double *tau /* OUT len */, double *rate /* OUT len */);
+
 /* The crowd's agents (c->motion on c->skel, metres) measured against the training clip
  * (skeleton ts, motion train; train_name for the manifest) at the model's frame rate
  * (quality.h: the clip subsampled by the model's step) into c->quality; the manifest then

@@ -186,7 +186,7 @@ static int latent_samples(const char *dir, const gpdm_model *m, const gpdm_crowd
         for (int t = 0; t < len; t++)
             for (int d = 0; d < q; d++)
                 Xs[(size_t)i * len * q + t + (size_t)d * len] =
-                    c->res.latent[((size_t)i * len + t) * q + d];
+                    c->res.latent[((size_t)i * c->res.T + t) * q + d]; /* res.T >= len */
         snprintf(slab[i], sizeof slab[i], "agent %d", i);
         samp[i] = (gpdm_viz_traj){Xs + (size_t)i * len * q, len, q, len, NULL, 0, slab[i],
                                   gpdm_crowd_color(i),      0,   0};
@@ -309,7 +309,7 @@ static int chain_plots(const char *dir, const gpdm_crowd *c, gpdm_err *err)
         if (rc) return rc;
     }
     path_in(path, sizeof path, dir, "sigma2.png");
-    return gpdm_viz_plot_sigma2(path, c->res.sigma2, c->len, n < SIGMA2_AGENTS ? n : SIGMA2_AGENTS,
+    return gpdm_viz_plot_sigma2(path, c->res.sigma2, c->res.T, n < SIGMA2_AGENTS ? n : SIGMA2_AGENTS,
                                 1.0 / c->frame_time, err);
 }
 
