@@ -6,6 +6,8 @@
 #include <string.h>
 #include <strings.h>
 
+#define GPDM_FOOTLOCK_W0_M 0.005
+
 void gpdm_footlock_opts_init(gpdm_footlock_opts *o)
 {
     o->contact_m = GPDM_FOOTLOCK_CONTACT_M;
@@ -58,19 +60,22 @@ static void contact_steps(const double *P, int T, int nf, double contact_m, doub
     long nslide = 0;
     delta[0] = delta[1] = 0;
     for (int t = 1; t < T; t++) {
-        double dx = 0, dz = 0;
+        double dx = 0, dz = 0, ws = 0;
         int n = 0;
         for (int k = 0; k < nf; k++) {
             const double *a = P + ((size_t)(t - 1) * nf + k) * 3, *b = P + ((size_t)t * nf + k) * 3;
             if (a[1] > low[k] + contact_m || b[1] > low[k] + contact_m) continue;
-            dx += b[0] - a[0];
-            dz += b[2] - a[2];
+            /* the nearer the ground, the more planted: weight 1 / (height above the lowest + 5 mm) */
+            const double w = 1.0 / (0.5 * (a[1] + b[1]) - low[k] + GPDM_FOOTLOCK_W0_M);
+            dx += w * (b[0] - a[0]);
+            dz += w * (b[2] - a[2]);
+            ws += w;
             slide += hypot(b[0] - a[0], b[2] - a[2]);
             nslide++;
             n++;
         }
-        delta[2 * t] = n ? -dx / n : 0;
-        delta[2 * t + 1] = n ? -dz / n : 0;
+        delta[2 * t] = n ? -dx / ws : 0;
+        delta[2 * t + 1] = n ? -dz / ws : 0;
         st->contact_pairs += n > 0;
     }
     st->slide_before = nslide ? slide / (double)nslide : 0; /* per frame; the caller scales */

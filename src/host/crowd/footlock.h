@@ -11,10 +11,14 @@
  * measure and its 3 cm band by default (a wider band, 4 cm, also locks the frames of
  * heel strike and toe-off and moved 07_01's skate ratio from 1.54 to 1.76; 2 cm: 1.77).
  *
- * CORRECTION. With P_t the feet in contact over (t-1, t) and d_j(t) the horizontal (x, z)
- * step of foot j from t-1 to t in world space, the root moves by
- *     delta_t = - mean_{j in P_t} d_j(t)     (0 when P_t is empty: swing, flight)
- * which leaves the mean contact foot exactly in place (every joint moves with the root).
+ * CORRECTION. With P_t the feet in contact over (t-1, t), d_j(t) the horizontal (x, z)
+ * step of foot j from t-1 to t in world space and h_j its mean height over the pair above
+ * its lowest, the root moves by
+ *     delta_t = - sum_{j in P_t} w_j d_j(t) / sum w_j,   w_j = 1 / (h_j + 5 mm)
+ * (0 when P_t is empty: swing, flight): the weighted mean contact foot stays exactly in
+ * place (every joint moves with the root), and the foot nearest the ground - the planted
+ * one, when a heel lifts or the other foot lands - counts most (07_01 / 07_02 skate ratio
+ * x1.085 / x1.35 with the plain mean, x1.05 / x1.30 weighted).
  * delta is low-passed over time (Gaussian, sd smooth frames, truncated at 3 sd, renormalised
  * at the ends) so that contacts starting and ending do not jolt the root, and summed:
  *     offset_0 = 0, offset_t = offset_{t-1} + delta~_t      (metres, x and z)
