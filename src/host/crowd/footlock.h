@@ -36,7 +36,7 @@
 
 #define GPDM_FOOTLOCK_NFEET     4
 #define GPDM_FOOTLOCK_CONTACT_M 0.03 /* contact band above a foot's lowest height, metres */
-#define GPDM_FOOTLOCK_SMOOTH    1.5  /* sd of the correction's low-pass, frames */
+#define GPDM_FOOTLOCK_SMOOTH    1.0  /* sd of the correction's low-pass, frames (docs/variety.md) */
 
 typedef struct gpdm_footlock_opts {
     double contact_m; /* > 0 (default GPDM_FOOTLOCK_CONTACT_M) */
