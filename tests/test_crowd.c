@@ -627,6 +627,7 @@ static void test_variety(void)
     s.sample.opt_iters = 30;
     s.max_drift = 0; /* measure only */
     s.tau_auto = 0;  /* the taus below as given */
+    s.tempo = 0;     /* the temperature's own effect (THE TEMPO has test_tempo) */
     double spread[2] = {0, 0};
     const double taus[2] = {1, 256};
     for (int k = 0; k < 2; k++) {

@@ -755,7 +755,12 @@ static int crowd_tempo(const gpdm_model *m, const gpdm_crowd_settings *s, gpdm_c
     if (!buf) return gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
     for (int i = 0; i < c->n; i++) tempo_warp(m, s, c, i, buf);
     free(buf);
-    return GPDM_OK;
+    /* the variety and drift diagnostics of what will be written */
+    const int max_shift = (int)lround(GPDM_CROWD_ALIGN_S / c->frame_time);
+    int rc = gpdm_crowd_variety_compute(m, &c->res, max_shift, &c->variety, c->diag, err);
+    c->drifted = 0;
+    for (int i = 0; i < c->n && !rc; i++) c->drifted += s->max_drift > 0 && c->diag[i].drift_ls > s->max_drift;
+    return rc;
 }
 
 /* Each agent's root path at heading 0 relative to its first frame, metres, into c->rel
