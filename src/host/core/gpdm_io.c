@@ -6,6 +6,7 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 int gpdm_text_open(gpdm_text *t, const char *path, int allow_empty, gpdm_err *err)
@@ -184,4 +185,26 @@ void gpdm_afile_abort(gpdm_afile *f)
         f->fp = NULL;
         remove(f->tmp);
     }
+}
+
+int gpdm_mkdir_p(const char *dir, const char *who, gpdm_err *err)
+{
+    char buf[4096];
+    if (!dir || !*dir || strlen(dir) >= sizeof buf)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "%s: bad output folder", who ? who : "gpdm");
+    strcpy(buf, dir);
+    for (char *p = buf + 1; *p; p++)
+        if (*p == '/') {
+            *p = '\0';
+            if (mkdir(buf, 0777) != 0 && errno != EEXIST)
+                return gpdm_err_set(err, GPDM_ERR_IO, "%s: cannot create folder: %s", buf,
+                                    strerror(errno));
+            *p = '/';
+        }
+    if (mkdir(buf, 0777) != 0 && errno != EEXIST)
+        return gpdm_err_set(err, GPDM_ERR_IO, "%s: cannot create folder: %s", buf, strerror(errno));
+    struct stat st;
+    if (stat(buf, &st) != 0 || !S_ISDIR(st.st_mode))
+        return gpdm_err_set(err, GPDM_ERR_IO, "%s: not a folder", buf);
+    return GPDM_OK;
 }

@@ -51,4 +51,10 @@ int gpdm_afile_open(gpdm_afile *f, const char *path, gpdm_err *err);
 int gpdm_afile_commit(gpdm_afile *f, gpdm_err *err);
 void gpdm_afile_abort(gpdm_afile *f);
 
+/* Creates folder dir and its missing parents (mkdir -p; an existing folder is fine).
+ * GPDM_ERR_INVALID "WHO: bad output folder" for an empty or too long name (who names the
+ * caller, e.g. "crowd"), GPDM_ERR_IO "PATH: cannot create folder: why" / "PATH: not a
+ * folder". */
+int gpdm_mkdir_p(const char *dir, const char *who, gpdm_err *err);
+
 #endif

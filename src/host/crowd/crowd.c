@@ -956,28 +956,6 @@ void gpdm_crowd_agent_file(int i, char *buf, size_t n)
     snprintf(buf, n, "agents/agent_%03d.bvh", i);
 }
 
-static int mkdir_p(const char *dir, gpdm_err *err)
-{
-    char buf[GPDM_MODEL_PATH_MAX];
-    if (!dir || !*dir || strlen(dir) >= sizeof buf)
-        return gpdm_err_set(err, GPDM_ERR_INVALID, "crowd: bad output folder");
-    strcpy(buf, dir);
-    for (char *p = buf + 1; *p; p++)
-        if (*p == '/') {
-            *p = '\0';
-            if (mkdir(buf, 0777) != 0 && errno != EEXIST)
-                return gpdm_err_set(err, GPDM_ERR_IO, "%s: cannot create folder: %s", buf,
-                                    strerror(errno));
-            *p = '/';
-        }
-    if (mkdir(buf, 0777) != 0 && errno != EEXIST)
-        return gpdm_err_set(err, GPDM_ERR_IO, "%s: cannot create folder: %s", buf, strerror(errno));
-    struct stat st;
-    if (stat(buf, &st) != 0 || !S_ISDIR(st.st_mode))
-        return gpdm_err_set(err, GPDM_ERR_IO, "%s: not a folder", buf);
-    return GPDM_OK;
-}
-
 /* manifest sections (write_manifest) */
 static void manifest_placement(gpdm_json *j, const gpdm_crowd_settings *s, const gpdm_crowd *c)
 {
@@ -1251,9 +1229,9 @@ int gpdm_crowd_write(const char *dir, const char *model_path, const char *skel_p
     char path[GPDM_MODEL_PATH_MAX + 64];
     if (dl + 40 >= GPDM_MODEL_PATH_MAX)
         return gpdm_err_set(err, GPDM_ERR_INVALID, "crowd: output folder name too long");
-    int rc = mkdir_p(dir, err);
+    int rc = gpdm_mkdir_p(dir, "crowd", err);
     snprintf(path, sizeof path, "%s/agents", dir);
-    if (!rc) rc = mkdir_p(path, err);
+    if (!rc) rc = gpdm_mkdir_p(path, "crowd", err);
     for (int i = 0; i < c->n && !rc; i++) {
         char file[64];
         gpdm_crowd_agent_file(i, file, sizeof file);

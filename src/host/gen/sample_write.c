@@ -154,28 +154,6 @@ void gpdm_sample_file_name(const gpdm_sample_result *res, int o, const char *ext
         snprintf(buf, n, "chain_%03d_d%02d.%s", res->motion[o].chain, o % per, ext);
 }
 
-static int mkdir_p(const char *dir, gpdm_err *err)
-{
-    char buf[GPDM_MODEL_PATH_MAX];
-    if (!dir || !*dir || strlen(dir) >= sizeof buf)
-        return gpdm_err_set(err, GPDM_ERR_INVALID, "sample: bad output folder");
-    strcpy(buf, dir);
-    for (char *p = buf + 1; *p; p++)
-        if (*p == '/') {
-            *p = '\0';
-            if (mkdir(buf, 0777) != 0 && errno != EEXIST)
-                return gpdm_err_set(err, GPDM_ERR_IO, "%s: cannot create folder: %s", buf,
-                                    strerror(errno));
-            *p = '/';
-        }
-    if (mkdir(buf, 0777) != 0 && errno != EEXIST)
-        return gpdm_err_set(err, GPDM_ERR_IO, "%s: cannot create folder: %s", buf, strerror(errno));
-    struct stat st;
-    if (stat(buf, &st) != 0 || !S_ISDIR(st.st_mode))
-        return gpdm_err_set(err, GPDM_ERR_IO, "%s: not a folder", buf);
-    return GPDM_OK;
-}
-
 static int write_latent(const char *path, const gpdm_sample_result *res, gpdm_err *err)
 {
     gpdm_afile f;
@@ -406,7 +384,7 @@ int gpdm_sample_write(const char *dir, const char *model_path, const char *skel_
         return gpdm_err_set(err, GPDM_ERR_INVALID,
                             "sample: AMC output needs an ASF skeleton (this model's is BVH)");
     const double t0 = gpdm_sample_now_s();
-    int rc = mkdir_p(dir, err);
+    int rc = gpdm_mkdir_p(dir, "sample", err);
     if (rc) return rc;
     for (int o = 0; o < res->M; o++)
         gpdm_sample_place_of(m, skel, s, res->motion[o].chain, &res->motion[o].start_x,
