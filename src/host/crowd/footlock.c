@@ -1,6 +1,8 @@
 /* footlock: planted feet by moving the root (footlock.h). */
 #include "crowd/footlock.h"
 
+#include "gen/sample.h"
+
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -81,34 +83,6 @@ static void contact_steps(const double *P, int T, int nf, double contact_m, doub
     st->slide_before = nslide ? slide / (double)nslide : 0; /* per frame; the caller scales */
 }
 
-/* Gaussian low-pass (sd frames, 3 sd, renormalised at the ends) of the T x 2 rows of v. */
-static int lowpass2(double *v, int T, double sd, gpdm_err *err)
-{
-    if (!(sd > 0)) return GPDM_OK;
-    const int R = (int)ceil(3 * sd);
-    double *w = malloc(sizeof(double) * (size_t)(2 * R + 1)), *out = malloc(sizeof(double) * 2 * (size_t)T);
-    if (!w || !out) {
-        free(w);
-        free(out);
-        return gpdm_err_set(err, GPDM_ERR_NOMEM, "footlock: out of memory");
-    }
-    for (int d = -R; d <= R; d++) w[d + R] = exp(-(double)d * d / (2 * sd * sd));
-    for (int t = 0; t < T; t++) {
-        double ws = 0, x = 0, z = 0;
-        for (int u = t - R < 0 ? 0 : t - R; u <= t + R && u < T; u++) {
-            ws += w[u - t + R];
-            x += w[u - t + R] * v[2 * u];
-            z += w[u - t + R] * v[2 * u + 1];
-        }
-        out[2 * t] = x / ws;
-        out[2 * t + 1] = z / ws;
-    }
-    memcpy(v, out, sizeof(double) * 2 * (size_t)T);
-    free(w);
-    free(out);
-    return GPDM_OK;
-}
-
 int gpdm_footlock_offsets(const gpdm_skel *s, const gpdm_motion *mot, double unit_m,
                           const gpdm_footlock_opts *o, double *offset, gpdm_footlock_stat *stat,
                           gpdm_err *err)
@@ -132,7 +106,11 @@ int gpdm_footlock_offsets(const gpdm_skel *s, const gpdm_motion *mot, double uni
     int rc = feet_positions(s, mot, unit_m, feet, nf, P, err);
     if (!rc) {
         contact_steps(P, T, nf, o->contact_m, offset, &st);
-        rc = lowpass2(offset, T, o->smooth, err);
+        /* the sampler's low-pass (sample.h PIPELINE 6) around zero: the same Gaussian */
+        double *zero = calloc(2 * (size_t)T, sizeof *zero);
+        rc = zero ? gpdm_sample_smooth_deviation(offset, zero, T, 2, o->smooth, err)
+                  : gpdm_err_set(err, GPDM_ERR_NOMEM, "footlock: out of memory");
+        free(zero);
     }
     free(P);
     if (rc) return rc;
