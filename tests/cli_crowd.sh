@@ -4,10 +4,14 @@
 # BVH per agent, scene.gltf + scene.bin, crowd.json, previews/ and index.html. Checked with
 # python3: the manifest agrees with the files; the glTF is valid JSON and structurally
 # valid glTF 2.0 (indices in range, one parent per node, no cycles, accessor counts, byte
-# lengths, 4-byte alignment, min/max equal to the stored floats, sampler input/output
-# counts, increasing times, unit quaternions) and its root translations equal the BVH root
-# positions at every frame; the roots of the written BVHs keep the minimum distance for
-# every pair at every frame; every link and picture of index.html exists (no broken links,
+# lengths, 4-byte alignment, min/max equal to the stored values, sampler input/output
+# counts, increasing times, unit quaternions; per agent one skin whose joints follow its
+# group node parents first, one skinned body mesh with JOINTS_0/WEIGHTS_0 of one weight-1
+# influence; fps and frame count in the scene's extras) and its root translations equal the
+# BVH root positions at every frame, its joints the BVH's forward kinematics, its inverse
+# bind matrices the inverses of the BVH's bind pose (rotations 0, frame 0's root) and its
+# limbs sit on their joints in that pose; the roots of the written BVHs keep the minimum
+# distance for every pair at every frame; every link and picture of index.html exists (no broken links,
 # nothing remote); MP4s are MP4s. Bad options exit 2 with one line; an impossible placement
 # and a missing model exit 1 with one line "gpdm: ...". GPDM_TEST_QUICK=1: no videos.
 set -u
@@ -114,8 +118,8 @@ binp = os.path.join(d, g["buffers"][0]["uri"])
 assert g["buffers"][0]["uri"] == "scene.bin" and len(g["buffers"]) == 1
 data = open(binp, "rb").read()
 assert len(data) == g["buffers"][0]["byteLength"]
-ncomp = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}
-csize = {5126: 4, 5123: 2, 5125: 4}
+ncomp = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
+csize = {5126: 4, 5121: 1, 5123: 2, 5125: 4}
 views, accs, nodes = g["bufferViews"], g["accessors"], g["nodes"]
 for v in views:
     assert v["buffer"] == 0 and v["byteOffset"] % 4 == 0
@@ -124,7 +128,7 @@ def acc_values(i):
     a = accs[i]; v = views[a["bufferView"]]
     n = a["count"] * ncomp[a["type"]]
     assert n * csize[a["componentType"]] == v["byteLength"], (i, a, v)
-    fmt = {5126: "f", 5123: "H", 5125: "I"}[a["componentType"]]
+    fmt = {5126: "f", 5121: "B", 5123: "H", 5125: "I"}[a["componentType"]]
     vals = struct.unpack_from("<%d%s" % (n, fmt), data, v["byteOffset"] + a.get("byteOffset", 0))
     k = ncomp[a["type"]]
     return [vals[r * k:(r + 1) * k] for r in range(a["count"])]
@@ -144,7 +148,7 @@ for i, nd in enumerate(nodes):
         assert 0 <= ch < len(nodes) and ch not in parent, (i, ch)
         parent[ch] = i
     if "rotation" in nd: assert abs(math.sqrt(sum(x * x for x in nd["rotation"])) - 1) < 1e-6
-    if "mesh" in nd: assert 0 <= nd["mesh"] < len(g["meshes"])
+    if "mesh" in nd: assert 0 <= nd["mesh"] < len(g["meshes"]) and 0 <= nd["skin"] < len(g["skins"])
 scene_roots = g["scenes"][g["scene"]]["nodes"]
 assert sorted(scene_roots) == sorted(i for i in range(len(nodes)) if i not in parent)
 seen = set()
@@ -154,13 +158,35 @@ def walk(i):
     for ch in nodes[i].get("children", []): walk(ch)
 for r in scene_roots: walk(r)
 assert len(seen) == len(nodes)
-nv = accs[g["meshes"][0]["primitives"][0]["attributes"]["POSITION"]]["count"]
-for m in g["meshes"]:
-    for p in m["primitives"]:
-        assert 0 <= p["material"] < len(g["materials"])
-        assert max(x for r in acc_values(p["indices"]) for x in r) < nv
 names = {nd.get("name"): i for i, nd in enumerate(nodes)}
 assert all(a["node"] in names for a in ag)
+ex = g["scenes"][g["scene"]]["extras"]
+assert ex["frames"] == T and abs(ex["fps"] - j["fps"]) < 1e-6 and abs(ex["frame_time"] - j["frame_time"]) < 1e-12, ex
+# --- skins: per agent one, its joints = the nodes after its group node, parents first; one
+# skinned body mesh per agent (scene root), <= 4 influences per vertex summing to 1 ---
+skins = g["skins"]
+assert len(skins) == len(g["meshes"]) == len(g["materials"]) == 6
+body = {nd["skin"]: i for i, nd in enumerate(nodes) if "mesh" in nd}
+assert len(body) == 6 and all(b in scene_roots and nodes[b]["mesh"] == s for s, b in body.items())
+for si, sk in enumerate(skins):
+    grp = names[sk["name"]]
+    J = len(sk["joints"])
+    assert sk["joints"] == list(range(grp + 1, grp + 1 + J)) and sk["skeleton"] == grp + 1
+    assert parent[grp + 1] == grp and nodes[grp]["children"] == [grp + 1]
+    assert all(sk["joints"].index(parent[jn]) < k for k, jn in enumerate(sk["joints"]) if k), "parents first"
+    assert body[si] == grp + J + 1 and nodes[body[si]]["name"] == sk["name"] + ":body"
+    assert accs[sk["inverseBindMatrices"]]["type"] == "MAT4" and accs[sk["inverseBindMatrices"]]["count"] == J
+    p = g["meshes"][si]["primitives"][0]
+    at = p["attributes"]
+    nv = accs[at["POSITION"]]["count"]
+    assert accs[at["JOINTS_0"]]["componentType"] in (5121, 5123) and accs[at["JOINTS_0"]]["type"] == "VEC4"
+    assert accs[at["WEIGHTS_0"]]["componentType"] == 5126 and accs[at["WEIGHTS_0"]]["type"] == "VEC4"
+    assert accs[at["JOINTS_0"]]["count"] == accs[at["WEIGHTS_0"]]["count"] == nv and p["mode"] == 4
+    for jr, wr in zip(acc_values(at["JOINTS_0"]), acc_values(at["WEIGHTS_0"])):
+        assert abs(sum(wr) - 1) < 1e-6 and all(x < J for x in jr) and min(wr) >= 0
+    assert 0 <= p["material"] < len(g["materials"])
+    ix = [x for r in acc_values(p["indices"]) for x in r]
+    assert len(ix) % 3 == 0 and max(ix) < nv
 anim = g["animations"][0]
 for ch in anim["channels"]:
     s = anim["samplers"][ch["sampler"]]
@@ -188,7 +214,8 @@ def rot(axis, deg):
             "Z": [[c, -s, 0], [s, c, 0], [0, 0, 1]]}[axis]
 mul = lambda A, B: [[sum(A[i][k] * B[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
 app = lambda A, v: [sum(A[i][k] * v[k] for k in range(3)) for i in range(3)]
-def bvh_fk(path, frames):
+def bvh_fk(path, frames, rest=False, rots=None):
+    # rest: every rotation channel read as 0 (the glTF bind pose); rots: gets Q per frame
     tok = open(path).read().split()
     joints, stack, k = [], [], 1
     while tok[k] != "MOTION":
@@ -212,7 +239,7 @@ def bvh_fk(path, frames):
             R, tr = [[1, 0, 0], [0, 1, 0], [0, 0, 1]], [0, 0, 0]
             for ch in j["ch"]:
                 if ch.endswith("position"): tr["XYZ".index(ch[0])] = row[c]
-                else: R = mul(R, rot(ch[0], row[c]))
+                elif not rest: R = mul(R, rot(ch[0], row[c]))
                 c += 1
             if j["parent"] < 0:
                 P.append([j["off"][i] + tr[i] for i in range(3)]); Q.append(R)
@@ -221,6 +248,7 @@ def bvh_fk(path, frames):
                 o = app(pq, j["off"])
                 P.append([pp[i] + o[i] for i in range(3)]); Q.append(mul(pq, R))
         out.append(P)
+        if rots is not None: rots.append(Q)
     return out
 def qmat(q):
     x, y, z, w = q
@@ -249,6 +277,31 @@ for ai in (0, 5):
                 P[nd] = [P[par][i] + o[i] for i in range(3)]; Q[nd] = mul(Q[par], qmat(q))
             worst_fk = max(worst_fk, max(abs(P[nd][i] - ref[fi][jj][i]) for i in range(3)))
 assert worst_fk < 1e-4, "glTF joints differ from the BVH's FK by %g m" % worst_fk
+# --- the bind pose: inverse bind matrices = inverses of the BVH's FK with every rotation 0
+# and frame 0's root; each limb's base / tip vertex on its joint / a child joint there ---
+worst_ibm = worst_limb = 0
+for si, sk in enumerate(skins):
+    ai = [a["node"] for a in ag].index(sk["name"])
+    Qb = []
+    Pb = bvh_fk(os.path.join(d, ag[ai]["file"]), [0], rest=True, rots=Qb)[0]
+    for k, M in enumerate(acc_values(sk["inverseBindMatrices"])):
+        W = [[Qb[0][k][r][c] if c < 3 else Pb[k][r] for c in range(4)] for r in range(3)] + [[0, 0, 0, 1]]
+        for r in range(4):
+            for c in range(4):  # (M W)[r][c], M column-major
+                v = sum(M[4 * i + r] * W[i][c] for i in range(4))
+                worst_ibm = max(worst_ibm, abs(v - (r == c)))
+    at = g["meshes"][nodes[body[si]]["mesh"]]["primitives"][0]["attributes"]
+    pos, jnt = acc_values(at["POSITION"]), acc_values(at["JOINTS_0"])
+    kids = {}
+    for k, jn in enumerate(sk["joints"]): kids.setdefault(sk["joints"].index(parent[jn]) if k else -1, []).append(k)
+    assert len(pos) % 6 == 0
+    for l in range(0, len(pos), 6):
+        pj = jnt[l][0]
+        assert all(jnt[l + v][0] == pj for v in range(6))
+        worst_limb = max(worst_limb, max(abs(pos[l][i] - Pb[pj][i]) for i in range(3)),
+                         min(max(abs(pos[l + 5][i] - Pb[c][i]) for i in range(3)) for c in kids[pj]))
+assert worst_ibm < 1e-5, "inverse bind matrices off by %g" % worst_ibm
+assert worst_limb < 1e-5, "limbs off their joints by %g m" % worst_limb
 
 # --- previews and the report page ---
 pv = os.path.join(d, "previews")
@@ -337,8 +390,27 @@ rc=$?
 import json, sys; j = json.load(open(sys.argv[1])); c = j['clip']
 assert c['cyclic'] is True and abs(j['frames'] * j['frame_time'] - 2.0) < 0.5 * j['frame_time'], (j['frames'], c)
 assert j['sampling']['init'] == 'training' and j['sampling']['foot_lock'] is True, j['sampling']
-assert all('foot_lock' in a for a in j['agents']), 'per-agent foot lock'" "$T/w/crowd.json" &&
+assert all('foot_lock' in a for a in j['agents']), 'per-agent foot lock'
+assert j['sampling']['leg_lock'] is True and all(a['foot_lock']['legs'] == 2 for a in j['agents']), 'legs'" "$T/w/crowd.json" &&
   ok || { bad "walk: default 2 s, training start, foot lock"; cat "$T/e"; }
+# --no-leg-lock: the same run with the legs as sampled: only hip, knee and ankle channels differ
+"$GPDM" crowd "$MODEL" -o "$T/wn" -n 2 --warmup 4 --iters 2 --leapfrog 3 --no-previews -q --no-leg-lock \
+  >"$T/o" 2>"$T/e" && python3 -c "
+import json, sys
+j = json.load(open(sys.argv[1] + '/crowd.json')); assert j['sampling']['leg_lock'] is False, j['sampling']
+assert 'legs' not in j['agents'][0]['foot_lock'], j['agents'][0]
+def rows(p):
+    L = open(p).read().split('\\n'); i = L.index('MOTION')
+    names = [l.split()[1] for l in L[:i] if l.strip().startswith(('ROOT', 'JOINT'))]
+    chans = [int(l.split()[1]) for l in L[:i] if l.strip().startswith('CHANNELS')]
+    return names, chans, [list(map(float, l.split())) for l in L[i + 3:] if l.strip()]
+names, chans, a = rows(sys.argv[2] + '/agents/agent_000.bvh')
+_, _, b = rows(sys.argv[1] + '/agents/agent_000.bvh')
+first = [sum(chans[:k]) for k in range(len(chans))]
+changed = {names[k] for k in range(len(names)) for r, s in zip(a, b)
+           for c in range(first[k], first[k] + chans[k]) if abs(r[c] - s[c]) > 1e-9}
+assert changed and changed <= {'lfemur', 'ltibia', 'lfoot', 'rfemur', 'rtibia', 'rfoot'}, changed" "$T/wn" "$T/w" &&
+  ok || { bad "--no-leg-lock: legs as sampled, nothing else changed"; cat "$T/e"; }
 "$GPDM" crowd "$MODEL" -o "$T/qq" -n 3 --warmup 4 --iters 2 --leapfrog 3 --no-previews >"$T/o" 2>"$T/e" &&
   grep -q "^  quality (vs the clip at 30 fps" "$T/o" && python3 -c "
 import json, sys; j = json.load(open(sys.argv[1])); q = j['quality']

@@ -101,7 +101,9 @@ static void usage(FILE *f)
             "                          the clip is cyclic; default) or mean (the mean prediction,\n"
             "                          the paper's form: it leaves the path of a kick or a jump)\n"
             "      --no-foot-lock      leave the root as sampled (default: feet in ground contact\n"
-            "                          are kept in place by moving the root; crowd/footlock.h)\n"
+            "                          are kept in place by moving the root, then each foot\n"
+            "                          through its leg's hip, knee and ankle; crowd/footlock.h)\n"
+            "      --no-leg-lock       the root stage of the foot lock only (no leg joints changed)\n"
             "      --foot-contact M    contact band above a foot's lowest height, metres\n"
             "                          (default %g)\n"
             "      --foot-lock-smooth F  low-pass of the root correction, sd in frames\n"
@@ -112,7 +114,9 @@ static void usage(FILE *f)
             "  -q, --quiet             print nothing on success (default: progress per HMC\n"
             "                          iteration - acceptance, step size, divergences - and\n"
             "                          the stages on stderr)\n"
-            "  -v, --verbose           accepted like the other commands (progress is on by default)\n"
+            "  -v, --verbose           also print, with --backend cl, the OpenCL kernels' build\n"
+            "                          logs (default: kernels build silently; progress is on\n"
+            "                          by default)\n"
             "  -h, --help              this help\n"
             "\n"
             "Exit status: 0 ok, 1 failure (one line 'gpdm: ...'; also when the agents cannot be\n"
@@ -173,6 +177,7 @@ enum {
     O_SMOOTH,
     O_INIT,
     O_NOLOCK,
+    O_NOLEGS,
     O_EXTRAP,
     O_TEMPO,
     O_CONTACT,
@@ -199,6 +204,7 @@ static int parse_scene_option(int c, const char *arg, gpdm_crowd_settings *s)
         return GO_ON;
     }
     case O_NOLOCK: s->foot_lock = 0; return GO_ON;
+    case O_NOLEGS: s->lock.legs = 0; return GO_ON;
     case O_EXTRAP: s->extrapolate = 1; return GO_ON;
     case O_TEMPO: {
         double v;
@@ -383,6 +389,7 @@ static int parse_args(int argc, char **argv, crowd_cli *o)
                                          {"smooth", required_argument, 0, O_SMOOTH},
                                          {"init", required_argument, 0, O_INIT},
                                          {"no-foot-lock", no_argument, 0, O_NOLOCK},
+                                         {"no-leg-lock", no_argument, 0, O_NOLEGS},
                                          {"extrapolate", no_argument, 0, O_EXTRAP},
                                          {"tempo", required_argument, 0, O_TEMPO},
                                          {"foot-contact", required_argument, 0, O_CONTACT},
@@ -430,6 +437,7 @@ static int parse_args(int argc, char **argv, crowd_cli *o)
     if (optind != argc)
         return gpdm_cli_usage_error("crowd", "unexpected argument '%s'", argv[optind]);
     if (!o->out) return gpdm_cli_usage_error("crowd", "no output folder (-o DIR)");
+    gpdm_cli_kernel_logs(o->verbosity);
     return GO_ON;
 }
 

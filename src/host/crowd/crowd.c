@@ -419,6 +419,7 @@ void gpdm_crowd_free(gpdm_crowd *c)
     free(c->rel);
     free(c->lock);
     free(c->lock_stat);
+    free(c->legs_stat);
     gpdm_quality_result_free(&c->quality);
     gpdm_skel_free(&c->skel);
     if (c->motion)
@@ -935,6 +936,12 @@ int gpdm_crowd_build(const gpdm_model *m, const gpdm_skel *skel, const gpdm_crow
     }
     for (int i = 0; i < c->n && !rc; i++)
         rc = crowd_decode_placed(m, skel, i, c, err);
+    if (!rc && s->foot_lock && s->lock.legs) { /* footlock.h LEGS, on the placed motions */
+        c->legs_stat = calloc((size_t)c->n, sizeof *c->legs_stat);
+        if (!c->legs_stat) rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
+        for (int i = 0; i < c->n && !rc; i++)
+            rc = gpdm_footlock_legs(&c->skel, &c->motion[i], 1.0, &s->lock, &c->legs_stat[i], err);
+    }
     if (!rc) rc = crowd_check_spacing(s, c, err);
     if (rc) goto fail;
     c->t_build = now_s() - t2;
@@ -1012,6 +1019,11 @@ static void manifest_sampling(gpdm_json *j, const gpdm_model *m, const gpdm_crow
     if (s->foot_lock) {
         gpdm_json_num(j, "foot_contact_m", s->lock.contact_m);
         gpdm_json_num(j, "foot_lock_smooth_frames", s->lock.smooth);
+        gpdm_json_bool(j, "leg_lock", s->lock.legs);
+        if (s->lock.legs) {
+            gpdm_json_num(j, "leg_lock_ease_s", s->lock.ease_s);
+            gpdm_json_num(j, "leg_lock_smooth_frames", s->lock.legs_smooth);
+        }
     }
     gpdm_json_str(j, "mode", s->sample.mode == GPDM_DYN_MARKOV ? "markov" : "joint");
     gpdm_json_str(j, "backend", c->res.backend_desc);
@@ -1089,6 +1101,13 @@ static void manifest_agent(gpdm_json *j, const gpdm_crowd_settings *s, const gpd
         gpdm_json_int(j, "contact_frame_pairs", ls->contact_pairs);
         gpdm_json_num(j, "slide_before_mps", ls->slide_before);
         gpdm_json_num(j, "max_root_offset_m", ls->max_offset_m);
+        if (c->legs_stat) {
+            const gpdm_footlock_legs_stat *lg = &c->legs_stat[i];
+            gpdm_json_int(j, "legs", lg->legs);
+            gpdm_json_int(j, "leg_contact_frame_pairs", lg->contact_pairs);
+            gpdm_json_int(j, "leg_out_of_reach_frames", lg->out_of_reach);
+            gpdm_json_num(j, "max_ankle_shift_m", lg->max_shift_m);
+        }
         gpdm_json_obj_end(j);
     }
     if (c->diag) {

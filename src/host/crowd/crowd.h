@@ -293,6 +293,7 @@ typedef struct gpdm_crowd {
     double *lock;        /* n x len x 2: foot-lock root offsets at heading 0, metres (owned;
                           * NULL when off) */
     gpdm_footlock_stat *lock_stat; /* n (owned; NULL when off) */
+    gpdm_footlock_legs_stat *legs_stat; /* n: the LEGS stage (owned; NULL when off) */
     gpdm_skel skel;      /* the scene skeleton: BVH kind, metres (owned) */
     gpdm_motion *motion; /* n placed motions on skel, T frames, metres (owned) */
     double closest;      /* re-measured on the final motions (FK roots) */

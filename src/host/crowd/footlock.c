@@ -14,6 +14,9 @@ void gpdm_footlock_opts_init(gpdm_footlock_opts *o)
 {
     o->contact_m = GPDM_FOOTLOCK_CONTACT_M;
     o->smooth = GPDM_FOOTLOCK_SMOOTH;
+    o->legs = 1;
+    o->ease_s = GPDM_FOOTLOCK_EASE_S;
+    o->legs_smooth = GPDM_FOOTLOCK_LEGS_SMOOTH;
 }
 
 int gpdm_footlock_feet(const gpdm_skel *s, int feet[GPDM_FOOTLOCK_NFEET])
