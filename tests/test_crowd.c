@@ -503,6 +503,19 @@ static void test_pipeline(void)
     struct stat st;
     snprintf(path, sizeof path, "%s/scene.gltf", dir);
     CHECK(stat(path, &st) == 0 && st.st_size > 1000, "scene.gltf written");
+    {
+        /* the skinned form (its structure: test_gltf, cli_crowd.sh, cli_blender_gltf.sh) */
+        size_t gl = 0;
+        char *gs = test_read_file(path, &gl);
+        char want[96];
+        snprintf(want, sizeof want, "\"extras\":{\"fps\":%.9g,", 1.0 / cr.motion[0].frame_time);
+        CHECK(gs && strstr(gs, "\"skins\":[") && strstr(gs, "\"inverseBindMatrices\":") &&
+                  strstr(gs, "\"JOINTS_0\":") && strstr(gs, "\"WEIGHTS_0\":") &&
+                  strstr(gs, "\"name\":\"agent_000:body\",\"mesh\":0,\"skin\":0}") &&
+                  strstr(gs, want),
+              "scene.gltf: skins, skinned body meshes, the fps in the scene's extras");
+        free(gs);
+    }
     snprintf(path, sizeof path, "%s/scene.bin", dir);
     CHECK(stat(path, &st) == 0 && st.st_size > 1000, "scene.bin written");
     snprintf(path, sizeof path, "%s/crowd.json", dir);
