@@ -58,6 +58,17 @@ add_custom_command(
   DEPENDS ${GPDM_CL_FILES} ${CMAKE_SOURCE_DIR}/cmake/embed_cl.cmake
   COMMENT "Embedding OpenCL sources"
   VERBATIM)
+# the report's 3-D crowd view (src/web: its script and style sheet), embedded the same way
+file(GLOB GPDM_WEB_FILES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/web/*.js ${CMAKE_SOURCE_DIR}/src/web/*.css)
+list(SORT GPDM_WEB_FILES)
+set(GPDM_WEB_GEN ${CMAKE_BINARY_DIR}/generated/gpdm_web_sources.c)
+add_custom_command(
+  OUTPUT ${GPDM_WEB_GEN}
+  COMMAND ${CMAKE_COMMAND} -DOUT=${GPDM_WEB_GEN} "-DFILES=${GPDM_WEB_FILES}" -DHEADER=viz/viz_web_sources.h
+          -DTYPE=gpdm_web_source -DTABLE=gpdm_web_sources -P ${CMAKE_SOURCE_DIR}/cmake/embed_cl.cmake
+  DEPENDS ${GPDM_WEB_FILES} ${CMAKE_SOURCE_DIR}/cmake/embed_cl.cmake
+  COMMENT "Embedding the report's web sources"
+  VERBATIM)
 
 # ---- libgpdm: one static library, its sources listed by folder (src/host/<stage>/) ----
 # core   status codes, line reader + atomic writes, JSON, LAPACKE linear algebra, Philox RNG
@@ -74,7 +85,7 @@ foreach(folder ${GPDM_LIB_FOLDERS})
   file(GLOB folder_src CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/host/${folder}/*.c)
   list(APPEND GPDM_LIB_SRC ${folder_src})
 endforeach()
-add_library(gpdm STATIC ${GPDM_LIB_SRC} ${GPDM_CL_GEN})
+add_library(gpdm STATIC ${GPDM_LIB_SRC} ${GPDM_CL_GEN} ${GPDM_WEB_GEN})
 # includes by path from src/host: #include "gen/hmc.h"
 target_include_directories(gpdm PUBLIC ${CMAKE_SOURCE_DIR}/src/host ${LAPACKE_INCLUDE_DIR} ${RANDOM123_INCLUDE_DIR})
 target_compile_definitions(gpdm PUBLIC CL_TARGET_OPENCL_VERSION=120)

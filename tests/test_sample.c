@@ -17,6 +17,10 @@
  *    seed twice gives byte-identical motion files and latent.csv and
  *    sample.json equal up to its "timings"; the first 7 chains of a 7-chain run equal those
  *    of a 20-chain run (random start frames, 1 vs 2 threads).
+ *  - pooled warm-up: 3 pilot chains, then 9 (and 6) chains at the pilot's step size and
+ *    mass: no warm-up of their own, the first 6 of 9 equal to a 6-chain run, acceptance
+ *    > 0.5, the spread across chains and the height above the optimum within a factor 2 of
+ *    the per-chain warm-up's at the same tau.
  *  - settings errors; cl backend when a device exists (fewer iterations; sane; the 7 chains
  *    of a 7-chain run byte-identical to the first 7 of a 16-chain run).
  */
@@ -420,6 +424,82 @@ static void test_tau(const gpdm_model *m, const gpdm_skel *skel)
     CHECK(gap[1] > 1.5 * gap[0], "tau 4 sits higher in energy (%.4g vs %.4g)", gap[1], gap[0]);
 }
 
+/* ---- pooled warm-up ---------------------------------------------------------------------- */
+
+/* sample.h POOLED WARM-UP: P = 3 pilot chains warm up, then 9 (and 6) chains sample at the
+ * pilot's step size and mass: no warm-up of their own, chain c's output the same for C = 6
+ * and 9, the cost counted, the acceptance near the pilot's target, and the chains as
+ * spread as those of the per-chain warm-up at the same tau (same target). */
+static void test_pool(const gpdm_model *m)
+{
+    gpdm_sample_settings s;
+    gpdm_sample_settings_init(&s);
+    s.frames = 40;
+    s.warmup = 40;
+    s.iters = 6;
+    s.leapfrog = 8;
+    s.tau = 4;
+    s.seed = 5;
+    s.threads = 1;
+    gpdm_sample_result r[3];
+    const int C[3] = {9, 6, 9}, pool[3] = {3, 3, 0};
+    gpdm_err err;
+    for (int i = 0; i < 3; i++) {
+        gpdm_sample_result_init(&r[i]);
+        s.chains = C[i];
+        s.pool = pool[i];
+        if (!CHECK(gpdm_sample_run(m, &s, &r[i], &err) == 0, "pool run %d: %s", i, err.msg)) {
+            for (int k = 0; k < i; k++) gpdm_sample_result_free(&r[k]);
+            return;
+        }
+    }
+    const gpdm_sample_result *a = &r[0], *b = &r[1], *per = &r[2];
+    CHECK(a->pool_chains == 3 && b->pool_chains == 3 && per->pool_chains == 0 && a->pool_eps > 0,
+          "pool: 3 pilot chains (%d %d), eps %g", a->pool_chains, b->pool_chains, a->pool_eps);
+    int same_eps = 1;
+    long wdiv = 0;
+    for (int c = 0; c < a->C; c++) {
+        same_eps &= a->chain[c].eps == a->pool_eps;
+        wdiv += a->chain[c].warmup_divergences;
+    }
+    CHECK(same_eps && wdiv == 0, "pool: every chain at the pilot's step size, no warm-up of its own");
+    const long lmax = (long)ceil(1.2 * s.leapfrog) + 1;
+    CHECK(a->hmc.energy_calls <= s.iters * lmax && per->hmc.energy_calls > s.warmup * s.leapfrog / 2,
+          "pool: %ld energy calls for the chains (<= %ld), %ld with their own warm-up",
+          a->hmc.energy_calls, s.iters * lmax, per->hmc.energy_calls);
+    CHECK(a->pool_calls > s.warmup * s.leapfrog / 2, "pool: the pilot's warm-up ran (%ld calls)",
+          a->pool_calls);
+    const size_t nb = sizeof(double) * (size_t)b->C * b->T * b->q;
+    CHECK(!memcmp(a->latent, b->latent, nb), "pool: the first 6 chains of 9 equal a 6-chain run");
+    CHECK(memcmp(a->latent, per->latent, nb) != 0, "pool: differs from the per-chain warm-up");
+    CHECK(a->hmc.mean_accept > 0.5, "pool: acceptance %.3f at the pilot's step size (per-chain %.3f)",
+          a->hmc.mean_accept, per->hmc.mean_accept);
+    double sd_a, sd_p, gap_a, gap_p;
+    spread_of(a, &sd_a, &gap_a);
+    spread_of(per, &sd_p, &gap_p);
+    printf("pool: latent sd across chains %.5g (per-chain warm-up %.5g), E - E_opt %.4g (%.4g), "
+           "accept %.3f (%.3f), chain evaluations %ld vs %ld\n", sd_a, sd_p, gap_a, gap_p,
+           a->hmc.mean_accept, per->hmc.mean_accept,
+           a->hmc.energy_calls * a->C + a->pool_calls * a->pool_chains,
+           per->hmc.energy_calls * per->C);
+    CHECK(sd_a > 0.5 * sd_p && sd_a < 2 * sd_p, "pool: the chains as spread as with their own "
+          "warm-up (%.4g vs %.4g)", sd_a, sd_p);
+    CHECK(gap_a > 0.5 * gap_p && gap_a < 2 * gap_p, "pool: at the same height above the optimum "
+          "(%.4g vs %.4g)", gap_a, gap_p);
+    for (int i = 0; i < 3; i++) gpdm_sample_result_free(&r[i]);
+    /* more pilots than chains: P = C */
+    s.chains = 2;
+    s.pool = 20;
+    s.warmup = 20;
+    gpdm_sample_result one;
+    gpdm_sample_result_init(&one);
+    CHECK(gpdm_sample_run(m, &s, &one, &err) == 0 && one.pool_chains == 2, "pool 20 of 2 chains: %s",
+          err.msg);
+    gpdm_sample_result_free(&one);
+    s.pool = -1;
+    CHECK(gpdm_sample_settings_check(&s, &err) == GPDM_ERR_INVALID, "pool -1 refused: %s", err.msg);
+}
+
 /* ---- determinism ------------------------------------------------------------------------- */
 
 static void test_determinism(const gpdm_model *m, const gpdm_skel *skel)
@@ -636,6 +716,7 @@ int main(void)
         test_settings(&m);
         test_main_run(&m, &skel);
         test_tau(&m, &skel);
+        test_pool(&m);
         test_determinism(&m, &skel);
         test_cl(&m, &skel);
         gpdm_skel_free(&skel);

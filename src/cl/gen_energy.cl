@@ -402,6 +402,7 @@ void gen_markov(const int nd, const int np, __global const REAL *V,
                 const REAL a3, const REAL noise, __global REAL *Bt, __global REAL *gd,
                 __global REAL *Ep)
 {
+    (void)np; /* unused: the column kernels' (nd, np, ...) head, which gen_cl.c sets */
     __local REAL red[GEN_WG];
     const int cm = (int)get_group_id(0), lid = (int)get_local_id(0);
     __global const REAL *v = V + (size_t)cm * nd;
@@ -566,6 +567,7 @@ __kernel void gen_contract_v8(const int nd, const int np, const int joint,
                               const REAL a2, const REAL a3, __global REAL *dU, const int CM,
                               __global const REAL *Kq)
 {
+    (void)a1; /* unused: gen_contract's arguments, set by one host routine; K comes in Kq */
     const int cm = (int)get_global_id(0);
     if (cm >= CM) return;
     const int c = cm / np, m = cm - c * np;

@@ -282,8 +282,34 @@ static int dump_source(const char *file, const char *src, size_t len, char *path
 
 /* ---- build and cache -------------------------------------------------------------------- */
 
-static int build_failed(gpdm_cl_ctx *ctx, cl_program prog, const char *file, cl_int rc,
-                        const char *dump_path, gpdm_err *err)
+/* Quiet builds. PoCL (3.1, CPU device) compiles with clang in-process: the diagnostics go
+ * into the build log, but clang's summary line "N warnings generated." goes to the
+ * process's stderr, once per compiled program (not when PoCL's kernel cache serves it).
+ * Every warning left is clang's -Wpsabi note "AVX vector argument/return of type 'double8'
+ * without 'avx512f' enabled changes the ABI", raised at each call that passes a double8 by
+ * value - our double8 helpers and the vload8/vstore8/fma/exp builtins, which PoCL's
+ * headers map to its own library functions. It only matters where code compiled with and
+ * without AVX-512 calls across an object boundary; PoCL links its builtin library into the
+ * kernel's module and generates code for the whole module for one CPU target, so there is
+ * no such boundary. The double8 register blocks are the CPU kernel forms' point (gen_cl.h,
+ * gemm.cl) and a builtin's call cannot be written otherwise, so the source keeps them and
+ * the build is made quiet instead.
+ *
+ * How: the spec's "-w" (inhibit all warning messages), not fd 2 redirected around
+ * clBuildProgram. PoCL hands -w to clang, which then counts no warnings and prints no
+ * summary line; every conformant driver accepts it; it touches nothing outside the build.
+ * Redirecting fd 2 (dup/dup2 to a temp file) would swallow, for the whole process and
+ * every thread, whatever else is written to stderr meanwhile (progress lines, a driver's
+ * genuine error), and needs a temp file on every build. With a sink set (-v) the build
+ * goes without -w and its log is written to the sink; a silent build that fails is
+ * rebuilt without -w, so the error message carries the whole log as before. */
+static FILE *build_log_sink;
+
+void gpdm_cl_program_set_log(FILE *sink) { build_log_sink = sink; }
+
+/* The build log of prog on ctx's device, trailing blank lines trimmed: malloc'd (caller
+ * frees), or NULL when there is none or it cannot be read. */
+static char *build_log(gpdm_cl_ctx *ctx, cl_program prog)
 {
     size_t need = 0;
     char *log = NULL;
@@ -299,13 +325,50 @@ static int build_failed(gpdm_cl_ctx *ctx, cl_program prog, const char *file, cl_
     size_t n = log ? strlen(log) : 0;
     while (n > 0 && (log[n - 1] == '\n' || log[n - 1] == ' ' || log[n - 1] == '\r'))
         log[--n] = '\0';
+    if (log && !n) {
+        free(log);
+        log = NULL;
+    }
+    return log;
+}
+
+static int build_failed(gpdm_cl_ctx *ctx, cl_program prog, const char *file, const char *opts,
+                        cl_int rc, const char *dump_path, gpdm_err *err)
+{
+    char *log = build_log(ctx, prog);
     gpdm_err_set(err, GPDM_ERR_CL_BUILD,
                  "clBuildProgram (%s, options '%s'): %s (%d)\n%s%s%sbuild log (%s):\n%s", file,
-                 GPDM_CL_BUILD_OPTIONS, gpdm_strerror(rc), (int)rc,
-                 dump_path[0] ? "source: " : "", dump_path, dump_path[0] ? "\n" : "",
-                 ctx->info.name, n ? log : "(empty)");
+                 opts, gpdm_strerror(rc), (int)rc, dump_path[0] ? "source: " : "", dump_path,
+                 dump_path[0] ? "\n" : "", ctx->info.name, log ? log : "(empty)");
     free(log);
     return GPDM_ERR_CL_BUILD;
+}
+
+/* A successful build's log to the sink (set: -v). */
+static void build_log_show(gpdm_cl_ctx *ctx, cl_program prog, const char *file,
+                           const char *defines, const char *opts)
+{
+    char *log = build_log(ctx, prog);
+    fprintf(build_log_sink,
+            "gpdm: kernel build log of %s (defines '%s', options '%s', %s):\n%s\n", file,
+            defines ? defines : "", opts, ctx->info.name, log ? log : "(no messages)");
+    fflush(build_log_sink);
+    free(log);
+}
+
+/* Builds prog for ctx's device: silently (GPDM_CL_BUILD_OPTIONS_QUIET) without a sink,
+ * and once more with GPDM_CL_BUILD_OPTIONS if that fails (CL_BUILD_PROGRAM_FAILURE, or
+ * CL_INVALID_BUILD_OPTIONS from a driver that does not take -w). *opts: the options of
+ * the last build. Returns its clBuildProgram code. */
+static cl_int build(gpdm_cl_ctx *ctx, cl_program prog, const char **opts)
+{
+    *opts = build_log_sink ? GPDM_CL_BUILD_OPTIONS : GPDM_CL_BUILD_OPTIONS_QUIET;
+    cl_int rc = clBuildProgram(prog, 1, &ctx->info.id, *opts, NULL, NULL);
+    if (!build_log_sink && (rc == CL_BUILD_PROGRAM_FAILURE || rc == CL_INVALID_BUILD_OPTIONS)) {
+        *opts = GPDM_CL_BUILD_OPTIONS;
+        rc = clBuildProgram(prog, 1, &ctx->info.id, *opts, NULL, NULL);
+    }
+    return rc;
 }
 
 int gpdm_cl_program_get(gpdm_cl_ctx *ctx, const char *file, const char *defines,
@@ -356,12 +419,14 @@ int gpdm_cl_program_get(gpdm_cl_ctx *ctx, const char *file, const char *defines,
 
     const char *srcs[1] = {src};
     GPDM_CL_TRY_PAR(prog = clCreateProgramWithSource(ctx->context, 1, srcs, &srclen, &clrc), clrc);
-    clrc = clBuildProgram(prog, 1, &ctx->info.id, GPDM_CL_BUILD_OPTIONS, NULL, NULL);
+    const char *opts = NULL;
+    clrc = build(ctx, prog, &opts);
     if (clrc == CL_BUILD_PROGRAM_FAILURE) {
-        status = build_failed(ctx, prog, file, clrc, dump_path, err);
+        status = build_failed(ctx, prog, file, opts, clrc, dump_path, err);
         goto fail;
     }
     GPDM_CL_TRY(clrc);
+    if (build_log_sink) build_log_show(ctx, prog, file, defines, opts);
     ctx->programs[ctx->nprograms].key = key;
     ctx->programs[ctx->nprograms].program = prog;
     ctx->nprograms++;

@@ -26,13 +26,28 @@
  * naming it is allowed and ignored); at most GPDM_CL_MAX_REQUIRES names; only the kernel
  * file's own directives count (a required header's are not followed, so no cycles).
  * Headers come from the same place as the file (embedded table or GPDM_CL_DIR). The
- * directive line itself stays in the file text, an ordinary comment to the compiler. The preamble always defines GPDM_REAL_DOUBLE 1 unless the extra defines
- * name GPDM_REAL_FLOAT. Build options: "-cl-std=CL1.2" (never -cl-fast-relaxed-math).
+ * directive line itself stays in the file text, an ordinary comment to the compiler. The
+ * preamble always defines GPDM_REAL_DOUBLE 1 unless the extra defines name GPDM_REAL_FLOAT.
+ *
+ * Build options: "-cl-std=CL1.2" (never -cl-fast-relaxed-math), plus "-w" (the OpenCL
+ * option that inhibits all warnings) unless a build-log sink is set
+ * (gpdm_cl_program_set_log): builds are silent by default. PoCL 3.1 would otherwise let
+ * clang print "N warnings generated." on the process's stderr for every compiled program
+ * (the warnings themselves only go into the build log); today's only warnings are clang's
+ * -Wpsabi notes on double8 arguments (cl_program.c says why they are harmless). With a
+ * sink set, programs are built without "-w" and each successful build writes a header line
+ *     gpdm: kernel build log of FILE (defines 'DEFINES', options 'OPTS', DEVICE):
+ * and then the device's build log (or "(no messages)") to the sink; that happens once per
+ * (file, defines) and ctx, when the program is built (a cached program prints nothing). A
+ * driver's own binary cache (PoCL's kernel cache, ~/.cache/pocl) keeps the log: a build it
+ * serves from the cache still shows it.
  *
  * A double-precision program on a device without cl_khr_fp64 is refused with
  * GPDM_ERR_UNSUPPORTED before any compilation. A failed build returns GPDM_ERR_CL_BUILD
  * with err->msg = "clBuildProgram (FILE, options 'OPTS'): CL_BUILD_PROGRAM_FAILURE (-11)"
- * on the first line, then the build log of the device. When env GPDM_CL_DUMP is set and
+ * on the first line, then the build log of the device, warnings included: a silent build
+ * that fails is built once more without "-w" for the whole log, and OPTS names the
+ * options of that build (GPDM_CL_BUILD_OPTIONS). When env GPDM_CL_DUMP is set and
  * non-empty, the exact source of every program built is written (atomically) to
  * DIR/gpdm-<file>-<8 hex digits of its hash>.cl, DIR being GPDM_CL_DUMP if it names a
  * folder, else $TMPDIR or /tmp; a failed build names that file in its message. */
@@ -40,11 +55,20 @@
 #define GPDM_CL_PROGRAM_H
 
 #include <stddef.h>
+#include <stdio.h>
 
 #include "cl/cl_util.h"
 
-/* Build options used for every program. */
-#define GPDM_CL_BUILD_OPTIONS "-cl-std=CL1.2"
+/* Build options of every program when a build-log sink is set, and of the rebuild of a
+ * failed silent build; GPDM_CL_BUILD_OPTIONS_QUIET otherwise (see above). */
+#define GPDM_CL_BUILD_OPTIONS       "-cl-std=CL1.2"
+#define GPDM_CL_BUILD_OPTIONS_QUIET GPDM_CL_BUILD_OPTIONS " -w"
+
+/* The build-log sink of the process (all ctxs): NULL (the default) builds silently with
+ * "-w"; a stream (the CLI's -v passes stderr) gets every successful build's log, warnings
+ * included (see above). The stream stays the caller's; set it before building, not while
+ * another thread builds. */
+void gpdm_cl_program_set_log(FILE *sink);
 
 /* Most headers one kernel file may name on its "//@requires" lines. */
 #define GPDM_CL_MAX_REQUIRES 8

@@ -44,4 +44,10 @@ int gpdm_cli_usage_error(const char *cmd, const char *fmt, ...) GPDM_PRINTF(2, 3
 /* Global verbosity: 0 quiet (-q), 1 normal, 2 verbose (-v). Progress goes to stderr. */
 extern int gpdm_cli_verbosity;
 
+/* The OpenCL kernel builds of a command that builds kernels, by its verbosity once its
+ * options are parsed: verbose (-v, > 1) writes every build's log, warnings included, to
+ * stderr; otherwise kernels build silently (gpdm_cl_program_set_log, cl/cl_program.h). A
+ * failed build's log comes with its error either way. */
+void gpdm_cli_kernel_logs(int verbosity);
+
 #endif

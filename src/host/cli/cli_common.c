@@ -3,6 +3,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 
+#include "cl/cl_program.h"
 #include "cli/cli.h"
 #include "core/gpdm_io.h"
 
@@ -20,6 +21,8 @@ const gpdm_cli_cmd gpdm_cli_commands[] = {
     {"quality", gpdm_cli_quality, "measure generated motions against their training clip"},
     {NULL, NULL, NULL},
 };
+
+void gpdm_cli_kernel_logs(int verbosity) { gpdm_cl_program_set_log(verbosity > 1 ? stderr : NULL); }
 
 int gpdm_cli_fail(const gpdm_err *err)
 {

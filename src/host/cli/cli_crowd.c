@@ -24,9 +24,9 @@ static void usage(FILE *f)
             "closer than --min-distance at any frame, and writes, in metres with y up and the\n"
             "crowd walking towards +z:\n"
             "  DIR/agents/agent_NNN.bvh   one BVH per agent, already placed in world space\n"
-            "  DIR/scene.gltf + scene.bin one glTF 2.0 scene of all agents (a node tree with\n"
-            "                             bone meshes per agent, one animation; opens in\n"
-            "                             Blender: File > Import > glTF 2.0)\n"
+            "  DIR/scene.gltf + scene.bin one glTF 2.0 scene of all agents (per agent a skinned\n"
+            "                             armature and body, one animation; opens in Blender:\n"
+            "                             File > Import > glTF 2.0, or the add-on, docs/blender.md)\n"
             "  DIR/crowd.json             manifest: per agent its file, position, heading,\n"
             "                             start-time offset, seed, chain diagnostics and\n"
             "                             variety (most similar agent, latent drift); the\n"
@@ -80,6 +80,10 @@ static void usage(FILE *f)
             "      --start-frame K     start from training frames K, K+1, or 'random' (default 0;\n"
             "                          random adds no variety on 07_01, its agents drift away)\n"
             "      --warmup W          HMC warm-up iterations (default %d)\n"
+            "      --pool P            pooled warm-up: P pilot chains warm up (one step size and\n"
+            "                          mass matrix from all of them), then every agent samples\n"
+            "                          with those, no warm-up of its own (default 0: each agent\n"
+            "                          warms up alone; sample.h POOLED WARM-UP)\n"
             "      --iters I           HMC sampling iterations (default %d)\n"
             "      --leapfrog L        leapfrog steps per iteration (default %d)\n"
             "      --mode M            energy: joint (default) or markov\n"
@@ -162,6 +166,7 @@ enum {
     O_SEED,
     O_START,
     O_WARMUP,
+    O_POOL,
     O_ITERS,
     O_LEAP,
     O_MODE,
@@ -316,6 +321,10 @@ static int parse_sample_option(int c, const char *arg, gpdm_sample_settings *s)
         if (!gpdm_cli_parse_int(arg, 0, 100000000, &s->warmup))
             return gpdm_cli_usage_error("crowd", "--warmup needs an integer >= 0, got '%s'", arg);
         return GO_ON;
+    case O_POOL:
+        if (!gpdm_cli_parse_int(arg, 0, 1000000, &s->pool))
+            return gpdm_cli_usage_error("crowd", "--pool needs chains 0 .. 1000000, got '%s'", arg);
+        return GO_ON;
     case O_ITERS:
         if (!gpdm_cli_parse_int(arg, 1, 100000000, &s->iters))
             return gpdm_cli_usage_error("crowd", "--iters needs an integer >= 1, got '%s'", arg);
@@ -380,6 +389,7 @@ static int parse_args(int argc, char **argv, crowd_cli *o)
                                          {"seed", required_argument, 0, O_SEED},
                                          {"start-frame", required_argument, 0, O_START},
                                          {"warmup", required_argument, 0, O_WARMUP},
+                                         {"pool", required_argument, 0, O_POOL},
                                          {"iters", required_argument, 0, O_ITERS},
                                          {"leapfrog", required_argument, 0, O_LEAP},
                                          {"mode", required_argument, 0, O_MODE},

@@ -89,7 +89,9 @@ static void usage(FILE *f)
             "                        (as 'gpdm info MODEL'; with --json as JSON) and exit\n"
             "      --json            with --info: JSON output\n"
             "  -q, --quiet           print nothing on success\n"
-            "  -v, --verbose         also print the set-up (sizes, backend)\n"
+            "  -v, --verbose         also print the set-up (sizes, backend) and, with --backend\n"
+            "                        cl, the OpenCL kernels' build logs (default: kernels\n"
+            "                        build silently)\n"
             "  -h, --help            this help\n"
             "\n"
             "Ctrl-C (SIGINT) or SIGTERM stops at the end of the current iteration, saves the\n"
@@ -672,6 +674,7 @@ static int parse_args(int argc, char **argv, learn_cli *o)
     if (o->resume && !o->resume_from && optind == argc - 1) o->resume_from = argv[optind++];
     if (optind != argc)
         return gpdm_cli_usage_error("learn", "unexpected argument '%s'", argv[optind]);
+    gpdm_cli_kernel_logs(o->verbosity);
     return GO_ON;
 }
 

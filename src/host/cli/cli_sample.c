@@ -39,6 +39,9 @@ static void usage(FILE *f)
             "      --start-frame K   start from training frames K, K+1 (0-based, one sequence),\n"
             "                        or 'random': a random training frame per chain (default 0)\n"
             "      --warmup W        HMC warm-up iterations (step size, mass matrix; default %d)\n"
+            "      --pool P          pooled warm-up: P pilot chains warm up with one shared step\n"
+            "                        size and mass matrix, then every chain samples with those\n"
+            "                        (default 0: each chain warms up alone; sample.h)\n"
             "      --iters I         HMC sampling iterations, >= 1 (default %d)\n"
             "      --leapfrog L      leapfrog steps per iteration (default %d, jittered +-20%%)\n"
             "      --mode M          energy: joint (the GPDM's joint density, default) or markov\n"
@@ -73,7 +76,8 @@ static void usage(FILE *f)
             "                        default) or training (the training path from the start\n"
             "                        frame, around its loop when the clip is cyclic)\n"
             "  -q, --quiet           print nothing on success\n"
-            "  -v, --verbose         also print the set-up\n"
+            "  -v, --verbose         also print the set-up and, with --backend cl, the OpenCL\n"
+            "                        kernels' build logs (default: kernels build silently)\n"
             "  -h, --help            this help\n"
             "\n"
             "Exit status: 0 ok, 1 bad model or failure (one line 'gpdm: ...'), 2 usage error.\n",
@@ -107,6 +111,7 @@ enum {
     O_SEED,
     O_START,
     O_WARMUP,
+    O_POOL,
     O_ITERS,
     O_LEAP,
     O_MODE,
@@ -169,6 +174,10 @@ static int parse_chain_option(int c, const char *arg, gpdm_sample_settings *s)
     case O_WARMUP:
         if (!gpdm_cli_parse_int(arg, 0, 100000000, &s->warmup))
             return gpdm_cli_usage_error("sample", "--warmup needs an integer >= 0, got '%s'", arg);
+        return GO_ON;
+    case O_POOL:
+        if (!gpdm_cli_parse_int(arg, 0, 1000000, &s->pool))
+            return gpdm_cli_usage_error("sample", "--pool needs chains 0 .. 1000000, got '%s'", arg);
         return GO_ON;
     case O_ITERS:
         if (!gpdm_cli_parse_int(arg, 1, 100000000, &s->iters))
@@ -284,6 +293,7 @@ static int parse_args(int argc, char **argv, sample_cli *o)
                                          {"seed", required_argument, 0, O_SEED},
                                          {"start-frame", required_argument, 0, O_START},
                                          {"warmup", required_argument, 0, O_WARMUP},
+                                         {"pool", required_argument, 0, O_POOL},
                                          {"iters", required_argument, 0, O_ITERS},
                                          {"leapfrog", required_argument, 0, O_LEAP},
                                          {"mode", required_argument, 0, O_MODE},
@@ -335,6 +345,7 @@ static int parse_args(int argc, char **argv, sample_cli *o)
     if (optind != argc)
         return gpdm_cli_usage_error("sample", "unexpected argument '%s'", argv[optind]);
     if (!o->out) return gpdm_cli_usage_error("sample", "no output folder (-o DIR)");
+    gpdm_cli_kernel_logs(o->verbosity);
     return GO_ON;
 }
 

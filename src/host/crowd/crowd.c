@@ -1012,6 +1012,11 @@ static void manifest_sampling(gpdm_json *j, const gpdm_model *m, const gpdm_crow
     gpdm_json_int(j, "warmup", s->sample.warmup);
     gpdm_json_int(j, "iters", s->sample.iters);
     gpdm_json_int(j, "leapfrog", s->sample.leapfrog);
+    gpdm_json_int(j, "pool", s->sample.pool);
+    if (s->sample.pool > 0) gpdm_json_num(j, "pool_eps", c->res.pool_eps);
+    gpdm_json_int(j, "energy_calls", c->res.hmc.energy_calls);
+    gpdm_json_int(j, "chain_evaluations", c->res.hmc.energy_calls * (long)c->res.C +
+                                              c->res.pool_calls * (long)c->res.pool_chains);
     gpdm_json_num(j, "smooth_s", s->smooth_s);
     gpdm_json_num(j, "tempo", s->tempo);
     gpdm_json_str(j, "init", s->sample.init == GPDM_SAMPLE_INIT_TRAINING ? "training" : "mean");
@@ -1170,7 +1175,7 @@ static int write_manifest(const char *path, const char *model_path, const char *
     gpdm_json_str(&j, "model", model_path ? model_path : "");
     gpdm_json_str(&j, "skeleton", skel_path ? skel_path : "");
     gpdm_json_str(&j, "scene", "scene.gltf");
-    gpdm_json_str(&j, "scene_format", "glTF 2.0: one node tree per agent, one animation");
+    gpdm_json_str(&j, "scene_format", "glTF 2.0: a skin, a skinned body and an armature per agent, one animation");
     gpdm_json_str(&j, "units", "m");
     gpdm_json_str(&j, "up", "+y");
     gpdm_json_str(&j, "forward", "+z");

@@ -98,6 +98,8 @@ int gpdm_sample_settings_check(const gpdm_sample_settings *s, gpdm_err *err)
                             "kept draws");
     if (!(s->smooth >= 0 && s->smooth <= 1000))
         return gpdm_err_set(err, GPDM_ERR_INVALID, "sample: smoothing must be 0 .. 1000 frames");
+    if (s->pool < 0 || s->pool > 1000000)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "sample: pool must be 0 .. 1000000 chains");
     if (s->threads < 0 || s->threads > MAX_THREADS)
         return gpdm_err_set(err, GPDM_ERR_INVALID, "sample: threads must be 0 .. %d", MAX_THREADS);
     if ((size_t)s->chains * (size_t)s->draws_out * (size_t)s->frames > (size_t)1 << 28)
@@ -473,6 +475,9 @@ static int ref_energy_init(ref_energy *re, const gpdm_dyn *d, gpdm_dyn_mode mode
 typedef struct hmc_prog {
     const gpdm_sample_settings *s;
     const gpdm_hmc *h; /* the driver's adaptation state (ref: the driver, cl: its host copy) */
+    int nwarm;         /* this run's warm-up iterations (the pooled main run: 0) */
+    int pilot;         /* 1: the pooled warm-up's pilot (stage "pool", all its iterations) */
+    int ptotal;        /* the pilot's warm-up + sampling iterations */
 } hmc_prog;
 
 static int hmc_progress(void *inst, const gpdm_hmc_report *r)
@@ -480,9 +485,9 @@ static int hmc_progress(void *inst, const gpdm_hmc_report *r)
     hmc_prog *hp = inst;
     gpdm_sample_report o;
     memset(&o, 0, sizeof o);
-    o.stage = r->warmup ? "warmup" : "sample";
-    o.iteration = r->warmup ? r->iteration + 1 : r->iteration - hp->s->warmup + 1;
-    o.total = r->warmup ? hp->s->warmup : hp->s->iters;
+    o.stage = hp->pilot ? "pool" : r->warmup ? "warmup" : "sample";
+    o.iteration = hp->pilot || r->warmup ? r->iteration + 1 : r->iteration - hp->nwarm + 1;
+    o.total = hp->pilot ? hp->ptotal : r->warmup ? hp->s->warmup : hp->s->iters;
     o.mean_accept = r->mean_accept;
     o.eps = r->eps;
     o.divergences = r->divergences;
@@ -830,22 +835,16 @@ static int hmc_run_host(gpdm_hmc_energy efn, void *einst, const gpdm_err *cb_err
     return rc;
 }
 
-/* Stage 4, HMC warm-up and sampling from x0 on the settings' backend (ref: the energy in
- * 8-chain blocks on nth threads, HMC on the host; cl: energy and HMC on dev's device, the
- * context opened here); fills res->hmc, res->backend_desc, the chains' acceptance figures,
- * and the final states xfinal (C x n) and energies Efinal (C). */
-static int stage_hmc(const gpdm_sample_settings *s, const gpdm_dyn *d, const double *x12,
-                     const double *x0, int nth, sample_device *dev, gpdm_sample_result *res,
-                     double *xfinal /* OUT */, double *Efinal /* OUT */, gpdm_err *err)
+/* One HMC run of res->C chains from x0 on the settings' backend (ref: the energy in
+ * 8-chain blocks on nth threads; cl: on dev's device, its context opened on first use, the
+ * energy provider made for this run's chain count and freed after). x12: the runs' start
+ * frames (res->C x 2q). */
+static int hmc_run_backend(const gpdm_sample_settings *s, const gpdm_dyn *d, const double *x12,
+                           const gpdm_hmc_opts *ho, const double *x0, int nth, sample_device *dev,
+                           hmc_prog *hp, gpdm_sample_result *res, double *xfinal, double *Efinal,
+                           gpdm_err *err)
 {
     const int C = res->C, T = res->T;
-    gpdm_hmc_opts ho;
-    hmc_options(s, d, &ho);
-    hmc_prog hp = {s, NULL};
-    if (s->progress) {
-        ho.progress = hmc_progress;
-        ho.progress_inst = &hp;
-    }
     int rc;
     if (s->backend == GPDM_SAMPLE_REF) {
         ref_energy re;
@@ -854,17 +853,111 @@ static int stage_hmc(const gpdm_sample_settings *s, const gpdm_dyn *d, const dou
         if (!rc) {
             snprintf(res->backend_desc, sizeof res->backend_desc, "ref (%d thread%s)", re.nthreads,
                      re.nthreads == 1 ? "" : "s");
-            rc = hmc_run_host(ref_energy_cb, &re, &re.err, &ho, x0, &hp, res, xfinal, Efinal, err);
+            rc = hmc_run_host(ref_energy_cb, &re, &re.err, ho, x0, hp, res, xfinal, Efinal, err);
         }
         ref_energy_free(&re);
-    } else {
-        rc = gpdm_cl_ctx_init(&dev->ctx, s->device[0] ? s->device : NULL, err);
-        if (!rc) rc = gpdm_gen_cl_energy_create(&dev->ctx, d, T, C, s->mode, x12, &dev->cle, err);
-        if (rc) return rc;
-        snprintf(res->backend_desc, sizeof res->backend_desc, "cl (%.180s, %.80s; %s)",
-                 dev->ctx.info.name, dev->ctx.platform_name, "energy and HMC on the device");
-        rc = hmc_run_device(&dev->cle, &ho, x0, &hp, res, xfinal, Efinal, err);
+        return rc;
     }
+    if (!dev->ctx.context) {
+        rc = gpdm_cl_ctx_init(&dev->ctx, s->device[0] ? s->device : NULL, err);
+        if (rc) return rc;
+    }
+    gpdm_cl_energy_free(&dev->cle);
+    rc = gpdm_gen_cl_energy_create(&dev->ctx, d, T, C, s->mode, x12, &dev->cle, err);
+    if (rc) return rc;
+    snprintf(res->backend_desc, sizeof res->backend_desc, "cl (%.180s, %.80s; %s)",
+             dev->ctx.info.name, dev->ctx.platform_name, "energy and HMC on the device");
+    return hmc_run_device(&dev->cle, ho, x0, hp, res, xfinal, Efinal, err);
+}
+
+/* POOLED WARM-UP (sample.h, settings.pool): P = min(pool, C) pilot chains - chains
+ * 0 .. P-1's starts, their own seed (seed ^ GPDM_SAMPLE_POOL_SALT) - warm up with one step
+ * size and mass shared among them, then sample GPDM_SAMPLE_POOL_THIN * ceil(C / P)
+ * iterations; minv (n) is their adapted inverse mass, and x0 (IN/OUT,
+ * C x n) every chain's start: chain c = j P + p starts from the pilot p's draw at sampling
+ * iteration THIN (j + 1) - 1 (the same whatever C), moved from pilot p's optimised
+ * trajectory onto chain c's (the deviation kept). Fills res->pool_*. */
+static int stage_pool(const gpdm_sample_settings *s, const gpdm_dyn *d, const double *x12,
+                      const int *chain_opt, double *x0, int nth, sample_device *dev,
+                      gpdm_sample_result *res, double *minv, gpdm_err *err)
+{
+    gpdm_sample_result pr;
+    memset(&pr, 0, sizeof pr);
+    const int C = res->C, n = res->n, T = res->T, q = res->q;
+    const int P = s->pool < C ? s->pool : C, per = (C + P - 1) / P;
+    pr.C = P, pr.T = T, pr.q = q, pr.n = n;
+    res->pool_chains = P;
+    gpdm_hmc_opts ho;
+    hmc_options(s, d, &ho);
+    ho.seed = s->seed ^ GPDM_SAMPLE_POOL_SALT;
+    ho.n_iter = GPDM_SAMPLE_POOL_THIN * per;
+    ho.per_chain = 0;
+    ho.keep_draws = 1;
+    hmc_prog hp = {s, NULL, s->warmup, 1, ho.n_warmup + ho.n_iter};
+    if (s->progress) {
+        ho.progress = hmc_progress;
+        ho.progress_inst = &hp;
+    }
+    double *xf = malloc(sizeof(double) * (size_t)P * n), *Ef = malloc(sizeof(double) * P);
+    int rc = xf && Ef ? hmc_run_backend(s, d, x12, &ho, x0, nth, dev, &hp, &pr, xf, Ef, err)
+                      : nomem(err);
+    if (!rc) {
+        res->pool_eps = pr.hmc.eps;
+        res->pool_calls = pr.hmc.energy_calls;
+        for (int i = 0; i < n; i++) minv[i] = pr.hmc.inv_mass[i]; /* shared: chain 0's row */
+        const int K = pr.hmc.K;
+        for (int c = 0; c < C; c++) {
+            const int p = c % P, k = GPDM_SAMPLE_POOL_THIN * (c / P + 1) - 1;
+            const double *draw = pr.hmc.draws + ((size_t)p * K + k) * n;
+            const double *cp = res->opt + ((size_t)chain_opt[p] * T + 2) * q;
+            const double *cc = res->opt + ((size_t)chain_opt[c] * T + 2) * q;
+            double *x = x0 + (size_t)c * n;
+            for (int i = 0; i < n; i++) x[i] = cc[i] + (draw[i] - cp[i]);
+        }
+    }
+    free(xf);
+    free(Ef);
+    gpdm_sample_result_free(&pr);
+    return rc;
+}
+
+/* Stage 4, HMC warm-up and sampling from x0 on the settings' backend; with settings.pool
+ * the pilot's warm-up (stage_pool) and then every chain's sampling at its step size and
+ * mass, no warm-up of their own. Fills res->hmc, res->backend_desc, the chains' acceptance
+ * figures, and the final states xfinal (C x n) and energies Efinal (C). */
+static int stage_hmc(const gpdm_sample_settings *s, const gpdm_dyn *d, const double *x12,
+                     const int *chain_opt, double *x0, int nth, sample_device *dev,
+                     gpdm_sample_result *res, double *xfinal /* OUT */, double *Efinal /* OUT */,
+                     gpdm_err *err)
+{
+    const int C = res->C;
+    gpdm_hmc_opts ho;
+    hmc_options(s, d, &ho);
+    hmc_prog hp = {s, NULL, s->warmup, 0, 0};
+    if (s->progress) {
+        ho.progress = hmc_progress;
+        ho.progress_inst = &hp;
+    }
+    double *minv = NULL;
+    int rc = GPDM_OK;
+    if (s->pool > 0 && s->warmup > 0) {
+        const double t0 = gpdm_sample_now_s();
+        minv = malloc(sizeof(double) * (size_t)res->n);
+        rc = minv ? stage_pool(s, d, x12, chain_opt, x0, nth, dev, res, minv, err)
+                  : nomem(err);
+        res->t_pool = gpdm_sample_now_s() - t0;
+        if (!rc) {
+            ho.n_warmup = 0;
+            ho.eps0 = res->pool_eps;
+            ho.eps_search = 0;
+            ho.adapt_eps = 0;
+            ho.adapt_mass = 0;
+            ho.inv_mass = minv;
+            hp.nwarm = 0;
+        }
+    }
+    if (!rc) rc = hmc_run_backend(s, d, x12, &ho, x0, nth, dev, &hp, res, xfinal, Efinal, err);
+    free(minv);
     if (rc) return rc;
     for (int c = 0; c < C; c++) {
         gpdm_sample_chain *ch = &res->chain[c];
@@ -1183,7 +1276,7 @@ int gpdm_sample_run(const gpdm_model *m, const gpdm_sample_settings *s, gpdm_sam
     if (rc) goto done;
 
     t0 = gpdm_sample_now_s();
-    rc = stage_hmc(s, &d, x12, x0, nth, &dev, res, xfinal, Efinal, err);
+    rc = stage_hmc(s, &d, x12, chain_opt, x0, nth, &dev, res, xfinal, Efinal, err);
     if (rc) goto done;
     res->t_hmc = gpdm_sample_now_s() - t0;
 

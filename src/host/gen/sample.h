@@ -24,6 +24,18 @@
  *      first chain), spread over `threads` POSIX threads, each with its own workspace.
  *      Backend "cl": the energy on the device (gen_cl.h) for all chains in one launch set,
  *      and the HMC transitions on the device too (hmc_cl.h, the same options and draws).
+ *      POOLED WARM-UP (pool = P > 0, an extension for crowds, docs/variety.md; 0 is the
+ *      default): instead of every chain warming up on its own, P = min(P, C) pilot chains
+ *      - chains 0 .. P-1's starts with their own seed, seed ^ GPDM_SAMPLE_POOL_SALT - run
+ *      the warm-up with ONE step size and mass matrix adapted from all of them (per_chain
+ *      0) and sample THIN ceil(C / P) iterations more; chain c = j P + p then starts from
+ *      pilot p's draw at sampling iteration THIN (j + 1) - 1 (already in the typical set;
+ *      its deviation from pilot p's optimised trajectory moved onto chain c's), and all C
+ *      chains run their `iters` sampling iterations at the pilot's final step size and
+ *      inverse mass, fixed (no search, no adaptation: each a valid HMC chain of the same
+ *      target). The warm-up costs P chains instead of C. Chain c's output is independent
+ *      of C once C >= P (the pilot's draws at an iteration do not depend on how many
+ *      follow).
  *   6. The state to write for chain c: its final state (draws_out = 1) or draws_out states
  *      spaced evenly over the kept sampling draws, the last one always included. With
  *      smooth = s > 0 (an extension, docs/variety.md; 0 = the paper's form, the default)
@@ -88,6 +100,8 @@
 
 #define GPDM_SAMPLE_START_RANDOM (-1)
 #define GPDM_SAMPLE_BLOCK        8 /* chains per energy block (ref backend) */
+#define GPDM_SAMPLE_POOL_SALT    0x706f6f6c5f776d75ull /* the pilot's seed: seed ^ this */
+#define GPDM_SAMPLE_POOL_THIN    2 /* pilot sampling iterations between the draws handed on */
 #define GPDM_SAMPLE_FMT_BVH      1u
 #define GPDM_SAMPLE_FMT_AMC      2u
 
@@ -118,7 +132,8 @@ typedef enum gpdm_sample_place {
 } gpdm_sample_place;
 
 /* Progress: stage "optimise" (once per distinct start when it finishes: iteration = starts
- * done, total = distinct starts), "warmup" / "sample" (after every HMC iteration). */
+ * done, total = distinct starts), "warmup" / "sample" (after every HMC iteration), "pool"
+ * (POOLED WARM-UP: after every iteration of the pilot, warm-up and sampling). */
 typedef struct gpdm_sample_report {
     const char *stage;
     int iteration, total;   /* 1-based count in the stage, and the stage's total */
@@ -159,6 +174,8 @@ typedef struct gpdm_sample_settings {
     int threads;          /* ref energy threads, 0 = online CPUs up to 16 (default 0) */
     double smooth;        /* temporal low-pass of the written latents, Gaussian sd in
                              frames, 0 .. 1000 (default 0: none; PIPELINE 6) */
+    int pool;             /* POOLED WARM-UP: 0 (default: every chain warms up on its own)
+                             or P > 0 pilot chains (PIPELINE 5) */
     gpdm_sample_progress progress; /* NULL: none */
     void *progress_inst;
 } gpdm_sample_settings;
@@ -217,8 +234,11 @@ typedef struct gpdm_sample_result {
     gpdm_sample_stat sigma2_stat, nearest_stat;             /* over all written frames */
     gpdm_sample_stat chain_sigma2_stat, chain_nearest_stat; /* over per-motion means */
     int fallbacks;                                          /* motions with fallback != 0 */
-    /* timings, seconds */
-    double t_dyn, t_opt, t_hmc, t_diag, t_recon, t_write, t_total;
+    double pool_eps;             /* POOLED WARM-UP: the pilot's step size (0: no pool) */
+    long pool_calls;             /* its energy calls (each for the P pilot chains) */
+    int pool_chains;             /* P (0: no pool) */
+    /* timings, seconds (t_pool: the pilot's warm-up, part of t_hmc) */
+    double t_dyn, t_opt, t_hmc, t_pool, t_diag, t_recon, t_write, t_total;
 } gpdm_sample_result;
 
 void gpdm_sample_result_init(gpdm_sample_result *r);

@@ -200,6 +200,7 @@ static void json_settings(gpdm_json *j, const gpdm_sample_settings *s)
     gpdm_json_int(j, "warmup", s->warmup);
     gpdm_json_int(j, "iters", s->iters);
     gpdm_json_int(j, "leapfrog", s->leapfrog);
+    gpdm_json_int(j, "pool", s->pool);
     gpdm_json_str(j, "mode", s->mode == GPDM_DYN_MARKOV ? "markov" : "joint");
     gpdm_json_str(j, "backend", s->backend == GPDM_SAMPLE_CL ? "cl" : "ref");
     gpdm_json_str(j, "device", s->device);
@@ -252,6 +253,14 @@ static void json_runs(gpdm_json *j, const gpdm_model *m, const gpdm_sample_resul
     gpdm_json_int(j, "warmup_divergences", wdiv);
     gpdm_json_num(j, "eps_final", res->hmc.eps);
     gpdm_json_int(j, "energy_calls", res->hmc.energy_calls);
+    /* chain-evaluations: what the run cost, the pooled warm-up's pilot included */
+    gpdm_json_int(j, "chain_evaluations",
+                  res->hmc.energy_calls * (long)res->C + res->pool_calls * (long)res->pool_chains);
+    if (res->pool_chains > 0) {
+        gpdm_json_int(j, "pool_chains", res->pool_chains);
+        gpdm_json_int(j, "pool_energy_calls", res->pool_calls);
+        gpdm_json_num(j, "pool_eps", res->pool_eps);
+    }
     gpdm_json_obj_end(j);
 }
 
@@ -364,6 +373,7 @@ static int write_json(const char *path, const char *model_path, const char *skel
     gpdm_json_num(&j, "dynamics_s", res->t_dyn);
     gpdm_json_num(&j, "optimise_s", res->t_opt);
     gpdm_json_num(&j, "hmc_s", res->t_hmc);
+    if (s->pool > 0) gpdm_json_num(&j, "pool_warmup_s", res->t_pool);
     gpdm_json_num(&j, "diagnostics_s", res->t_diag);
     gpdm_json_num(&j, "reconstruct_s", res->t_recon);
     gpdm_json_num(&j, "write_s", t_write);

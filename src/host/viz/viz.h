@@ -371,7 +371,9 @@ int gpdm_viz_anim_crowd(const char *path, const gpdm_viz_track *tracks, int n,
  * SVG, MP4) of run_dir and its subfolders (two levels: a demo folder's crowd/previews/),
  * the key numbers of each JSON file
  * (top-level and second-level scalars) with the file preformatted under them, and links to
- * the other files. Links are relative to the page; no network; atomic write. */
+ * the other files. Links are relative to the page; no network; atomic write. A run folder
+ * holding a crowd (crowd.json + scene.gltf, there or one folder down) also gets an
+ * interactive 3-D view, its files in PAGE_assets/ beside the page (viz_report3d.h). */
 int gpdm_viz_report_write(const char *run_dir, const char *out_path, const char *title,
                           gpdm_err *err);
 

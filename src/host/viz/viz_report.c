@@ -14,6 +14,7 @@
 #include <time.h>
 
 #include "viz/viz.h"
+#include "viz/viz_report3d.h"
 
 #define REPORT_MAX_FILES 2000
 #define REPORT_PRE_MAX (256 * 1024)
@@ -62,6 +63,8 @@ static int list_dir(const char *root, const char *sub, int depth, const char *sk
         struct stat sb;
         if (stat(full, &sb)) continue;
         if (S_ISDIR(sb.st_mode)) {
+            /* a report page's assets folder is the page's, not the run's */
+            if (gpdm_viz_report3d_is_assets(dir, e->d_name)) continue;
             if (depth < 2) rc = list_dir(root, rel, depth + 1, skip_abs, L, err);
             continue;
         }
@@ -525,9 +528,10 @@ static void put_others(FILE *f, const rlist *L, const char *prefix)
     fprintf(f, "</ul>\n");
 }
 
-/* the page at out_path (in folder odir) over the files L of the run folder root */
+/* the page at out_path (in folder odir) over the files L of the run folder root; a crowd's
+ * 3-D view with its assets in assets_abs (viz_report3d.h) */
 static int write_page(const char *out_path, const char *odir, const char *root, const rlist *L,
-                      const char *title, gpdm_err *err)
+                      const char *title, const char *assets_abs, gpdm_err *err)
 {
     char prefix[PATH_MAX];
     rel_dir(odir, root, prefix, sizeof prefix);
@@ -541,6 +545,12 @@ static int write_page(const char *out_path, const char *odir, const char *root, 
     snprintf(ttl, sizeof ttl, "%.500s", title ? title : base);
     rcount k = count_kinds(L);
     put_head(f, ttl, root, k);
+    char crowd[PATH_MAX];
+    if (gpdm_viz_report3d_find(root, crowd, sizeof crowd) &&
+        (rc = gpdm_viz_report3d_put(f, crowd, assets_abs, strrchr(assets_abs, '/') + 1, err))) {
+        gpdm_afile_abort(&af);
+        return rc;
+    }
     if (k.pic) put_pictures(f, L, prefix);
     if (k.vid) put_animations(f, L, prefix);
     if (k.json) put_jsons(f, root, L, prefix);
@@ -566,14 +576,15 @@ int gpdm_viz_report_write(const char *run_dir, const char *out_path, const char 
     }
     if (!(ext_is(out_path, "html") || ext_is(out_path, "htm")))
         return gpdm_err_set(err, GPDM_ERR_INVALID, "%s: the report is an .html file", out_path);
-    char odir[PATH_MAX], oabs[PATH_MAX + 300];
+    char odir[PATH_MAX], oabs[PATH_MAX + 300], assets[PATH_MAX + 320];
     int rc = page_place(out_path, odir, oabs, sizeof oabs, err);
     if (rc) return rc;
+    gpdm_viz_report3d_assets_dir(oabs, assets, sizeof assets);
     rlist L = {0};
     rc = list_dir(root, "", 0, oabs, &L, err);
     if (!rc) {
         qsort(L.v, (size_t)L.n, sizeof *L.v, cmp_rel);
-        rc = write_page(out_path, odir, root, &L, title, err);
+        rc = write_page(out_path, odir, root, &L, title, assets, err);
     }
     free(L.v);
     return rc;
