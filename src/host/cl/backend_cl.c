@@ -901,7 +901,7 @@ static int choose_local_sizes(clb *s, gpdm_err *err)
         s->l_build[1] /= 2;
     while (s->l_build[0] > 1 && s->l_build[0] * s->l_build[1] > lim)
         s->l_build[0] /= 2;
-    size_t l1, l2, l3;
+    size_t l1 = 0, l2 = 0, l3 = 0; /* set by local_1d; initialised for -O3 -Wmaybe-uninitialized */
     if ((status = local_1d(s, s->k_cy, CLB_ROW_WG, &s->l_row_rbf, err)) ||
         (status = local_1d(s, s->k_gather, CLB_ROW_WG, &l1, err)) ||
         (status = local_1d(s, s->k_cx, CLB_ROW_WG, &l2, err)) ||
