@@ -953,6 +953,12 @@ fail:
 
 /* ---- files ----------------------------------------------------------------------------- */
 
+/* The sRGB transfer function inverted (IEC 61966-2-1): an sRGB component 0..1 -> linear. */
+static double srgb_to_linear(double c)
+{
+    return c <= 0.04045 ? c / 12.92 : pow((c + 0.055) / 1.055, 2.4);
+}
+
 int gpdm_crowd_color(int i)
 {
     return (i + 3 * (i / 10)) % 10;
@@ -1276,9 +1282,10 @@ int gpdm_crowd_write(const char *dir, const char *model_path, const char *skel_p
         ga[i].skel = &c->skel;
         ga[i].motion = &c->motion[i];
         ga[i].name = names[i];
-        ga[i].rgb[0] = col.r;
-        ga[i].rgb[1] = col.g;
-        ga[i].rgb[2] = col.b;
+        /* the palette is sRGB (the PNG previews' colours); glTF's baseColorFactor is linear */
+        ga[i].rgb[0] = srgb_to_linear(col.r);
+        ga[i].rgb[1] = srgb_to_linear(col.g);
+        ga[i].rgb[2] = srgb_to_linear(col.b);
     }
     gpdm_gltf_opts go;
     gpdm_gltf_opts_init(&go);
