@@ -402,6 +402,10 @@ static void test_pipeline(void)
     s.sample.iters = quick ? 3 : 6;
     s.sample.leapfrog = 5;
     s.sample.opt_iters = 30;
+    /* the joint energy and every agent's own warm-up (the defaults are markov and pooled:
+     * checked below) */
+    s.sample.mode = GPDM_DYN_JOINT;
+    s.sample.pool = 0;
     chain_rec crec = {0};
     s.sample.progress = on_chain_progress;
     s.sample.progress_inst = &crec;
@@ -723,9 +727,24 @@ static void test_variety(void)
         sa.variety = 0.2;
         gpdm_crowd ca;
         gpdm_crowd_init(&ca);
-        if (CHECK(gpdm_crowd_build(&m, &skel, &sa, &ca, &err) == 0, "auto tau build: %s", err.msg))
-            CHECK(ca.tau == tau && ca.step == step, "the crowd samples at the auto tau %g (%g)",
-                  tau, ca.tau);
+        /* the default markov energy: tau times GPDM_CROWD_MARKOV_TAU (crowd.h THE TEMPERATURE) */
+        const double want = fmax(1, tau * GPDM_CROWD_MARKOV_TAU);
+        if (CHECK(sa.sample.mode == GPDM_DYN_MARKOV && gpdm_crowd_build(&m, &skel, &sa, &ca, &err) == 0,
+                  "auto tau build: %s", err.msg))
+            CHECK(ca.tau == want && ca.step == step, "the crowd samples at the auto tau %g (%g)",
+                  want, ca.tau);
+        gpdm_crowd_free(&ca);
+        sa.sample.mode = GPDM_DYN_JOINT;
+        gpdm_crowd_init(&ca);
+        if (CHECK(gpdm_crowd_build(&m, &skel, &sa, &ca, &err) == 0, "auto tau joint: %s", err.msg))
+            CHECK(ca.tau == tau, "joint energy: the auto tau itself %g (%g)", tau, ca.tau);
+        /* the pooled warm-up (default): the pilot's warm-up traces are recorded */
+        int nan = 0;
+        for (size_t k = 0; ca.warm_accept && k < (size_t)ca.warm_chains * ca.nwarm; k++)
+            nan += !isfinite(ca.warm_accept[k]) || !isfinite(ca.warm_eps[k]);
+        CHECK(sa.sample.pool > 0 && ca.res.pool_chains == ca.warm_chains && ca.warm_accept && !nan &&
+                  ca.nwarm == sa.sample.warmup,
+              "pooled: %d pilot chains' warm-up traces (%d missing)", ca.warm_chains, nan);
         gpdm_crowd_free(&ca);
     }
 

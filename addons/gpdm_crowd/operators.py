@@ -130,7 +130,8 @@ def prepare(context):
     steps.append(runner.crowd_step(
         gpdm, model, crowd_dir, props.agents, frames=props.frames, variety=props.variety,
         layout=props.layout, spacing=props.spacing, phase_jitter=props.phase_jitter,
-        seed=props.seed, warmup=props.warmup, iters=props.hmc_iters, backend=props.backend,
+        seed=props.seed, warmup=props.warmup, iters=props.hmc_iters, pool=props.pool,
+        backend=props.backend,
         previews=props.previews, extrapolate=props.extrapolate, extra=crowd_extra))
     run = runner.GpdmRun(steps, os.path.join(run_dir, "gpdm.log"))
     props.last_run_dir = run_dir

@@ -89,6 +89,7 @@ class GPDM_PT_crowd_advanced(bpy.types.Panel):
         col = layout.column(heading="Sampling")
         col.prop(props, "warmup")
         col.prop(props, "hmc_iters")
+        col.prop(props, "pool")
         col.prop(props, "backend")
         col.prop(props, "extrapolate")
         col = layout.column(heading="Files")

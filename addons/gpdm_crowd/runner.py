@@ -29,7 +29,7 @@ import time
 LEARN_ITER = re.compile(r"^iter\s+(\d+)\s+L\s+(\S+)\s+\|g\|\s+(\S+)")
 CROWD_HEAD = re.compile(r"^gpdm: crowd of (\d+) agents .*\(warm-up (\d+), (\d+) iterations")
 CROWD_OPT = re.compile(r"^optimise\s+(\d+)/(\d+)")
-CROWD_HMC = re.compile(r"^(warmup|sample)\s+(\d+)/(\d+)\s+accept\s+(\S+)\s+eps\s+(\S+)\s+div\s+(\d+)")
+CROWD_HMC = re.compile(r"^(warmup|sample|pool)\s+(\d+)/(\d+)\s+accept\s+(\S+)\s+eps\s+(\S+)\s+div\s+(\d+)")
 
 # How much of a crowd step each of its stages takes (fractions of the step).
 CROWD_OPT_END = 0.05
@@ -117,11 +117,12 @@ def learn_step(gpdm, bvh, model, iters, subsample=1, backend="ref", extra=()):
 
 
 def crowd_step(gpdm, model, out_dir, agents, frames=0, variety=0.25, layout="grid",
-               spacing=1.5, phase_jitter=False, seed=1, warmup=100, iters=100,
+               spacing=1.5, phase_jitter=False, seed=1, warmup=30, iters=5, pool=8,
                backend="ref", previews=False, extrapolate=False, extra=()):
     argv = [gpdm, "crowd", model, "-o", out_dir, "-n", str(agents), "--variety", repr(float(variety)),
             "--layout", layout, "--spacing", repr(float(spacing)), "--seed", str(seed),
-            "--warmup", str(warmup), "--iters", str(iters), "--backend", backend]
+            "--warmup", str(warmup), "--iters", str(iters), "--pool", str(pool),
+            "--backend", backend]
     if frames > 0:
         argv += ["-T", str(frames)]
     if phase_jitter:
@@ -160,6 +161,7 @@ class CrowdProgress:
     def __init__(self, warmup, iters):
         self.warmup = max(0, int(warmup))
         self.iters = max(1, int(iters))
+        self.pool_total = 0  # the pooled warm-up's pilot iterations ("pool i/n" lines)
 
     def feed(self, line):
         m = CROWD_HEAD.match(line)
@@ -173,9 +175,13 @@ class CrowdProgress:
         m = CROWD_HMC.match(line)
         if m:
             stage, i = m.group(1), int(m.group(2))
-            done = i if stage == "warmup" else self.warmup + i
-            frac = CROWD_OPT_END + (CROWD_HMC_END - CROWD_OPT_END) * min(1.0, done / (self.warmup + self.iters))
-            what = ("warm-up %d/%d" % (i, self.warmup) if stage == "warmup"
+            if stage == "pool":
+                self.pool_total = max(1, int(m.group(3)))
+            before = self.pool_total if self.pool_total else self.warmup
+            done = i if stage in ("warmup", "pool") else before + i
+            frac = CROWD_OPT_END + (CROWD_HMC_END - CROWD_OPT_END) * min(1.0, done / (before + self.iters))
+            what = ("pooled warm-up %d/%d" % (i, self.pool_total) if stage == "pool"
+                    else "warm-up %d/%d" % (i, self.warmup) if stage == "warmup"
                     else "sampling %d/%d" % (i, self.iters))
             div = int(m.group(6))
             return frac, "%s  accept %s%s" % (what, m.group(4), "  div %d" % div if div else "")

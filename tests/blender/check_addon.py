@@ -297,7 +297,9 @@ os.makedirs(rdir, exist_ok=True)
 seen = []
 run = runner.GpdmRun([runner.learn_step(gpdm, opt["bvh"], os.path.join(rdir, "m.gpdm"), 40, 8),
                       runner.crowd_step(gpdm, os.path.join(rdir, "m.gpdm"), os.path.join(rdir, "c"), 2,
-                                        warmup=8, iters=6)],
+                                        warmup=8, iters=6, pool=0),
+                      runner.crowd_step(gpdm, os.path.join(rdir, "m.gpdm"), os.path.join(rdir, "cp"), 2,
+                                        warmup=8, iters=6, pool=2)],
                      os.path.join(rdir, "log"))
 state = run.wait(interval=0.01, timeout=300, on_poll=lambda r: seen.append((r.fraction, r.status)))
 fr = [f for f, _ in seen]
@@ -313,6 +315,9 @@ check(any(re.match(r"learning \d+/40  L -?[0-9.e+]+$", s) for s in statuses),
 check(any(re.match(r"warm-up \d/8  accept [0-9.]+", s) for s in statuses)
       and any(re.match(r"sampling 6/6  accept [0-9.]+", s) for s in statuses),
       "runner: sampling status lines (warm-up, iteration, acceptance)")
+# the pooled warm-up (gpdm crowd's default): 2 pilots, 8 warm-up + 2 sampling iterations
+check(any(re.match(r"pooled warm-up \d+/10  accept [0-9.]+", s) for s in statuses),
+      "runner: pooled warm-up status lines")
 
 run = runner.GpdmRun([runner.learn_step(gpdm, opt["bvh"], os.path.join(rdir, "long.gpdm"), 100000, 2)],
                      os.path.join(rdir, "long.log"), kill_after=60)

@@ -58,8 +58,9 @@ static void usage(FILE *f)
             "      --unit-m M          metres per skeleton file unit (default: from the ASF\n"
             "                          units; for a BVH skeleton 1.7 m / its height)\n"
             "      --variety R         how differently the agents move (default %g): sample at\n"
-            "                          tau = max(1, a4 (R s)^2 50 / K), s the median step between\n"
-            "                          consecutive training latents, K = --warmup + --iters: at\n"
+            "                          tau = max(1, a4 (R s)^2 50 / K) (times 0.16 with the\n"
+            "                          markov energy), s the median step between consecutive\n"
+            "                          training latents, K = --warmup + --iters: at\n"
             "                          K 50 a one-step dynamics noise of R s (the agents spread\n"
             "                          like a diffusion, ~ tau K: this holds tau K); 0: tau 1,\n"
             "                          the model's own posterior. On the demo's model (07_01 at\n"
@@ -79,14 +80,17 @@ static void usage(FILE *f)
             "      --seed S            random seed of sampling and placement (default 1)\n"
             "      --start-frame K     start from training frames K, K+1, or 'random' (default 0;\n"
             "                          random adds no variety on 07_01, its agents drift away)\n"
-            "      --warmup W          HMC warm-up iterations (default %d)\n"
+            "      --warmup W          HMC warm-up iterations (default %d, of the pool's pilot)\n"
             "      --pool P            pooled warm-up: P pilot chains warm up (one step size and\n"
-            "                          mass matrix from all of them), then every agent samples\n"
-            "                          with those, no warm-up of its own (default 0: each agent\n"
-            "                          warms up alone; sample.h POOLED WARM-UP)\n"
+            "                          mass matrix from all of them) and hand their draws on as\n"
+            "                          the agents' starts; every agent then samples with those,\n"
+            "                          no warm-up of its own (default %d; 0: each agent warms up\n"
+            "                          alone; sample.h POOLED WARM-UP)\n"
             "      --iters I           HMC sampling iterations (default %d)\n"
             "      --leapfrog L        leapfrog steps per iteration (default %d)\n"
-            "      --mode M            energy: joint (default) or markov\n"
+            "      --mode M            energy: markov (default: the paper's step-by-step form,\n"
+            "                          cheaper per step; tau x 0.16, crowd.h THE TEMPERATURE)\n"
+            "                          or joint (the GPDM's joint density)\n"
             "      --backend B         ref (default) or cl\n"
             "      --device SPEC       OpenCL device for --backend cl\n"
             "      --threads N         threads of the ref energy (default 0 = all cores)\n"
@@ -127,7 +131,7 @@ static void usage(FILE *f)
             "placed apart), 2 usage error.\n",
             GPDM_CROWD_AGENTS, GPDM_CROWD_SPACING_M, GPDM_CROWD_MIN_DIST_M,
             GPDM_CROWD_HEADING_DEG, GPDM_CROWD_VARIETY, GPDM_CROWD_MAX_DRIFT, GPDM_CROWD_REDRAW,
-            GPDM_SAMPLE_WARMUP, GPDM_SAMPLE_ITERS, GPDM_SAMPLE_LEAPFROG, GPDM_CROWD_SMOOTH_S, GPDM_CROWD_TEMPO,
+            GPDM_CROWD_WARMUP, GPDM_CROWD_POOL, GPDM_CROWD_ITERS, GPDM_SAMPLE_LEAPFROG, GPDM_CROWD_SMOOTH_S, GPDM_CROWD_TEMPO,
             GPDM_FOOTLOCK_CONTACT_M, GPDM_FOOTLOCK_SMOOTH);
 }
 
@@ -494,8 +498,9 @@ static int build_crowd(crowd_cli *o, const gpdm_model *m, const gpdm_skel *skel,
     if (o->verbosity > 0)
         fprintf(stderr,
                 "gpdm: crowd of %d agents from %s (N %d, q %d): sampling (warm-up %d, "
-                "%d iterations x %d leapfrog steps, %s backend) ...\n",
+                "%d iterations x %d leapfrog steps, pool %d, %s energy, %s backend) ...\n",
                 o->set.agents, o->model_path, m->N, m->q, ss->warmup, ss->iters, ss->leapfrog,
+                ss->pool, ss->mode == GPDM_DYN_MARKOV ? "markov" : "joint",
                 ss->backend == GPDM_SAMPLE_CL ? "cl" : "ref");
     o->set.sample.progress = on_progress;
     o->set.sample.progress_inst = &o->verbosity;

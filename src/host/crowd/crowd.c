@@ -397,6 +397,10 @@ void gpdm_crowd_settings_init(gpdm_crowd_settings *s)
     s->smooth_s = GPDM_CROWD_SMOOTH_S;
     s->tempo = GPDM_CROWD_TEMPO;
     s->sample.init = GPDM_SAMPLE_INIT_TRAINING;
+    s->sample.mode = GPDM_CROWD_MODE;
+    s->sample.pool = GPDM_CROWD_POOL;
+    s->sample.warmup = GPDM_CROWD_WARMUP;
+    s->sample.iters = GPDM_CROWD_ITERS;
     s->foot_lock = 1;
     gpdm_footlock_opts_init(&s->lock);
     s->max_drift = GPDM_CROWD_MAX_DRIFT;
@@ -446,9 +450,11 @@ static int on_progress(void *inst, const gpdm_sample_report *r)
 {
     prog_wrap *w = inst;
     gpdm_crowd *c = w->c;
-    if (!strcmp(r->stage, "warmup") && c->warm_accept && r->iteration >= 1 &&
-        r->iteration <= c->nwarm && r->chains == c->n && r->chain_accept && r->chain_eps) {
-        for (int i = 0; i < c->n; i++) {
+    /* the agents' own warm-up, or the pooled warm-up's pilot (its first nwarm iterations) */
+    if ((!strcmp(r->stage, "warmup") || !strcmp(r->stage, "pool")) && c->warm_accept &&
+        r->iteration >= 1 && r->iteration <= c->nwarm && r->chains == c->warm_chains &&
+        r->chain_accept && r->chain_eps) {
+        for (int i = 0; i < c->warm_chains; i++) {
             c->warm_accept[(size_t)i * c->nwarm + r->iteration - 1] = r->chain_accept[i];
             c->warm_eps[(size_t)i * c->nwarm + r->iteration - 1] = r->chain_eps[i];
         }
@@ -657,7 +663,10 @@ static int crowd_setup(const gpdm_model *m, const gpdm_skel *skel, const gpdm_cr
 
     *ss = s->sample;
     c->step = 0;
-    if (s->tau_auto) ss->tau = gpdm_crowd_auto_tau(m, s->variety, ss->warmup + ss->iters, &c->step);
+    if (s->tau_auto) {
+        ss->tau = gpdm_crowd_auto_tau(m, s->variety, ss->warmup + ss->iters, &c->step);
+        if (ss->mode == GPDM_DYN_MARKOV) ss->tau = fmax(1, ss->tau * GPDM_CROWD_MARKOV_TAU);
+    }
     c->tau = ss->tau;
     ss->smooth = fmin(s->smooth_s / c->frame_time, 1000);
     ss->chains = c->n;
@@ -679,7 +688,8 @@ static int crowd_sample(const gpdm_model *m, const gpdm_crowd_settings *s,
     const int n = c->n;
     if (ss->warmup > 0) {
         c->nwarm = ss->warmup;
-        const size_t nw = (size_t)ss->warmup * (size_t)n;
+        c->warm_chains = ss->pool > 0 && ss->pool < n ? ss->pool : n;
+        const size_t nw = (size_t)ss->warmup * (size_t)c->warm_chains;
         c->warm_accept = malloc(sizeof(double) * nw);
         c->warm_eps = malloc(sizeof(double) * nw);
         if (!c->warm_accept || !c->warm_eps)
@@ -1003,8 +1013,11 @@ static void manifest_sampling(gpdm_json *j, const gpdm_model *m, const gpdm_crow
     gpdm_json_num(j, "tau", c->tau);
     if (s->tau_auto) {
         gpdm_json_str(j, "tau_rule",
-                      "max(1, a4 (variety * step)^2 * 50 / (warmup + iters)) (crowd.h THE "
-                      "TEMPERATURE)");
+                      s->sample.mode == GPDM_DYN_MARKOV
+                          ? "max(1, 0.16 max(1, a4 (variety * step)^2 * 50 / (warmup + iters))) "
+                            "(markov energy; crowd.h THE TEMPERATURE)"
+                          : "max(1, a4 (variety * step)^2 * 50 / (warmup + iters)) (crowd.h THE "
+                            "TEMPERATURE)");
         gpdm_json_num(j, "variety", s->variety);
         gpdm_json_num(j, "step", c->step);
         gpdm_json_num(j, "noise_sd", sqrt(c->tau / m->a[3])); /* one-step, at this tau */

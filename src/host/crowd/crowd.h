@@ -93,6 +93,19 @@
  * far from mixed, and they spread like a diffusion, spread^2 ~ tau K (measured on 07_01:
  * spread^2 / (tau K) = 2-5e-5 deg^2 from tau 1 to 16384 and K 50 to 200), so holding tau K
  * fixed keeps the variety, and the closeness to the clip, when the run is made longer.
+ * With the markov energy (sample.h; the crowd's default, THE SAMPLER) tau is multiplied by
+ * GPDM_CROWD_MARKOV_TAU: its per-step terms leave out the joint form's coupling of the
+ * frames, and at the same tau its agents sit further from the clip (07_01, 24 agents,
+ * pooled: R 0.25 joint and R 0.10 markov - a factor 0.16 on tau - gave the same nearest
+ * pose, 1.80 / 1.81 cm, and pairwise distance, 7.71 / 7.72 cm), so one R means one variety
+ * in both forms.
+ * THE SAMPLER (the defaults of gpdm_crowd_settings_init; bench/report/THROUGHPUT.md):
+ * the markov energy, the pooled warm-up (sample.h) of GPDM_CROWD_POOL pilot chains for
+ * GPDM_CROWD_WARMUP iterations, then GPDM_CROWD_ITERS sampling iterations per agent. On
+ * 07_01 (24 agents) this matched the joint energy's per-agent warm-up of 40 + 10
+ * iterations in every quality measure (issue 12's) at a third of the chain evaluations
+ * and about a tenth of the time; the joint form and per-agent warm-up stay selectable
+ * (--mode joint --pool 0).
  * THE DRIFT GUARD (settings.max_drift = G > 0): after sampling, every agent with drift > G l
  * is redrawn: round r = 1 .. settings.redraw samples the k agents still beyond G as chains
  * 0..k-1 of one run with seed s + r * 0x9E3779B97F4A7C15 (mod 2^64; s = the crowd's seed,
@@ -201,6 +214,12 @@ double gpdm_crowd_min_distance(const double *xz, int n, int T, int *a, int *b, i
 #define GPDM_CROWD_SMOOTH_S      0.15  /* default low-pass of the agents' latent deviations,
                                           Gaussian sd in seconds (sample.h PIPELINE 6) */
 #define GPDM_CROWD_VARIETY_ITERS 50    /* K0 of THE TEMPERATURE */
+#define GPDM_CROWD_MARKOV_TAU    0.16  /* THE TEMPERATURE's factor for the markov energy */
+/* THE SAMPLER's defaults (crowd.h THE SAMPLER, docs/variety.md, bench/README.md) */
+#define GPDM_CROWD_MODE          GPDM_DYN_MARKOV
+#define GPDM_CROWD_POOL          8     /* pilot chains of the pooled warm-up */
+#define GPDM_CROWD_WARMUP        30    /* the pilot's warm-up iterations */
+#define GPDM_CROWD_ITERS         5     /* every agent's sampling iterations */
 #define GPDM_CROWD_REDRAW        3     /* default redraw rounds */
 
 typedef struct gpdm_crowd_diag {
@@ -298,9 +317,10 @@ typedef struct gpdm_crowd {
     gpdm_motion *motion; /* n placed motions on skel, T frames, metres (owned) */
     double closest;      /* re-measured on the final motions (FK roots) */
     int closest_a, closest_b, closest_frame;
-    /* warm-up traces of the HMC, per chain: agent i's acceptance statistic and step size at
-     * warm-up iteration k at [i * nwarm + k] (NULL when there was no warm-up) */
-    int nwarm;
+    /* warm-up traces of the HMC, per chain: chain i's acceptance statistic and step size at
+     * warm-up iteration k at [i * nwarm + k], i < warm_chains: the agents, or with the
+     * pooled warm-up its pilot chains (NULL when there was no warm-up) */
+    int nwarm, warm_chains;
     double *warm_accept, *warm_eps;
     gpdm_crowd_variety variety; /* how alike the agents move, how far they drift */
     gpdm_crowd_diag *diag;      /* n (owned) */

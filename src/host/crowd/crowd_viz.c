@@ -79,7 +79,7 @@ static void trace_quantiles(const double *v, int n, int nw, double *tmp, double 
  * agents' own traces as thin lines in their colours. */
 static int warmup_plot(const char *path, const gpdm_crowd *c, gpdm_err *err)
 {
-    const int W = 760, H = 680, nw = c->nwarm, n = c->n;
+    const int W = 760, H = 680, nw = c->nwarm, n = c->warm_chains;
     double *buf = malloc(sizeof(double) * ((size_t)6 * nw + (size_t)n));
     if (!buf) return gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
     double *aq[3] = {buf, buf + nw, buf + 2 * (size_t)nw};
@@ -99,7 +99,9 @@ static int warmup_plot(const char *path, const gpdm_crowd *c, gpdm_err *err)
     for (int pass = 0; pass < 2; pass++) {
         double **q = pass ? eq : aq;
         const double *tr = pass ? c->warm_eps : c->warm_accept;
-        snprintf(lab[0], sizeof lab[0], "median and 10-90%% band of %d agents", n);
+        const int pooled = c->res.pool_chains > 0;
+        snprintf(lab[0], sizeof lab[0], "median and 10-90%% band of %d %s", n,
+                 pooled ? "pilot chains (pooled warm-up)" : "agents");
         s[0] = (gpdm_viz_series){.y = q[1],
                                  .n = nw,
                                  .x0 = 1,
@@ -110,7 +112,7 @@ static int warmup_plot(const char *path, const gpdm_crowd *c, gpdm_err *err)
                                  .lo = q[0],
                                  .hi = q[2]};
         for (int i = 0; i < na; i++) {
-            snprintf(lab[1 + i], sizeof lab[1 + i], "agent %d", i);
+            snprintf(lab[1 + i], sizeof lab[1 + i], "%s %d", pooled ? "pilot" : "agent", i);
             s[1 + i] = (gpdm_viz_series){.y = tr + (size_t)i * nw,
                                          .n = nw,
                                          .x0 = 1,
