@@ -742,7 +742,7 @@ static void test_variety(void)
         int nan = 0;
         for (size_t k = 0; ca.warm_accept && k < (size_t)ca.warm_chains * ca.nwarm; k++)
             nan += !isfinite(ca.warm_accept[k]) || !isfinite(ca.warm_eps[k]);
-        CHECK(sa.sample.pool > 0 && ca.res.pool_chains == ca.warm_chains && ca.warm_accept && !nan &&
+        CHECK(sa.sample.pool == GPDM_CROWD_POOL_AUTO && ca.res.pool_chains == ca.warm_chains && ca.warm_accept && !nan &&
                   ca.nwarm == sa.sample.warmup,
               "pooled: %d pilot chains' warm-up traces (%d missing)", ca.warm_chains, nan);
         gpdm_crowd_free(&ca);

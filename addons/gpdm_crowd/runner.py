@@ -117,12 +117,13 @@ def learn_step(gpdm, bvh, model, iters, subsample=1, backend="ref", extra=()):
 
 
 def crowd_step(gpdm, model, out_dir, agents, frames=0, variety=0.25, layout="grid",
-               spacing=1.5, phase_jitter=False, seed=1, warmup=30, iters=5, pool=8,
+               spacing=1.5, phase_jitter=False, seed=1, warmup=20, iters=3, pool=-1,
                backend="ref", previews=False, extrapolate=False, extra=()):
     argv = [gpdm, "crowd", model, "-o", out_dir, "-n", str(agents), "--variety", repr(float(variety)),
             "--layout", layout, "--spacing", repr(float(spacing)), "--seed", str(seed),
-            "--warmup", str(warmup), "--iters", str(iters), "--pool", str(pool),
-            "--backend", backend]
+            "--warmup", str(warmup), "--iters", str(iters), "--backend", backend]
+    if pool >= 0:
+        argv += ["--pool", str(pool)]
     if frames > 0:
         argv += ["-T", str(frames)]
     if phase_jitter:

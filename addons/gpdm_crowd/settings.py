@@ -87,15 +87,16 @@ class GpdmCrowdSettings(bpy.types.PropertyGroup):
     reuse_model: BoolProperty(name="Reuse learned model", default=True,
                               description="Skip learning when the same clip was learned with "
                                           "the same settings before (models/ in the output folder)")
-    warmup: IntProperty(name="HMC warm-up", default=30, min=0, soft_max=1000,
+    warmup: IntProperty(name="HMC warm-up", default=20, min=0, soft_max=1000,
                         description="HMC warm-up iterations of the pooled pilot chains "
                                     "(gpdm crowd --warmup)")
-    hmc_iters: IntProperty(name="HMC iterations", default=5, min=1, soft_max=1000,
+    hmc_iters: IntProperty(name="HMC iterations", default=3, min=1, soft_max=1000,
                            description="HMC sampling iterations per agent (gpdm crowd --iters)")
-    pool: IntProperty(name="Pilot chains", default=8, min=0, soft_max=64,
+    pool: IntProperty(name="Pilot chains", default=-1, min=-1, soft_max=64,
                       description="Pooled warm-up: pilot chains whose step size, mass matrix "
                                   "and draws every agent starts from (gpdm crowd --pool; "
-                                  "0: every agent warms up alone)")
+                                  "-1: gpdm's default, max(8, agents / 8); 0: every agent "
+                                  "warms up alone)")
     backend: EnumProperty(name="Backend", items=BACKENDS, default='ref',
                           description="Where learning and sampling compute (--backend)")
     previews: BoolProperty(name="Previews and report", default=False,

@@ -58,7 +58,7 @@ static void usage(FILE *f)
             "      --unit-m M          metres per skeleton file unit (default: from the ASF\n"
             "                          units; for a BVH skeleton 1.7 m / its height)\n"
             "      --variety R         how differently the agents move (default %g): sample at\n"
-            "                          tau = max(1, a4 (R s)^2 50 / K) (times 0.16 with the\n"
+            "                          tau = max(1, a4 (R s)^2 50 / K) (times 0.10 with the\n"
             "                          markov energy), s the median step between consecutive\n"
             "                          training latents, K = --warmup + --iters: at\n"
             "                          K 50 a one-step dynamics noise of R s (the agents spread\n"
@@ -84,12 +84,12 @@ static void usage(FILE *f)
             "      --pool P            pooled warm-up: P pilot chains warm up (one step size and\n"
             "                          mass matrix from all of them) and hand their draws on as\n"
             "                          the agents' starts; every agent then samples with those,\n"
-            "                          no warm-up of its own (default %d; 0: each agent warms up\n"
-            "                          alone; sample.h POOLED WARM-UP)\n"
+            "                          no warm-up of its own (default: max(%d, agents / %d); 0:\n"
+            "                          each agent warms up alone; sample.h POOLED WARM-UP)\n"
             "      --iters I           HMC sampling iterations (default %d)\n"
             "      --leapfrog L        leapfrog steps per iteration (default %d)\n"
             "      --mode M            energy: markov (default: the paper's step-by-step form,\n"
-            "                          cheaper per step; tau x 0.16, crowd.h THE TEMPERATURE)\n"
+            "                          cheaper per step; tau x 0.10, crowd.h THE TEMPERATURE)\n"
             "                          or joint (the GPDM's joint density)\n"
             "      --backend B         ref (default) or cl\n"
             "      --device SPEC       OpenCL device for --backend cl\n"
@@ -131,7 +131,7 @@ static void usage(FILE *f)
             "placed apart), 2 usage error.\n",
             GPDM_CROWD_AGENTS, GPDM_CROWD_SPACING_M, GPDM_CROWD_MIN_DIST_M,
             GPDM_CROWD_HEADING_DEG, GPDM_CROWD_VARIETY, GPDM_CROWD_MAX_DRIFT, GPDM_CROWD_REDRAW,
-            GPDM_CROWD_WARMUP, GPDM_CROWD_POOL, GPDM_CROWD_ITERS, GPDM_SAMPLE_LEAPFROG, GPDM_CROWD_SMOOTH_S, GPDM_CROWD_TEMPO,
+            GPDM_CROWD_WARMUP, GPDM_CROWD_POOL, GPDM_CROWD_POOL_PER, GPDM_CROWD_ITERS, GPDM_SAMPLE_LEAPFROG, GPDM_CROWD_SMOOTH_S, GPDM_CROWD_TEMPO,
             GPDM_FOOTLOCK_CONTACT_M, GPDM_FOOTLOCK_SMOOTH);
 }
 
@@ -462,7 +462,9 @@ static int check_settings(gpdm_crowd_settings *set, gpdm_err *err)
     set->sample.chains = set->agents;
     set->sample.frames = set->frames > 0 ? set->frames : 3; /* 0: the crowd's own rule; the
                                                                check here is of the rest */
-    if (gpdm_sample_settings_check(&set->sample, err))
+    gpdm_sample_settings chk = set->sample;
+    chk.pool = gpdm_crowd_pool_of(chk.pool, set->agents); /* the default: by the agents */
+    if (gpdm_sample_settings_check(&chk, err))
         return gpdm_cli_usage_error("crowd", "%s",
                                     err->msg + (strncmp(err->msg, "sample: ", 8) ? 0 : 8));
     return GO_ON;
@@ -500,7 +502,8 @@ static int build_crowd(crowd_cli *o, const gpdm_model *m, const gpdm_skel *skel,
                 "gpdm: crowd of %d agents from %s (N %d, q %d): sampling (warm-up %d, "
                 "%d iterations x %d leapfrog steps, pool %d, %s energy, %s backend) ...\n",
                 o->set.agents, o->model_path, m->N, m->q, ss->warmup, ss->iters, ss->leapfrog,
-                ss->pool, ss->mode == GPDM_DYN_MARKOV ? "markov" : "joint",
+                gpdm_crowd_pool_of(ss->pool, o->set.agents),
+                ss->mode == GPDM_DYN_MARKOV ? "markov" : "joint",
                 ss->backend == GPDM_SAMPLE_CL ? "cl" : "ref");
     o->set.sample.progress = on_progress;
     o->set.sample.progress_inst = &o->verbosity;

@@ -398,7 +398,7 @@ void gpdm_crowd_settings_init(gpdm_crowd_settings *s)
     s->tempo = GPDM_CROWD_TEMPO;
     s->sample.init = GPDM_SAMPLE_INIT_TRAINING;
     s->sample.mode = GPDM_CROWD_MODE;
-    s->sample.pool = GPDM_CROWD_POOL;
+    s->sample.pool = GPDM_CROWD_POOL_AUTO;
     s->sample.warmup = GPDM_CROWD_WARMUP;
     s->sample.iters = GPDM_CROWD_ITERS;
     s->foot_lock = 1;
@@ -407,6 +407,13 @@ void gpdm_crowd_settings_init(gpdm_crowd_settings *s)
     s->redraw = GPDM_CROWD_REDRAW;
     s->tau_auto = 1;
     s->variety = GPDM_CROWD_VARIETY;
+}
+
+int gpdm_crowd_pool_of(int pool, int n)
+{
+    if (pool != GPDM_CROWD_POOL_AUTO) return pool;
+    const int per = (n + GPDM_CROWD_POOL_PER - 1) / GPDM_CROWD_POOL_PER;
+    return per > GPDM_CROWD_POOL ? per : GPDM_CROWD_POOL;
 }
 
 void gpdm_crowd_init(gpdm_crowd *c)
@@ -510,6 +517,12 @@ static void take_motion(gpdm_sample_result *res, int o, const gpdm_sample_result
 }
 
 /* The drift guard (crowd.h, THE DRIFT GUARD) on c->res, then c->variety and c->diag anew. */
+/* THE TEMPO re-times the sampled motions (and then measures their variety again) */
+static int tempo_redoes(const gpdm_crowd_settings *s, const gpdm_crowd *c)
+{
+    return s->tempo > 0 && c->len >= 3;
+}
+
 static int redraw_drifted(const gpdm_model *m, const gpdm_crowd_settings *s,
                           const gpdm_sample_settings *ss, gpdm_crowd *c, int max_shift,
                           gpdm_err *err)
@@ -573,7 +586,8 @@ static int redraw_drifted(const gpdm_model *m, const gpdm_crowd_settings *s,
     res->chain_nearest_stat = stat_of(cn, (size_t)n);
     free(cm);
     free(cn);
-    rc = gpdm_crowd_variety_compute(m, res, max_shift, &c->variety, c->diag, err);
+    rc = gpdm_crowd_variety_compute(m, res, max_shift, !tempo_redoes(s, c), &c->variety, c->diag,
+                                    err);
     c->drifted = 0;
     for (int i = 0; i < n && !rc; i++)
         c->drifted += c->diag[i].drift_ls > s->max_drift;
@@ -662,6 +676,7 @@ static int crowd_setup(const gpdm_model *m, const gpdm_skel *skel, const gpdm_cr
     const int nsampled = s->tempo > 0 && c->cycle.cyclic ? (int)ceil(c->len * (1 + s->tempo)) + 1 : c->len;
 
     *ss = s->sample;
+    ss->pool = gpdm_crowd_pool_of(ss->pool, c->n);
     c->step = 0;
     if (s->tau_auto) {
         ss->tau = gpdm_crowd_auto_tau(m, s->variety, ss->warmup + ss->iters, &c->step);
@@ -710,7 +725,8 @@ static int crowd_sample(const gpdm_model *m, const gpdm_crowd_settings *s,
         c->src_chain[i] = i;
     }
     const int max_shift = (int)lround(GPDM_CROWD_ALIGN_S / c->frame_time);
-    rc = gpdm_crowd_variety_compute(m, &c->res, max_shift, &c->variety, c->diag, err);
+    rc = gpdm_crowd_variety_compute(m, &c->res, max_shift, !tempo_redoes(s, c), &c->variety,
+                                    c->diag, err);
     if (!rc && s->max_drift > 0) rc = redraw_drifted(m, s, ss, c, max_shift, err);
     return rc;
 }
@@ -761,14 +777,14 @@ static void tempo_warp(const gpdm_model *m, const gpdm_crowd_settings *s, gpdm_c
 static int crowd_tempo(const gpdm_model *m, const gpdm_crowd_settings *s, gpdm_crowd *c,
                        gpdm_err *err)
 {
-    if (!(s->tempo > 0) || c->len < 3) return GPDM_OK;
+    if (!tempo_redoes(s, c)) return GPDM_OK;
     double *buf = malloc(sizeof(double) * 3 * (size_t)c->len);
     if (!buf) return gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
     for (int i = 0; i < c->n; i++) tempo_warp(m, s, c, i, buf);
     free(buf);
     /* the variety and drift diagnostics of what will be written */
     const int max_shift = (int)lround(GPDM_CROWD_ALIGN_S / c->frame_time);
-    int rc = gpdm_crowd_variety_compute(m, &c->res, max_shift, &c->variety, c->diag, err);
+    int rc = gpdm_crowd_variety_compute(m, &c->res, max_shift, 1, &c->variety, c->diag, err);
     c->drifted = 0;
     for (int i = 0; i < c->n && !rc; i++) c->drifted += s->max_drift > 0 && c->diag[i].drift_ls > s->max_drift;
     return rc;
@@ -1031,8 +1047,10 @@ static void manifest_sampling(gpdm_json *j, const gpdm_model *m, const gpdm_crow
     gpdm_json_int(j, "warmup", s->sample.warmup);
     gpdm_json_int(j, "iters", s->sample.iters);
     gpdm_json_int(j, "leapfrog", s->sample.leapfrog);
-    gpdm_json_int(j, "pool", s->sample.pool);
-    if (s->sample.pool > 0) gpdm_json_num(j, "pool_eps", c->res.pool_eps);
+    gpdm_json_int(j, "pool", c->res.pool_chains);
+    if (s->sample.pool == GPDM_CROWD_POOL_AUTO)
+        gpdm_json_str(j, "pool_rule", "max(8, ceil(agents / 8)) (crowd.h THE SAMPLER)");
+    if (c->res.pool_chains > 0) gpdm_json_num(j, "pool_eps", c->res.pool_eps);
     gpdm_json_int(j, "energy_calls", c->res.hmc.energy_calls);
     gpdm_json_int(j, "chain_evaluations", c->res.hmc.energy_calls * (long)c->res.C +
                                               c->res.pool_calls * (long)c->res.pool_chains);
@@ -1226,6 +1244,11 @@ static int write_manifest(const char *path, const char *model_path, const char *
     }
     gpdm_json_obj_begin(&j, "timings");
     gpdm_json_num(&j, "sample_s", c->t_sample);
+    /* the first sampling run's stages (the drift guard's redraws are in sample_s only) */
+    gpdm_json_num(&j, "sample_optimise_s", c->res.t_opt);
+    gpdm_json_num(&j, "sample_pool_s", c->res.t_pool);
+    gpdm_json_num(&j, "sample_hmc_s", c->res.t_hmc);
+    gpdm_json_num(&j, "sample_reconstruct_s", c->res.t_recon);
     gpdm_json_num(&j, "place_s", c->t_place);
     gpdm_json_num(&j, "build_s", c->t_build);
     gpdm_json_num(&j, "write_s", t_write);

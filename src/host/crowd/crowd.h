@@ -97,15 +97,23 @@
  * GPDM_CROWD_MARKOV_TAU: its per-step terms leave out the joint form's coupling of the
  * frames, and at the same tau its agents sit further from the clip (07_01, 24 agents,
  * pooled: R 0.25 joint and R 0.10 markov - a factor 0.16 on tau - gave the same nearest
- * pose, 1.80 / 1.81 cm, and pairwise distance, 7.71 / 7.72 cm), so one R means one variety
- * in both forms.
+ * pose, 1.80 / 1.81 cm, and pairwise distance, 7.71 / 7.72 cm). The factor is 0.10, a
+ * little cooler, because at 100 agents with 0.16 the kick 10_03's agents skated (x1.39,
+ * nearest 3.4 cm; with 0.10: x0.62, 1.5 cm, pairwise 10.1 cm against 11.1 cm for the
+ * joint energy's per-agent warm-up).
  * THE SAMPLER (the defaults of gpdm_crowd_settings_init; bench/report/THROUGHPUT.md):
- * the markov energy, the pooled warm-up (sample.h) of GPDM_CROWD_POOL pilot chains for
- * GPDM_CROWD_WARMUP iterations, then GPDM_CROWD_ITERS sampling iterations per agent. On
- * 07_01 (24 agents) this matched the joint energy's per-agent warm-up of 40 + 10
- * iterations in every quality measure (issue 12's) at a third of the chain evaluations
- * and about a tenth of the time; the joint form and per-agent warm-up stay selectable
- * (--mode joint --pool 0).
+ * the markov energy, the pooled warm-up (sample.h) of P = max(GPDM_CROWD_POOL,
+ * ceil(n / GPDM_CROWD_POOL_PER)) pilot chains for GPDM_CROWD_WARMUP iterations, then
+ * GPDM_CROWD_ITERS sampling iterations per agent. One pilot per 8 agents, because the
+ * agents are not at equilibrium (THE TEMPERATURE: they spread like a diffusion): agent
+ * j P + p starts from its pilot's draw 2 (j + 1) iterations after the warm-up, so with 8
+ * pilots for 1000 agents the last ones were 250 iterations older than the first and sat
+ * further from the clip (1000 agents of 07_01: nearest 4.1 cm, jitter x1.34, skate x1.25,
+ * against 2.3 cm, x1.08, x0.85 for 100). 20 + 3 iterations gave the same measures as
+ * 30 + 5 (07_01, 100 agents). Against the joint energy with every agent's own warm-up of
+ * 40 + 10 iterations it is as close to the clip and as varied (issue 12's measures,
+ * bench/report/THROUGHPUT.md) at a sixth of the chain evaluations; the joint form and
+ * per-agent warm-up stay selectable (--mode joint --pool 0).
  * THE DRIFT GUARD (settings.max_drift = G > 0): after sampling, every agent with drift > G l
  * is redrawn: round r = 1 .. settings.redraw samples the k agents still beyond G as chains
  * 0..k-1 of one run with seed s + r * 0x9E3779B97F4A7C15 (mod 2^64; s = the crowd's seed,
@@ -214,12 +222,14 @@ double gpdm_crowd_min_distance(const double *xz, int n, int T, int *a, int *b, i
 #define GPDM_CROWD_SMOOTH_S      0.15  /* default low-pass of the agents' latent deviations,
                                           Gaussian sd in seconds (sample.h PIPELINE 6) */
 #define GPDM_CROWD_VARIETY_ITERS 50    /* K0 of THE TEMPERATURE */
-#define GPDM_CROWD_MARKOV_TAU    0.16  /* THE TEMPERATURE's factor for the markov energy */
+#define GPDM_CROWD_MARKOV_TAU    0.10  /* THE TEMPERATURE's factor for the markov energy */
 /* THE SAMPLER's defaults (crowd.h THE SAMPLER, docs/variety.md, bench/README.md) */
 #define GPDM_CROWD_MODE          GPDM_DYN_MARKOV
-#define GPDM_CROWD_POOL          8     /* pilot chains of the pooled warm-up */
-#define GPDM_CROWD_WARMUP        30    /* the pilot's warm-up iterations */
-#define GPDM_CROWD_ITERS         5     /* every agent's sampling iterations */
+#define GPDM_CROWD_POOL          8     /* pilot chains of the pooled warm-up, at least */
+#define GPDM_CROWD_POOL_PER      8     /* ... and one per this many agents */
+#define GPDM_CROWD_POOL_AUTO     (-1)  /* settings.sample.pool: max(POOL, ceil(n / POOL_PER)) */
+#define GPDM_CROWD_WARMUP        20    /* the pilot's warm-up iterations */
+#define GPDM_CROWD_ITERS         3     /* every agent's sampling iterations */
 #define GPDM_CROWD_REDRAW        3     /* default redraw rounds */
 
 typedef struct gpdm_crowd_diag {
@@ -251,14 +261,19 @@ double gpdm_crowd_pose_distance(const double *a, const double *b, int T, int na,
 double gpdm_crowd_latent_drift(const gpdm_model *m, const double *x, int T);
 /* l = 1 / sqrt(a2) of the model's dynamics kernel. */
 double gpdm_crowd_dyn_length_scale(const gpdm_model *m);
+/* The pilot chains of the pooled warm-up for n agents: pool itself, or for
+ * GPDM_CROWD_POOL_AUTO max(GPDM_CROWD_POOL, ceil(n / GPDM_CROWD_POOL_PER)) (THE SAMPLER). */
+int gpdm_crowd_pool_of(int pool, int n);
 /* THE TEMPERATURE: tau for variety R (>= 0) and K = iterations (warm-up + sampling; <= 0:
  * K = GPDM_CROWD_VARIETY_ITERS); *step (OUT, may be NULL): s. */
 double gpdm_crowd_auto_tau(const gpdm_model *m, double R, int iterations, double *step /* OUT */);
 /* Variety and drift of the res->M sampled motions (draws_out = 1: motion i = agent i):
- * v (OUT) and d (OUT, res->M records). */
+ * v (OUT) and d (OUT, res->M records). pairs 0: the drift and pose figures only (the
+ * pairwise distances, most similar agents and spread left NaN / -1: the drift guard needs
+ * none of them, and THE TEMPO recomputes them on the motions written). */
 int gpdm_crowd_variety_compute(const gpdm_model *m, const gpdm_sample_result *res, int max_shift,
-                               gpdm_crowd_variety *v /* OUT */, gpdm_crowd_diag *d /* OUT */,
-                               gpdm_err *err);
+                               int pairs, gpdm_crowd_variety *v /* OUT */,
+                               gpdm_crowd_diag *d /* OUT */, gpdm_err *err);
 
 /* ---- the whole scene ------------------------------------------------------------------- */
 typedef struct gpdm_crowd_settings {

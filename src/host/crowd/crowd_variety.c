@@ -126,7 +126,7 @@ static void pair_plan(int n, int *npairs, int *per)
 }
 
 int gpdm_crowd_variety_compute(const gpdm_model *m, const gpdm_sample_result *res, int max_shift,
-                               gpdm_crowd_variety *v, gpdm_crowd_diag *d, gpdm_err *err)
+                               int pairs, gpdm_crowd_variety *v, gpdm_crowd_diag *d, gpdm_err *err)
 {
     if (!m || !res || !v || !d || res->M < 1 || !res->poses || !res->latent)
         return gpdm_err_set(err, GPDM_ERR_INVALID, "crowd variety: nothing sampled");
@@ -162,6 +162,7 @@ int gpdm_crowd_variety_compute(const gpdm_model *m, const gpdm_sample_result *re
     }
     int npairs, per;
     pair_plan(n, &npairs, &per);
+    if (!pairs) npairs = 0;
     double sum = 0;
     int done = 0;
     v->spread_min_deg = INFINITY;
