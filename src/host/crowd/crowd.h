@@ -97,10 +97,12 @@
  * GPDM_CROWD_MARKOV_TAU: its per-step terms leave out the joint form's coupling of the
  * frames, and at the same tau its agents sit further from the clip (07_01, 24 agents,
  * pooled: R 0.25 joint and R 0.10 markov - a factor 0.16 on tau - gave the same nearest
- * pose, 1.80 / 1.81 cm, and pairwise distance, 7.71 / 7.72 cm). The factor is 0.10, a
+ * pose, 1.80 / 1.81 cm, and pairwise distance, 7.71 / 7.72 cm). The factor is 0.13, a
  * little cooler, because at 100 agents with 0.16 the kick 10_03's agents skated (x1.39,
  * nearest 3.4 cm; with 0.10: x0.62, 1.5 cm, pairwise 10.1 cm against 11.1 cm for the
- * joint energy's per-agent warm-up).
+ * joint energy's per-agent warm-up), and not 0.10 because the slow walk 07_05's 8 agents
+ * then came 4.38 cm apart, below its own cycle-to-cycle 4.89 cm (0.13: 4.95 cm; every
+ * other measure of scripts/quality-bench the same at both).
  * THE SAMPLER (the defaults of gpdm_crowd_settings_init; bench/report/THROUGHPUT.md):
  * the markov energy, the pooled warm-up (sample.h) of P = max(GPDM_CROWD_POOL,
  * ceil(n / GPDM_CROWD_POOL_PER)) pilot chains for GPDM_CROWD_WARMUP iterations, then
@@ -222,7 +224,7 @@ double gpdm_crowd_min_distance(const double *xz, int n, int T, int *a, int *b, i
 #define GPDM_CROWD_SMOOTH_S      0.15  /* default low-pass of the agents' latent deviations,
                                           Gaussian sd in seconds (sample.h PIPELINE 6) */
 #define GPDM_CROWD_VARIETY_ITERS 50    /* K0 of THE TEMPERATURE */
-#define GPDM_CROWD_MARKOV_TAU    0.10  /* THE TEMPERATURE's factor for the markov energy */
+#define GPDM_CROWD_MARKOV_TAU    0.13  /* THE TEMPERATURE's factor for the markov energy */
 /* THE SAMPLER's defaults (crowd.h THE SAMPLER, docs/variety.md, bench/README.md) */
 #define GPDM_CROWD_MODE          GPDM_DYN_MARKOV
 #define GPDM_CROWD_POOL          8     /* pilot chains of the pooled warm-up, at least */
