@@ -786,7 +786,12 @@ static void hmc_options(const gpdm_sample_settings *s, const gpdm_dyn *d, gpdm_h
     ho->eps0 = sqrt(1.0 / d->a[3]); /* the dynamics noise sd: a model constant */
     ho->eps_search = 1;
     ho->adapt_eps = s->warmup > 0;
-    ho->adapt_mass = s->adapt_mass && s->warmup >= 20;
+    /* the mass matrix from a short warm-up: Stan's windows then hold a few iterations of
+     * positions that barely moved at the first step size, and the step-size search after
+     * the update can jump to a step that diverges (07_01 at tau 1, 16 chains, markov, 20
+     * warm-up iterations: acceptance 0.32 per chain, 0.00 pooled; without the mass matrix
+     * 0.89 and 0.84). Below GPDM_SAMPLE_MASS_MIN_WARMUP only the step size adapts. */
+    ho->adapt_mass = s->adapt_mass && s->warmup >= GPDM_SAMPLE_MASS_MIN_WARMUP;
     ho->per_chain = s->per_chain;
     ho->keep_draws = s->keep_draws;
 }

@@ -102,6 +102,7 @@
 #define GPDM_SAMPLE_BLOCK        8 /* chains per energy block (ref backend) */
 #define GPDM_SAMPLE_POOL_SALT    0x706f6f6c5f776d75ull /* the pilot's seed: seed ^ this */
 #define GPDM_SAMPLE_POOL_THIN    2 /* pilot sampling iterations between the draws handed on */
+#define GPDM_SAMPLE_MASS_MIN_WARMUP 40 /* fewer warm-up iterations: no mass-matrix adaptation */
 #define GPDM_SAMPLE_FMT_BVH      1u
 #define GPDM_SAMPLE_FMT_AMC      2u
 
