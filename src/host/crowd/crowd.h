@@ -105,7 +105,8 @@
  * other measure of scripts/quality-bench the same at both).
  * THE SAMPLER (the defaults of gpdm_crowd_settings_init; bench/report/THROUGHPUT.md):
  * the markov energy, the pooled warm-up (sample.h) of P = max(GPDM_CROWD_POOL,
- * ceil(n / GPDM_CROWD_POOL_PER)) pilot chains for GPDM_CROWD_WARMUP iterations, then
+ * ceil(n / GPDM_CROWD_POOL_PER)) pilot chains for GPDM_CROWD_WARMUP iterations (a shared
+ * step size; no mass matrix below sample.h's GPDM_SAMPLE_MASS_MIN_WARMUP), then
  * GPDM_CROWD_ITERS sampling iterations per agent. One pilot per 8 agents, because the
  * agents are not at equilibrium (THE TEMPERATURE: they spread like a diffusion): agent
  * j P + p starts from its pilot's draw 2 (j + 1) iterations after the warm-up, so with 8

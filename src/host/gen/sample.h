@@ -17,8 +17,9 @@
  *      dynamics at the optimised trajectory (so "small" is relative to the model's own
  *      noise; the start lies near the typical set, not many sd away from it).
  *   5. HMC on p(X^) ~ exp(-E(X^) / tau) (hmc.h): warmup + iters iterations of leapfrog L
- *      steps, step size by search + dual averaging and (adapt_mass, default on) Stan's
- *      windowed diagonal mass matrix, eps0 = the smallest one-step predictive sd.
+ *      steps, step size by search + dual averaging and (adapt_mass, default on, with at
+ *      least GPDM_SAMPLE_MASS_MIN_WARMUP warm-up iterations) Stan's windowed diagonal mass
+ *      matrix, eps0 = the smallest one-step predictive sd.
  *      Backend "ref": gpdm_hmc with a callback that evaluates gpdm_dyn_energy_batch in
  *      fixed blocks of GPDM_SAMPLE_BLOCK chains (the last block padded with copies of its
  *      first chain), spread over `threads` POSIX threads, each with its own workspace.
@@ -27,8 +28,8 @@
  *      POOLED WARM-UP (pool = P > 0, an extension for crowds, docs/variety.md; 0 is the
  *      default): instead of every chain warming up on its own, P = min(P, C) pilot chains
  *      - chains 0 .. P-1's starts with their own seed, seed ^ GPDM_SAMPLE_POOL_SALT - run
- *      the warm-up with ONE step size and mass matrix adapted from all of them (per_chain
- *      0) and sample THIN ceil(C / P) iterations more; chain c = j P + p then starts from
+ *      the warm-up with ONE step size (and mass matrix, as above) adapted from all of them
+ *      (per_chain 0) and sample THIN ceil(C / P) iterations more; chain c = j P + p then starts from
  *      pilot p's draw at sampling iteration THIN (j + 1) - 1 (already in the typical set;
  *      its deviation from pilot p's optimised trajectory moved onto chain c's), and all C
  *      chains run their `iters` sampling iterations at the pilot's final step size and
