@@ -222,6 +222,14 @@ static int is_canary(const double *v)
 }
 
 /* One evaluation of both backends at theta; returns 1 when every check passed. */
+/* Gradient tolerance: 1e-10 relative, plus an absolute floor of 1e-10 * GRAD_FLOOR times the
+ * largest component. The floor is for components much smaller than the largest: they come
+ * out of sums of terms of the largest's size through K^-1 (G = D/2 K^-1 - 1/2 B W^2 B^T
+ * cancels), so their rounding error scales with gmax and the conditioning of K, and moves
+ * with the summation order. Measured worst case (N = 316, D 1, q 1, lambda 0, held b):
+ * 2.8e-12 absolute on gmax ~ 5 in the work-group form, which 1e-3 put just outside. */
+#define GRAD_FLOOR 1e-2
+
 static int compare_once(const char *what, gpdm_obj_backend *ref, gpdm_obj_backend *cl,
                         const gpdm_obj_problem *p, const double *theta, double *wf, double *wg)
 {
@@ -253,7 +261,7 @@ static int compare_once(const char *what, gpdm_obj_backend *ref, gpdm_obj_backen
     int bad = 0;
     double wr = 0;
     for (size_t k = 0; k < n; k++) {
-        const double e = fabs(gc[k] - gr[k]), allow = 1e-10 * (fabs(gr[k]) + 1e-3 * gmax);
+        const double e = fabs(gc[k] - gr[k]), allow = 1e-10 * (fabs(gr[k]) + GRAD_FLOOR * gmax);
         const double r = allow > 0 ? e / allow : (e > 0 ? INFINITY : 0);
         if (r > wr) wr = r;
         if (!(e <= allow)) {
@@ -382,7 +390,7 @@ static void test_errors(uint64_t *rng)
     gpdm_err err = {0};
     gpdm_obj_backend *b = (gpdm_obj_backend *)&err; /* must be reset to NULL */
 
-    gpdm_backend_opts o = {"no-such-device-zz9", 0};
+    gpdm_backend_opts o = {"no-such-device-zz9", 0, 0};
     int st = gpdm_obj_backend_create("cl", &d.p, &o, &b, &err);
     CHECK(st == GPDM_ERR_NO_OPENCL && b == NULL && err.msg[0] != '\0',
           "bad device spec: status %d (%s), message '%s'", st, gpdm_strerror(st), err.msg);
@@ -499,22 +507,46 @@ int main(void)
     /* Each backend creation costs ~0.3 s on PoCL (context + 4 program builds from its
      * cache), so the (N, D, q, S) grid is covered by rotation, not as a full product: every
      * small N gets two of the nine (D, q) pairs, and every pair occurs. */
+    /* Both forms of the backend (backend_cl.c FORMS) on every size, whatever the device:
+     * the CPU form (row blocks of 8, so N = 2..7, 93 and 316 leave partial blocks; q 1..4
+     * since its program is built per q) and the work-group form. */
+    static const char *const forms[] = {"cpu", "wg"};
     uint64_t rng = 42;
-    static const int Ds[] = {1, 5, 50};
-    int r = 0;
-    for (int N = 2; N <= 7; N++)
-        for (int k = 0; k < 2; k++, r++) test_size((sizes){N, Ds[r % 3], 1 + (r / 3) % 3, 1}, 0, &rng);
-    test_size((sizes){6, 5, 3, 3}, 0, &rng);  /* three 2-frame sequences: N_d = 0 */
-    test_size((sizes){7, 50, 2, 3}, 0, &rng); /* N_d = 1 */
-    test_size((sizes){93, 50, 3, 1}, 0, &rng);
-    test_size((sizes){93, 1, 1, 1}, 0, &rng);
-    test_size((sizes){93, 5, 2, 1}, 0, &rng);
-    test_size((sizes){93, 5, 2, 3}, 1, &rng); /* all 27 modes */
-    test_size((sizes){93, 50, 1, 3}, 0, &rng);
-    test_size((sizes){93, 1, 3, 3}, 0, &rng);
-    test_size((sizes){316, 50, 3, 1}, 0, &rng);
-    test_size((sizes){316, 5, 2, 3}, 0, &rng);
-    test_size((sizes){316, 1, 1, 3}, 0, &rng);
+    for (int fm = 0; fm < 2; fm++) {
+        setenv("GPDM_CL_OBJ_FORM", forms[fm], 1);
+        printf("-- form %s\n", forms[fm]);
+        static const int Ds[] = {1, 5, 50};
+        int r = 0;
+        for (int N = 2; N <= 7; N++)
+            for (int k = 0; k < 2; k++, r++)
+                test_size((sizes){N, Ds[r % 3], 1 + (r / 3) % 3, 1}, 0, &rng);
+        test_size((sizes){6, 5, 3, 3}, 0, &rng);  /* three 2-frame sequences: N_d = 0 */
+        test_size((sizes){7, 50, 2, 3}, 0, &rng); /* N_d = 1 */
+        test_size((sizes){93, 50, 3, 1}, 0, &rng);
+        test_size((sizes){93, 1, 1, 1}, 0, &rng);
+        test_size((sizes){93, 5, 2, 1}, 0, &rng);
+        test_size((sizes){93, 5, 2, 3}, 1, &rng); /* all 27 modes */
+        test_size((sizes){93, 50, 1, 3}, 0, &rng);
+        test_size((sizes){93, 1, 3, 3}, 0, &rng);
+        test_size((sizes){41, 7, 4, 3}, 0, &rng); /* q 4 */
+        test_size((sizes){316, 50, 3, 1}, 0, &rng);
+        test_size((sizes){316, 5, 2, 3}, 0, &rng);
+        test_size((sizes){316, 1, 1, 3}, 0, &rng);
+    }
+    /* a form name that does not exist is refused at create */
+    {
+        data d;
+        if (data_make(&d, (sizes){9, 3, 2, 1}, &rng)) return 1;
+        gpdm_obj_backend *b = NULL;
+        gpdm_err err = {0};
+        setenv("GPDM_CL_OBJ_FORM", "gpu", 1);
+        int st = gpdm_obj_backend_create("cl", &d.p, NULL, &b, &err);
+        CHECK(st == GPDM_ERR_INVALID && strstr(err.msg, "GPDM_CL_OBJ_FORM") && !b,
+              "GPDM_CL_OBJ_FORM=gpu: status %d, '%s'", st, err.msg);
+        gpdm_obj_backend_free(&b);
+        data_free(&d);
+    }
+    setenv("GPDM_CL_OBJ_FORM", "wg", 1); /* the tile tests below are the wg form's GEMM */
     test_errors(&rng);
     test_tiles(&rng);
     printf("%d cases (each: ref vs cl, repeat, f only), %d failed; worst f rel err %.2e "

@@ -28,12 +28,29 @@
  * 4x longer overlapped) - so the host waits for the device to be idle before each
  * factorisation. Env GPDM_CL_OVERLAP=0 / 1 forces either way.
  *
+ * FORMS. The above is the work-group form ("wg": kernels written for a GPU's work-groups,
+ * local-memory GEMM tiles). A CPU device (PoCL) gets the CPU form ("cpu", objective_cpu.cl;
+ * env GPDM_CL_OBJ_FORM=wg|cpu forces either on any device), the same L and gradient by the
+ * same formulas in another order of work:
+ *   device  K_Y and K_X built by REAL8 row blocks, both read back, one wait
+ *   host    both factorisations and inverses at once, K_X's on a second thread (the device
+ *           is idle meanwhile, so the two cores are the host's), K^-1 up
+ *   device  S = W Y^T K_Y^-1 (D x N; gemm.cl's gpdm_gemm_v8tn, vectors over k) with Y W
+ *           made on the host; w_k^2 diag(Y^T K_Y^-1 Y)_k as sum_i (Y W)_ik S_ki; G_Y =
+ *           D/2 K_Y^-1 - 1/2 S^T S (v8tn); B_X = K_X^-1 X_out (v8tn); the contractions by
+ *           row blocks, G_X formed inside the X-side one (no N_d x N_d product or buffer);
+ *           reductions one work-item per column; the same dL/dX assembly
+ *   host    the same scalar terms.
+ * Every buffer carries 8 doubles of zeroed slack (the row blocks' last lanes read past the
+ * end; never stored).
+ *
  * Borrowing: Y is read at create only (the problem must not change Y, N, D, q or the
  * sequences afterwards); lambda, W mode, masks, a, b, w, kappa^2 may change between
  * evaluations, as for the reference workspace. */
 #include "cl/backend_cl.h"
 
 #include <math.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -49,6 +66,14 @@
 #define CLB_GEMM_WPT 4
 #define CLB_ROW_WG 64
 #define CLB_RED_WG 64
+/* The CPU form: columns per work-item of the K builds (objective_cpu.cl OBJ_NB; its OBJ_Q is
+ * the problem's q), gpdm_gemm_v8tn's block and vector width. */
+#define CLB_OBJ_NB 4
+#define CLB_TN_R 4
+#define CLB_TN_C 4
+#define CLB_TN_W 8
+enum { CLB_FORM_WG = 0, CLB_FORM_CPU = 1 };
+static const char *const form_name[2] = {"wg", "cpu"};
 #define CLB_BUILD_WG0 16
 #define CLB_BUILD_WG1 8
 /* The GEMM tile can be tuned without a rebuild: env GPDM_CL_GEMM="TS:WPT" (TS in 8..64, a
@@ -76,18 +101,23 @@ typedef struct clb {
     int N, D, q, S, Nd;
     int gemm_ts, gemm_wpt;
     int serialize; /* CPU device: no host/device overlap (they would share the cores) */
-    char defines[128];
+    int form;      /* CLB_FORM_WG or CLB_FORM_CPU (see FORMS above) */
+    char defines[192], cdefines[224]; /* cdefines: objective_cpu.cl's (defines + OBJ_Q) */
     cl_kernel k_rbf, k_gemm, k_cy, k_coldot, k_asm, k_gather, k_xbuild, k_cx;
+    cl_kernel k_rbf8, k_xbuild8, k_cy8, k_cx8, k_sdot, k_tn; /* the CPU form's */
     size_t l_build[2], l_row_rbf, l_rows; /* local sizes (build 2-D, 1-D row kernels) */
     /* device buffers */
     cl_mem dX, dY, dKy, dKyi, dBy, dGy, dw2, dgXy, dPy;
     cl_mem dpt, dpof, drole;
     cl_mem dU, dXo, dKx, dRx, dKxi, dGx, dBx, ddU, dPx;
     cl_mem dres;
+    cl_mem dYw; /* CPU form: Y W (N x D), uploaded per evaluation */
     int nbuf;
     size_t bytes;
     /* host buffers (one block) */
-    double *hmem, *hKy, *hKx, *hscr, *hres, *hw2, *hwv, *hwact;
+    double *hmem, *hKy, *hKx, *hscr, *hscr2, *hres, *hw2, *hwv, *hwact;
+    double *hY, *hYw; /* CPU form: Y packed to ld N (copied at create), Y W */
+    int cy_weighted;  /* results at r_cy hold w_k^2 (Y^T K_Y^-1 Y)_kk (CPU form), not the bare diagonal */
     size_t r_cy, r_trx, r_sy, r_sx, r_n; /* offsets into the results vector (after dL/dX) */
     /* profiling */
     int prof;
@@ -565,6 +595,13 @@ static void profile_collect(clb *s, cl_event ev_ky, cl_event ev_kx)
     collect_events(s);
 }
 
+/* w_k^2 (Y^T K_Y^-1 Y)_kk from the read-back results (the CPU form reads it weighted). */
+static double wcy(const clb *s, int k)
+{
+    const double c = s->hres[s->r_cy + (size_t)k];
+    return s->cy_weighted ? c : s->hwv[k] * s->hwv[k] * c;
+}
+
 /* The K_Y terms of L from ldet_y = ln|K_Y| and the read-back diag(Y^T B_Y); with the
  * gradient (grad != NULL) grad zeroed, dL/dX copied in and the b entries set. */
 static void terms_y(const clb *s, const gpdm_obj_layout *lay, const hyp *h, double ldet_y,
@@ -572,11 +609,11 @@ static void terms_y(const clb *s, const gpdm_obj_layout *lay, const hyp *h, doub
 {
     const int D = s->D;
     const size_t szN = (size_t)s->N, szq = (size_t)s->q, dsz = sizeof(double);
-    const double *cy = s->hres + s->r_cy, *sy = s->hres + s->r_sy;
+    const double *sy = s->hres + s->r_sy;
     t->y_logdet = 0.5 * D * ldet_y;
     double tr = 0.0;
     for (int k = 0; k < D; k++)
-        tr += s->hwv[k] * s->hwv[k] * cy[k];
+        tr += wcy(s, k);
     t->y_trace = 0.5 * tr;
     if (grad) {
         memset(grad, 0, lay->n * sizeof *grad);
@@ -633,14 +670,13 @@ static void terms_w(const clb *s, const gpdm_obj_problem *p, const gpdm_obj_layo
 {
     const int N = s->N, D = s->D;
     const double kappa2 = p->kappa2 > 0.0 ? p->kappa2 : GPDM_OBJ_KAPPA2_DEFAULT;
-    const double *cy = s->hres + s->r_cy;
     double sl = 0.0, s2 = 0.0;
     for (int k = 0; k < D; k++) {
         const double wk = s->hwv[k];
         sl += log(wk);
         s2 += wk * wk;
         if (grad && lay->iw >= 0)
-            grad[lay->iw + k] = s->hwact[k] * (wk * wk * cy[k] - (double)N + wk * wk / kappa2);
+            grad[lay->iw + k] = s->hwact[k] * (wcy(s, k) - (double)N + wk * wk / kappa2);
     }
     t->w_logdet = -(double)N * sl;
     t->w_prior = s2 / (2.0 * kappa2);
@@ -750,6 +786,324 @@ fail:
     return status;
 }
 
+/* ---- the CPU form (FORMS above; objective_cpu.cl) ---------------------------------------- */
+static size_t ceil_div(size_t v, size_t m) { return (v + m - 1) / m; }
+
+/* A launch of a CPU-form kernel: any local size works, the runtime picks it. */
+static int launch_any(clb *s, cl_kernel k, cl_uint dim, const size_t *global, int stage,
+                      gpdm_err *err)
+{
+    int status = GPDM_OK;
+    for (cl_uint d = 0; d < dim; d++)
+        if (global[d] == 0) return GPDM_OK;
+    GPDM_CL_TRY(clEnqueueNDRangeKernel(s->ctx.queue, k, dim, NULL,
+                                       global, NULL, 0, NULL, evp(s, stage)));
+fail:
+    return status;
+}
+
+/* C = alpha A^T B + beta Cin (gemm.cl gpdm_gemm_v8tn, one batch): A is K x M (ld lda), B is
+ * K x N (ld ldb), C and Cin M x N (ld ldc; Cin may be NULL when beta is 0). */
+static int tn(clb *s, int stage, int M, int N, int K, double alpha, cl_mem A, int lda, cl_mem B,
+              int ldb, double beta, cl_mem Cin, cl_mem C, int ldc, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    if (M == 0 || N == 0) return GPDM_OK;
+    cl_kernel k = s->k_tn;
+    const cl_int cM = M, cN = N, cK = K, clda = lda, cldb = ldb, cldc = ldc, lower = 0;
+    const cl_long zero = 0;
+    const cl_double ca = alpha, cb = beta;
+    cl_mem cin = Cin ? Cin : C;
+    ARG(k, 0, cM);
+    ARG(k, 1, cN);
+    ARG(k, 2, cK);
+    ARG(k, 3, ca);
+    ARG(k, 4, A);
+    ARG(k, 5, clda);
+    ARG(k, 6, zero);
+    ARG(k, 7, B);
+    ARG(k, 8, cldb);
+    ARG(k, 9, zero);
+    ARG(k, 10, cb);
+    ARG(k, 11, cin);
+    ARG(k, 12, C);
+    ARG(k, 13, cldc);
+    ARG(k, 14, zero);
+    ARG(k, 15, lower);
+    const size_t global[3] = {ceil_div((size_t)M, CLB_TN_R), ceil_div((size_t)N, CLB_TN_C), 1};
+    status = launch_any(s, k, 3, global, stage, err);
+fail:
+    return status;
+}
+
+/* out[off + k] = sum_i A[i ai + k ak] (* B[i bi + k bk]) for k < ncols (gpdm_obj_sdot). */
+static int sdot(clb *s, int n, int ncols, cl_mem A, int ai, int ak, cl_mem B, int bi, int bk,
+                size_t off, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    if (ncols == 0) return GPDM_OK;
+    cl_kernel k = s->k_sdot;
+    const cl_int cn = n, cnc = ncols, cai = ai, cak = ak, cbi = bi, cbk = bk, cub = B != NULL,
+                 coff = (cl_int)off;
+    cl_mem bb = B ? B : A;
+    ARG(k, 0, cn);
+    ARG(k, 1, cnc);
+    ARG(k, 2, A);
+    ARG(k, 3, cai);
+    ARG(k, 4, cak);
+    ARG(k, 5, bb);
+    ARG(k, 6, cbi);
+    ARG(k, 7, cbk);
+    ARG(k, 8, cub);
+    ARG(k, 9, s->dres);
+    ARG(k, 10, coff);
+    const size_t global = (size_t)ncols;
+    status = launch_any(s, k, 1, &global, ST_REDUCE, err);
+fail:
+    return status;
+}
+
+/* Stage 1 of the CPU form: X and Y W up, the RBF part of K_Y into dKy (and, xk, U, X_out, K_X
+ * without its noise and K_X's RBF part) built by row blocks, both read into hKy, hKx, where
+ * the noise is added to the diagonals; returns after the device is idle. */
+static int cpu_builds(clb *s, const double *theta, const hyp *h, int xk, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    cl_command_queue Q = s->ctx.queue;
+    const int N = s->N, Nd = s->Nd, q = s->q;
+    const size_t szN = (size_t)N, szNd = (size_t)Nd, dsz = sizeof(double);
+    if ((status = write_buf(s, s->dX, szN * (size_t)q * dsz, theta, ST_UPLOAD, err)) ||
+        (status = write_buf(s, s->dYw, szN * (size_t)s->D * dsz, s->hYw, ST_UPLOAD, err)))
+        goto fail;
+    cl_kernel k = s->k_rbf8;
+    const cl_int cn = N, cq = q, cnd = Nd;
+    const cl_double b1 = h->b[0], b2 = h->b[1];
+    ARG(k, 0, cn);
+    ARG(k, 1, s->dX);
+    ARG(k, 2, b1);
+    ARG(k, 3, b2);
+    ARG(k, 4, s->dKy);
+    const size_t gy[2] = {ceil_div(szN, 8), ceil_div(szN, CLB_OBJ_NB)};
+    if ((status = launch_any(s, k, 2, gy, ST_BUILD_KY, err))) goto fail;
+    GPDM_CL_TRY(clEnqueueReadBuffer(Q, s->dKy, CL_FALSE, 0, szN * szN * dsz, s->hKy, 0, NULL,
+                                    evp(s, ST_READ_K)));
+    if (xk) {
+        k = s->k_gather;
+        ARG(k, 0, cn);
+        ARG(k, 1, cnd);
+        ARG(k, 2, cq);
+        ARG(k, 3, s->dX);
+        ARG(k, 4, s->dpt);
+        ARG(k, 5, s->dU);
+        ARG(k, 6, s->dXo);
+        const size_t gg = szNd * (size_t)q;
+        if ((status = launch_any(s, k, 1, &gg, ST_BUILD_KX, err))) goto fail;
+        k = s->k_xbuild8;
+        const cl_double a1 = h->a[0], a2 = h->a[1], a3 = h->a[2];
+        ARG(k, 0, cnd);
+        ARG(k, 1, s->dU);
+        ARG(k, 2, a1);
+        ARG(k, 3, a2);
+        ARG(k, 4, a3);
+        ARG(k, 5, s->dKx);
+        ARG(k, 6, s->dRx);
+        const size_t gx[2] = {ceil_div(szNd, 8), ceil_div(szNd, CLB_OBJ_NB)};
+        if ((status = launch_any(s, k, 2, gx, ST_BUILD_KX, err))) goto fail;
+        GPDM_CL_TRY(clEnqueueReadBuffer(Q, s->dKx, CL_FALSE, 0, szNd * szNd * dsz, s->hKx, 0,
+                                        NULL, evp(s, ST_READ_K)));
+    }
+    GPDM_CL_TRY(clFinish(Q));
+    /* the noise on the diagonals, as the reference's builds add it */
+    const double ny = 1.0 / h->b[2], nx = 1.0 / h->a[3];
+    for (size_t i = 0; i < szN; i++) s->hKy[i * (szN + 1)] += ny;
+    if (xk)
+        for (size_t i = 0; i < szNd; i++) s->hKx[i * (szNd + 1)] += nx;
+fail:
+    return status;
+}
+
+/* One host factorisation + inverse (host_factor_inverse's work) for a thread. */
+typedef struct factor_job {
+    clb *s;
+    int n, stage, status;
+    double *K, *scratch;
+    const char *what;
+    double jitter, ldet, ms;
+    gpdm_err err;
+} factor_job;
+
+static void factor_run(factor_job *j)
+{
+    const double t0 = now_ms();
+    j->status = gpdm_linalg_chol(j->n, j->K, j->n, GPDM_LINALG_JITTER_MAX_REL, j->scratch,
+                                 &j->jitter, &j->err);
+    if (j->status) {
+        j->status = prefix_err(&j->err, j->status, j->what);
+        return;
+    }
+    j->ldet = gpdm_linalg_chol_logdet(j->n, j->K, j->n);
+    j->status = gpdm_linalg_chol_inverse(j->n, j->K, j->n, j->K, j->n, &j->err);
+    j->ms = now_ms() - t0;
+}
+
+static void *factor_thread(void *arg)
+{
+    factor_run(arg);
+    return NULL;
+}
+
+/* Stage 2 of the CPU form: K_Y and (xk) K_X factored and inverted in place at once, K_X's on
+ * a second thread (run in turn if the thread cannot start). */
+static int cpu_factor(clb *s, int xk, double *jy, double *ldy, double *jx, double *ldx,
+                      gpdm_err *err)
+{
+    factor_job jobs[2] = {{s, s->N, ST_HOST_Y, 0, s->hKy, s->hscr, "K_Y", 0, 0, 0, {0}},
+                          {s, s->Nd, ST_HOST_X, 0, s->hKx, s->hscr2, "K_X", 0, 0, 0, {0}}};
+    pthread_t th;
+    int threaded = xk && pthread_create(&th, NULL, factor_thread, &jobs[1]) == 0;
+    factor_run(&jobs[0]);
+    if (threaded)
+        pthread_join(th, NULL);
+    else if (xk)
+        factor_run(&jobs[1]);
+    for (int i = 0; i < 1 + xk; i++) {
+        if (jobs[i].status) {
+            if (err) *err = jobs[i].err;
+            return jobs[i].status;
+        }
+        if (s->prof) {
+            s->ms[jobs[i].stage] += jobs[i].ms;
+            s->cnt[jobs[i].stage]++;
+        }
+    }
+    *jy = jobs[0].jitter;
+    *ldy = jobs[0].ldet;
+    *jx = jobs[1].jitter;
+    *ldx = jobs[1].ldet;
+    return GPDM_OK;
+}
+
+/* Stage 3 of the CPU form, Y side (K_Y^-1 in hKy): S = W Y^T K_Y^-1 into dBy (D x N),
+ * w_k^2 diag(Y^T K_Y^-1 Y) into the results; with the gradient G_Y = D/2 K_Y^-1 - 1/2 S^T S,
+ * its contraction and the partials' column sums. */
+static int cpu_y_side(clb *s, const hyp *h, int with_grad, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    const int N = s->N, D = s->D;
+    const size_t szN = (size_t)N, dsz = sizeof(double);
+    if ((status = write_buf(s, s->dKyi, szN * szN * dsz, s->hKy, ST_UPLOAD_KINV, err)) ||
+        (status = tn(s, ST_GEMM_BY, D, N, N, 1.0, s->dYw, N, s->dKyi, N, 0.0, NULL, s->dBy, D,
+                     err)) ||
+        (status = sdot(s, N, D, s->dYw, 1, N, s->dBy, D, 1, s->r_cy, err)))
+        return status;
+    if (!with_grad) return GPDM_OK;
+    if ((status = tn(s, ST_GEMM_GY, N, N, D, -0.5, s->dBy, D, s->dBy, D, 0.5 * D, s->dKyi,
+                     s->dGy, N, err)))
+        return status;
+    cl_kernel k = s->k_cy8;
+    const cl_int cn = N;
+    const cl_double b2 = h->b[1];
+    ARG(k, 0, cn);
+    ARG(k, 1, s->dX);
+    ARG(k, 2, s->dKy);
+    ARG(k, 3, s->dGy);
+    ARG(k, 4, b2);
+    ARG(k, 5, s->dgXy);
+    ARG(k, 6, s->dPy);
+    const size_t g = ceil_div(szN, 8);
+    if ((status = launch_any(s, k, 1, &g, ST_CONTRACT_Y, err))) goto fail;
+    status = sdot(s, N, 3, s->dPy, 1, N, NULL, 0, 0, s->r_sy, err);
+fail:
+    return status;
+}
+
+/* Stage 3 of the CPU form, X side (K_X^-1 in hKx): B_X = K_X^-1 X_out, sum(X_out .* B_X) into
+ * the results; with the gradient the contraction with G_X formed inside it and the partials'
+ * column sums. */
+static int cpu_x_side(clb *s, const hyp *h, double lambda, int with_grad, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    const int Nd = s->Nd, q = s->q;
+    const size_t szNd = (size_t)Nd, dsz = sizeof(double);
+    if ((status = write_buf(s, s->dKxi, szNd * szNd * dsz, s->hKx, ST_UPLOAD_KINV, err)) ||
+        (status = tn(s, ST_GEMM_BX, Nd, q, Nd, 1.0, s->dKxi, Nd, s->dXo, Nd, 0.0, NULL, s->dBx,
+                     Nd, err)) ||
+        (status = sdot(s, Nd, q, s->dXo, 1, Nd, s->dBx, 1, Nd, s->r_trx, err)))
+        return status;
+    if (!with_grad) return GPDM_OK;
+    cl_kernel k = s->k_cx8;
+    const cl_int cnd = Nd;
+    const cl_double c1 = 0.5 * q * lambda, c2 = -0.5 * lambda, a2 = h->a[1], a3 = h->a[2];
+    ARG(k, 0, cnd);
+    ARG(k, 1, s->dU);
+    ARG(k, 2, s->dKxi);
+    ARG(k, 3, s->dRx);
+    ARG(k, 4, s->dBx);
+    ARG(k, 5, c1);
+    ARG(k, 6, c2);
+    ARG(k, 7, a2);
+    ARG(k, 8, a3);
+    ARG(k, 9, s->ddU);
+    ARG(k, 10, s->dPx);
+    const size_t g = ceil_div(szNd, 8);
+    if ((status = launch_any(s, k, 1, &g, ST_CONTRACT_X, err))) goto fail;
+    status = sdot(s, Nd, 4, s->dPx, 1, Nd, NULL, 0, 0, s->r_sx, err);
+fail:
+    return status;
+}
+
+/* The evaluation of the CPU form, in the order of FORMS above. */
+static int cl_eval_cpu(gpdm_obj_backend *b, const double *theta, double *f, double *grad,
+                       gpdm_err *err)
+{
+    clb *s = b->state;
+    const gpdm_obj_problem *p = b->p;
+    gpdm_obj_layout lay;
+    int status = eval_check(s, p, theta, &lay, err);
+    if (status) return status;
+    const double t_start = now_ms();
+    const int N = s->N, D = s->D, Nd = s->Nd;
+    const double lambda = p->lambda;
+    const int dyn = lambda > 0.0, xk = dyn && Nd > 0;
+    hyp h;
+    resolve(p, &lay, theta, &h, s->hwv, s->hwact);
+    for (int k = 0; k < D; k++) {
+        const double wk = s->hwv[k];
+        const double *y = s->hY + (size_t)k * (size_t)N;
+        double *yw = s->hYw + (size_t)k * (size_t)N;
+        for (int i = 0; i < N; i++) yw[i] = wk * y[i];
+    }
+    b->jitter_y = b->jitter_x = 0.0;
+    double jy = 0.0, jx = 0.0, ldet_y = 0.0, ldet_x = 0.0;
+    if ((status = cpu_builds(s, theta, &h, xk, err)) ||
+        (status = cpu_factor(s, xk, &jy, &ldet_y, &jx, &ldet_x, err)) ||
+        (status = cpu_y_side(s, &h, grad != NULL, err)) ||
+        (xk && (status = cpu_x_side(s, &h, lambda, grad != NULL, err))) ||
+        (grad && (status = enqueue_assemble(s, lambda, dyn, err))) ||
+        (status = read_results(s, grad != NULL, err)))
+        goto fail;
+    if (s->prof) collect_events(s);
+    b->jitter_y = jy;
+    b->jitter_x = jx;
+    gpdm_obj_terms t;
+    eval_terms(s, p, &lay, theta, &h, ldet_y, ldet_x, grad, &t);
+    if (s->prof) {
+        s->ms[ST_WALL] += now_ms() - t_start;
+        s->cnt[ST_WALL]++;
+        s->evals++;
+    }
+    if (!isfinite(t.total))
+        return gpdm_err_set(err, GPDM_ERR_NUMERIC, "objective (cl): L is not finite");
+    if (grad && !all_finite(grad, lay.n))
+        return gpdm_err_set(err, GPDM_ERR_NUMERIC, "objective (cl): gradient is not finite");
+    if (f) *f = t.total;
+    return GPDM_OK;
+fail:
+    clFinish(s->ctx.queue);
+    release_events(s);
+    return status;
+}
+
 /* ---- set-up and teardown ----------------------------------------------------------------- */
 static void cl_free(gpdm_obj_backend *b)
 {
@@ -759,7 +1113,7 @@ static void cl_free(gpdm_obj_backend *b)
     cl_mem *all[] = {&s->dX,  &s->dY,  &s->dKy,  &s->dKyi, &s->dBy,  &s->dGy, &s->dw2,
                      &s->dgXy, &s->dPy, &s->dpt,  &s->dpof, &s->drole, &s->dU, &s->dXo,
                      &s->dKx, &s->dRx, &s->dKxi, &s->dGx,  &s->dBx,  &s->ddU, &s->dPx,
-                     &s->dres};
+                     &s->dres, &s->dYw};
     for (size_t i = 0; i < sizeof all / sizeof all[0]; i++)
         if (*all[i]) {
             clReleaseMemObject(*all[i]);
@@ -771,7 +1125,15 @@ static void cl_free(gpdm_obj_backend *b)
     b->state = NULL;
 }
 
-static const gpdm_obj_backend_i cl_iface = {"cl", cl_eval, cl_free};
+static int cl_eval_form(gpdm_obj_backend *b, const double *theta, double *f, double *grad,
+                        gpdm_err *err)
+{
+    const clb *s = b->state;
+    return s->form == CLB_FORM_CPU ? cl_eval_cpu(b, theta, f, grad, err)
+                                   : cl_eval(b, theta, f, grad, err);
+}
+
+static const gpdm_obj_backend_i cl_iface = {"cl", cl_eval_form, cl_free};
 
 /* A device buffer of at least one double (so that empty K_X buffers are still valid
  * kernel arguments), refused early when it exceeds the device's largest allocation. */
@@ -781,6 +1143,8 @@ static int mkbuf(clb *s, cl_mem *out, size_t bytes, cl_mem_flags flags, const ch
     int status = GPDM_OK;
     cl_int clrc;
     if (bytes < sizeof(double)) bytes = sizeof(double);
+    if (s->form == CLB_FORM_CPU) /* the row blocks' slack, whole doubles (for the fill) */
+        bytes = round_up(bytes, sizeof(double)) + 8 * sizeof(double);
     if (s->ctx.info.max_alloc && bytes > s->ctx.info.max_alloc)
         return gpdm_err_set(err, GPDM_ERR_UNSUPPORTED,
                             "objective (cl): %s needs %.1f MiB, more than the device's largest "
@@ -788,6 +1152,11 @@ static int mkbuf(clb *s, cl_mem *out, size_t bytes, cl_mem_flags flags, const ch
                             what, (double)bytes / 1048576.0,
                             (double)s->ctx.info.max_alloc / 1048576.0);
     GPDM_CL_TRY_PAR(*out = clCreateBuffer(s->ctx.context, flags, bytes, NULL, &clrc), clrc);
+    if (s->form == CLB_FORM_CPU) { /* slack read by lanes that are never stored: zeroed */
+        const cl_double zero = 0.0;
+        GPDM_CL_TRY(clEnqueueFillBuffer(s->ctx.queue, *out, &zero, sizeof zero, 0, bytes, 0,
+                                        NULL, NULL));
+    }
     s->nbuf++;
     s->bytes += bytes;
 fail:
@@ -853,15 +1222,30 @@ static int open_device(clb *s, const gpdm_backend_opts *opts, gpdm_err *err)
     s->serialize = (s->ctx.info.type & CL_DEVICE_TYPE_CPU) != 0;
     const char *ov = getenv("GPDM_CL_OVERLAP");
     if (ov && (!strcmp(ov, "0") || !strcmp(ov, "1"))) s->serialize = ov[0] == '0';
+    s->form = (s->ctx.info.type & CL_DEVICE_TYPE_CPU) ? CLB_FORM_CPU : CLB_FORM_WG;
+    const char *fm = getenv("GPDM_CL_OBJ_FORM");
+    if (fm && *fm) {
+        if (!strcmp(fm, "cpu"))
+            s->form = CLB_FORM_CPU;
+        else if (!strcmp(fm, "wg"))
+            s->form = CLB_FORM_WG;
+        else
+            return gpdm_err_set(err, GPDM_ERR_INVALID,
+                                "GPDM_CL_OBJ_FORM='%s': want 'cpu' or 'wg'", fm);
+    }
+    s->cy_weighted = s->form == CLB_FORM_CPU;
     return GPDM_OK;
 }
 
 /* The eight kernels (four programs, built with s->defines once per ctx) into s->k_*, and the
  * exact work-group sizes that the local-memory kernels need, checked. */
+static int get_kernels_cpu(clb *s, gpdm_err *err);
+
 static int get_kernels(clb *s, gpdm_err *err)
 {
     int status;
     gpdm_cl_ctx *c = &s->ctx;
+    if (s->form == CLB_FORM_CPU) return get_kernels_cpu(s, err);
     if ((status = gpdm_cl_kernel_get(c, "kern_rbf.cl", NULL, "gpdm_kern_rbf", &s->k_rbf, err)) ||
         (status = gpdm_cl_kernel_get(c, "gemm.cl", s->defines, "gpdm_gemm", &s->k_gemm, err)) ||
         (status = gpdm_cl_kernel_get(c, "objective.cl", s->defines, "gpdm_obj_contract_y",
@@ -884,11 +1268,37 @@ static int get_kernels(clb *s, gpdm_err *err)
     return GPDM_OK;
 }
 
+/* The CPU form's kernels: its own program, gemm.cl's v8tn product, the gather and the
+ * dL/dX assembly of the work-group form (their shapes suit both). */
+static int get_kernels_cpu(clb *s, gpdm_err *err)
+{
+    int status;
+    gpdm_cl_ctx *c = &s->ctx;
+    const char *oc = "objective_cpu.cl";
+    if ((status = gpdm_cl_kernel_get(c, "gemm.cl", s->defines, "gpdm_gemm_v8tn", &s->k_tn,
+                                     err)) ||
+        (status = gpdm_cl_kernel_get(c, oc, s->cdefines, "gpdm_obj_rbf_v8", &s->k_rbf8, err)) ||
+        (status = gpdm_cl_kernel_get(c, oc, s->cdefines, "gpdm_obj_linrbf_v8", &s->k_xbuild8,
+                                     err)) ||
+        (status = gpdm_cl_kernel_get(c, oc, s->cdefines, "gpdm_obj_contract_y_v8", &s->k_cy8,
+                                     err)) ||
+        (status = gpdm_cl_kernel_get(c, oc, s->cdefines, "gpdm_obj_contract_x_v8", &s->k_cx8,
+                                     err)) ||
+        (status = gpdm_cl_kernel_get(c, oc, s->cdefines, "gpdm_obj_sdot", &s->k_sdot, err)) ||
+        (status = gpdm_cl_kernel_get(c, "objective.cl", s->defines, "gpdm_obj_assemble_gx",
+                                     &s->k_asm, err)) ||
+        (status = gpdm_cl_kernel_get(c, "kern_linrbf.cl", s->defines, "gpdm_linrbf_gather",
+                                     &s->k_gather, err)))
+        return status;
+    return GPDM_OK;
+}
+
 /* Local sizes that the kernels and device accept: s->l_build (2-D builds), s->l_row_rbf
- * (contract_y), s->l_rows (gather, contract_x, assemble). */
+ * (contract_y), s->l_rows (gather, contract_x, assemble; only this one in the CPU form). */
 static int choose_local_sizes(clb *s, gpdm_err *err)
 {
     int status;
+    if (s->form == CLB_FORM_CPU) return local_1d(s, s->k_asm, CLB_ROW_WG, &s->l_rows, err);
     /* 2-D builds: BUILD_WG0 x BUILD_WG1, halved (columns first) to fit both kernels */
     size_t w0 = 0, w1 = 0, lim = 0;
     if ((status = local_1d(s, s->k_rbf, CLB_BUILD_WG0 * CLB_BUILD_WG1, &w0, err)) ||
@@ -913,7 +1323,8 @@ static int choose_local_sizes(clb *s, gpdm_err *err)
 }
 
 /* The host block s->hmem, zeroed: K_Y, K_X (factor, then inverse, in place), scratch, the
- * results (after dL/dX at the offsets s->r_*), W^2, w, w's active mask. */
+ * results (after dL/dX at the offsets s->r_*), W^2, w, w's active mask; in the CPU form also
+ * Y (ld N), Y W and K_X's scratch. */
 static int alloc_host(clb *s, gpdm_err *err)
 {
     const size_t N = (size_t)s->N, D = (size_t)s->D, q = (size_t)s->q, Nd = (size_t)s->Nd;
@@ -923,7 +1334,8 @@ static int alloc_host(clb *s, gpdm_err *err)
     s->r_sy = s->r_trx + q;
     s->r_sx = s->r_sy + 3;
     s->r_n = s->r_sx + 4;
-    const size_t nh = N * N + Nd * Nd + (N > Nd ? N : Nd) + s->r_n + 3 * D;
+    const size_t ncpu = s->form == CLB_FORM_CPU ? 2 * N * D + Nd : 0; /* hY, hYw, hscr2 */
+    const size_t nh = N * N + Nd * Nd + (N > Nd ? N : Nd) + s->r_n + 3 * D + ncpu;
     s->hmem = malloc(nh * dsz);
     if (!s->hmem)
         return gpdm_err_set(err, GPDM_ERR_NOMEM, "objective (cl): out of memory (N=%zu)", N);
@@ -935,7 +1347,12 @@ static int alloc_host(clb *s, gpdm_err *err)
     s->hres = m; m += s->r_n;
     s->hw2 = m; m += D;
     s->hwv = m; m += D;
-    s->hwact = m;
+    s->hwact = m; m += D;
+    if (ncpu) {
+        s->hY = m; m += N * D;
+        s->hYw = m; m += N * D;
+        s->hscr2 = m;
+    }
     return GPDM_OK;
 }
 
@@ -947,6 +1364,7 @@ static int create_buffers(clb *s, gpdm_err *err)
     const size_t N = (size_t)s->N, D = (size_t)s->D, q = (size_t)s->q, Nd = (size_t)s->Nd;
     const size_t dsz = sizeof(double);
     const cl_mem_flags RW = CL_MEM_READ_WRITE, RO = CL_MEM_READ_ONLY;
+    const int cpu = s->form == CLB_FORM_CPU; /* no G_X (formed in its contraction); Y W */
     if ((status = mkbuf(s, &s->dX, N * q * dsz, RO, "X", err)) ||
         (status = mkbuf(s, &s->dY, N * D * dsz, RO, "Y", err)) ||
         (status = mkbuf(s, &s->dKy, N * N * dsz, RW, "K_Y", err)) ||
@@ -964,7 +1382,8 @@ static int create_buffers(clb *s, gpdm_err *err)
         (status = mkbuf(s, &s->dKx, Nd * Nd * dsz, RW, "K_X", err)) ||
         (status = mkbuf(s, &s->dRx, Nd * Nd * dsz, RW, "K_X (RBF part)", err)) ||
         (status = mkbuf(s, &s->dKxi, Nd * Nd * dsz, RO, "K_X^-1", err)) ||
-        (status = mkbuf(s, &s->dGx, Nd * Nd * dsz, RW, "G_X", err)) ||
+        (status = mkbuf(s, &s->dGx, cpu ? 0 : Nd * Nd * dsz, RW, "G_X", err)) ||
+        (status = mkbuf(s, &s->dYw, cpu ? N * D * dsz : 0, RO, "Y W", err)) ||
         (status = mkbuf(s, &s->dBx, Nd * q * dsz, RW, "K_X^-1 X_out", err)) ||
         (status = mkbuf(s, &s->ddU, Nd * 2 * q * dsz, RW, "dL/dU", err)) ||
         (status = mkbuf(s, &s->dPx, Nd * 4 * dsz, RW, "partials X", err)) ||
@@ -1007,6 +1426,7 @@ static int upload_constants(clb *s, const gpdm_obj_problem *p, gpdm_err *err)
     }
     for (size_t k = 0; k < D; k++)
         memcpy(ytmp + k * N, p->Y + k * (size_t)p->ldy, N * dsz);
+    if (s->hY) memcpy(s->hY, ytmp, N * D * dsz);
     int *pt = itmp, *pof = itmp + Nd, *role = pof + N;
     pair_tables(p, pt, pof, role);
     GPDM_CL_TRY(clEnqueueWriteBuffer(c->queue, s->dY, CL_TRUE, 0, N * D * dsz, ytmp, 0, NULL,
@@ -1038,18 +1458,22 @@ int gpdm_obj_backend_cl_create(gpdm_obj_backend *b, const gpdm_backend_opts *opt
     s->S = p->S;
     s->Nd = p->N - 2 * p->S;
     if ((status = parse_gemm_tile(s, err))) return status;
-    snprintf(s->defines, sizeof s->defines, "GEMM_TS=%d GEMM_WPT=%d ROW_WG=%d RED_WG=%d",
-             s->gemm_ts, s->gemm_wpt, CLB_ROW_WG, CLB_RED_WG);
+    snprintf(s->defines, sizeof s->defines,
+             "GEMM_TS=%d GEMM_WPT=%d ROW_WG=%d RED_WG=%d GEMM_TN_R=%d GEMM_TN_C=%d "
+             "GEMM_TN_W=%d",
+             s->gemm_ts, s->gemm_wpt, CLB_ROW_WG, CLB_RED_WG, CLB_TN_R, CLB_TN_C, CLB_TN_W);
+    snprintf(s->cdefines, sizeof s->cdefines, "%s OBJ_NB=%d OBJ_Q=%d", s->defines, CLB_OBJ_NB,
+             s->q);
     if ((status = open_device(s, opts, err)) || (status = get_kernels(s, err)) ||
         (status = choose_local_sizes(s, err)) || (status = alloc_host(s, err)) ||
         (status = create_buffers(s, err)) || (status = upload_constants(s, p, err)))
         return status; /* b->state is released by gpdm_obj_backend_free -> cl_free */
     const gpdm_cl_ctx *c = &s->ctx;
     snprintf(b->describe, sizeof b->describe,
-             "OpenCL %.96s (%.64s), fp64; %d device buffers, %.1f MiB; gemm tile %d:%d; K^-1 "
-             "via host LAPACKE",
-             c->info.name, c->platform_name, s->nbuf, (double)s->bytes / 1048576.0, s->gemm_ts,
-             s->gemm_wpt);
+             "OpenCL %.96s (%.64s), fp64; %s form; %d device buffers, %.1f MiB; gemm tile "
+             "%d:%d; K^-1 via host LAPACKE",
+             c->info.name, c->platform_name, form_name[s->form], s->nbuf,
+             (double)s->bytes / 1048576.0, s->gemm_ts, s->gemm_wpt);
     if (opts && opts->verbose) fprintf(stderr, "gpdm: objective backend: %s\n", b->describe);
     return GPDM_OK;
 }
