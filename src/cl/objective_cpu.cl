@@ -212,3 +212,16 @@ __kernel void gpdm_obj_sdot(const int n, const int ncols, __global const REAL *A
     }
     out[off + k] = acc;
 }
+
+/* S^T packed for gemm.cl's gpdm_gemm_p8 as its A (N x D in panels of 8 rows, k-major):
+ *   Sp[(p D + k) 8 + r] = S[k, 8p + r]      (S is D x n, ld D; rows past n are zero)
+ * one work-item per (k, p), k < D, p < ceil(n/8). */
+__kernel void gpdm_obj_pack_st(const int n, const int D, __global const REAL *S,
+                               __global REAL *Sp)
+{
+    const int k = (int)get_global_id(0), p = (int)get_global_id(1);
+    if (k >= D || p * 8 >= n) return;
+    REAL t[8];
+    for (int r = 0; r < 8; r++) t[r] = 8 * p + r < n ? S[GPDM_CM(k, 8 * p + r, D)] : (REAL)0;
+    vstore8(vload8(0, t), 0, Sp + ((size_t)p * (size_t)D + (size_t)k) * 8);
+}

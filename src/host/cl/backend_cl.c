@@ -37,7 +37,8 @@
  *           is idle meanwhile, so the two cores are the host's), K^-1 up
  *   device  S = W Y^T K_Y^-1 (D x N; gemm.cl's gpdm_gemm_v8tn, vectors over k) with Y W
  *           made on the host; w_k^2 diag(Y^T K_Y^-1 Y)_k as sum_i (Y W)_ik S_ki; G_Y =
- *           D/2 K_Y^-1 - 1/2 S^T S (v8tn); B_X = K_X^-1 X_out (v8tn); the contractions by
+ *           D/2 K_Y^-1 - 1/2 S^T S in place over K_Y^-1 (S^T packed, gemm_p8); B_X =
+ *           K_X^-1 X_out (v8tn); the contractions by
  *           row blocks, G_X formed inside the X-side one (no N_d x N_d product or buffer);
  *           reductions one work-item per column; the same dL/dX assembly
  *   host    the same scalar terms.
@@ -72,6 +73,7 @@
 #define CLB_TN_R 4
 #define CLB_TN_C 4
 #define CLB_TN_W 8
+#define CLB_P8_NB 6
 enum { CLB_FORM_WG = 0, CLB_FORM_CPU = 1 };
 static const char *const form_name[2] = {"wg", "cpu"};
 #define CLB_BUILD_WG0 16
@@ -104,14 +106,14 @@ typedef struct clb {
     int form;      /* CLB_FORM_WG or CLB_FORM_CPU (see FORMS above) */
     char defines[192], cdefines[224]; /* cdefines: objective_cpu.cl's (defines + OBJ_Q) */
     cl_kernel k_rbf, k_gemm, k_cy, k_coldot, k_asm, k_gather, k_xbuild, k_cx;
-    cl_kernel k_rbf8, k_xbuild8, k_cy8, k_cx8, k_sdot, k_tn; /* the CPU form's */
+    cl_kernel k_rbf8, k_xbuild8, k_cy8, k_cx8, k_sdot, k_tn, k_p8, k_pack; /* the CPU form's */
     size_t l_build[2], l_row_rbf, l_rows; /* local sizes (build 2-D, 1-D row kernels) */
     /* device buffers */
     cl_mem dX, dY, dKy, dKyi, dBy, dGy, dw2, dgXy, dPy;
     cl_mem dpt, dpof, drole;
     cl_mem dU, dXo, dKx, dRx, dKxi, dGx, dBx, ddU, dPx;
     cl_mem dres;
-    cl_mem dYw; /* CPU form: Y W (N x D), uploaded per evaluation */
+    cl_mem dYw, dSp; /* CPU form: Y W (N x D), uploaded per evaluation; S^T packed */
     int nbuf;
     size_t bytes;
     /* host buffers (one block) */
@@ -983,25 +985,67 @@ static int cpu_factor(clb *s, int xk, double *jy, double *ldy, double *jx, doubl
     return GPDM_OK;
 }
 
-/* Stage 3 of the CPU form, Y side (K_Y^-1 in hKy): S = W Y^T K_Y^-1 into dBy (D x N),
- * w_k^2 diag(Y^T K_Y^-1 Y) into the results; with the gradient G_Y = D/2 K_Y^-1 - 1/2 S^T S,
- * its contraction and the partials' column sums. */
+/* G = alpha A B + beta G in place (gemm.cl gpdm_gemm_p8, one batch): A M x K packed in panels
+ * of 8 rows, B K x N (ld ldb), G M x N (ld ldg). */
+static int p8(clb *s, int stage, int M, int N, int K, double alpha, cl_mem Ap, cl_mem B,
+              int ldb, double beta, cl_mem G, int ldg, gpdm_err *err)
+{
+    int status = GPDM_OK;
+    if (M == 0 || N == 0) return GPDM_OK;
+    cl_kernel k = s->k_p8;
+    const cl_int cM = M, cN = N, cK = K, cldb = ldb, cldg = ldg, zi = 0;
+    const cl_long zl = 0;
+    const cl_double ca = alpha, cb = beta;
+    ARG(k, 0, cM);
+    ARG(k, 1, cN);
+    ARG(k, 2, cK);
+    ARG(k, 3, ca);
+    ARG(k, 4, Ap);
+    ARG(k, 5, zl);
+    ARG(k, 6, zi);
+    ARG(k, 7, B);
+    ARG(k, 8, cldb);
+    ARG(k, 9, zl);
+    ARG(k, 10, cb);
+    ARG(k, 11, G);
+    ARG(k, 12, cldg);
+    ARG(k, 13, zl);
+    ARG(k, 14, zi);
+    ARG(k, 15, zi);
+    ARG(k, 16, G); /* Ct: unused (tpn 0) */
+    ARG(k, 17, zi);
+    const size_t global[3] = {ceil_div((size_t)M, 8), ceil_div((size_t)N, CLB_P8_NB), 1};
+    status = launch_any(s, k, 3, global, stage, err);
+fail:
+    return status;
+}
+
+/* Stage 3 of the CPU form, Y side (K_Y^-1 in hKy, uploaded into dGy): S = W Y^T K_Y^-1 into
+ * dBy (D x N), w_k^2 diag(Y^T K_Y^-1 Y) into the results; with the gradient S^T packed and
+ * G_Y = D/2 K_Y^-1 - 1/2 S^T S in place over K_Y^-1 (gemm_p8: vectors over rows, no
+ * horizontal sums for the short k = D), its contraction and the partials' column sums. */
 static int cpu_y_side(clb *s, const hyp *h, int with_grad, gpdm_err *err)
 {
     int status = GPDM_OK;
     const int N = s->N, D = s->D;
     const size_t szN = (size_t)N, dsz = sizeof(double);
-    if ((status = write_buf(s, s->dKyi, szN * szN * dsz, s->hKy, ST_UPLOAD_KINV, err)) ||
-        (status = tn(s, ST_GEMM_BY, D, N, N, 1.0, s->dYw, N, s->dKyi, N, 0.0, NULL, s->dBy, D,
+    if ((status = write_buf(s, s->dGy, szN * szN * dsz, s->hKy, ST_UPLOAD_KINV, err)) ||
+        (status = tn(s, ST_GEMM_BY, D, N, N, 1.0, s->dYw, N, s->dGy, N, 0.0, NULL, s->dBy, D,
                      err)) ||
         (status = sdot(s, N, D, s->dYw, 1, N, s->dBy, D, 1, s->r_cy, err)))
         return status;
     if (!with_grad) return GPDM_OK;
-    if ((status = tn(s, ST_GEMM_GY, N, N, D, -0.5, s->dBy, D, s->dBy, D, 0.5 * D, s->dKyi,
-                     s->dGy, N, err)))
+    cl_kernel k = s->k_pack;
+    const cl_int cn = N, cd = D;
+    ARG(k, 0, cn);
+    ARG(k, 1, cd);
+    ARG(k, 2, s->dBy);
+    ARG(k, 3, s->dSp);
+    const size_t gp[2] = {(size_t)D, ceil_div(szN, 8)};
+    if ((status = launch_any(s, k, 2, gp, ST_GEMM_GY, err)) ||
+        (status = p8(s, ST_GEMM_GY, N, N, D, -0.5, s->dSp, s->dBy, D, 0.5 * D, s->dGy, N, err)))
         return status;
-    cl_kernel k = s->k_cy8;
-    const cl_int cn = N;
+    k = s->k_cy8;
     const cl_double b2 = h->b[1];
     ARG(k, 0, cn);
     ARG(k, 1, s->dX);
@@ -1113,7 +1157,7 @@ static void cl_free(gpdm_obj_backend *b)
     cl_mem *all[] = {&s->dX,  &s->dY,  &s->dKy,  &s->dKyi, &s->dBy,  &s->dGy, &s->dw2,
                      &s->dgXy, &s->dPy, &s->dpt,  &s->dpof, &s->drole, &s->dU, &s->dXo,
                      &s->dKx, &s->dRx, &s->dKxi, &s->dGx,  &s->dBx,  &s->ddU, &s->dPx,
-                     &s->dres, &s->dYw};
+                     &s->dres, &s->dYw, &s->dSp};
     for (size_t i = 0; i < sizeof all / sizeof all[0]; i++)
         if (*all[i]) {
             clReleaseMemObject(*all[i]);
@@ -1277,6 +1321,8 @@ static int get_kernels_cpu(clb *s, gpdm_err *err)
     const char *oc = "objective_cpu.cl";
     if ((status = gpdm_cl_kernel_get(c, "gemm.cl", s->defines, "gpdm_gemm_v8tn", &s->k_tn,
                                      err)) ||
+        (status = gpdm_cl_kernel_get(c, "gemm.cl", s->defines, "gpdm_gemm_p8", &s->k_p8, err)) ||
+        (status = gpdm_cl_kernel_get(c, oc, s->cdefines, "gpdm_obj_pack_st", &s->k_pack, err)) ||
         (status = gpdm_cl_kernel_get(c, oc, s->cdefines, "gpdm_obj_rbf_v8", &s->k_rbf8, err)) ||
         (status = gpdm_cl_kernel_get(c, oc, s->cdefines, "gpdm_obj_linrbf_v8", &s->k_xbuild8,
                                      err)) ||
@@ -1368,7 +1414,7 @@ static int create_buffers(clb *s, gpdm_err *err)
     if ((status = mkbuf(s, &s->dX, N * q * dsz, RO, "X", err)) ||
         (status = mkbuf(s, &s->dY, N * D * dsz, RO, "Y", err)) ||
         (status = mkbuf(s, &s->dKy, N * N * dsz, RW, "K_Y", err)) ||
-        (status = mkbuf(s, &s->dKyi, N * N * dsz, RO, "K_Y^-1", err)) ||
+        (status = mkbuf(s, &s->dKyi, cpu ? 0 : N * N * dsz, RO, "K_Y^-1", err)) ||
         (status = mkbuf(s, &s->dBy, N * D * dsz, RW, "K_Y^-1 Y", err)) ||
         (status = mkbuf(s, &s->dGy, N * N * dsz, RW, "G_Y", err)) ||
         (status = mkbuf(s, &s->dw2, D * dsz, RO, "W^2", err)) ||
@@ -1384,6 +1430,8 @@ static int create_buffers(clb *s, gpdm_err *err)
         (status = mkbuf(s, &s->dKxi, Nd * Nd * dsz, RO, "K_X^-1", err)) ||
         (status = mkbuf(s, &s->dGx, cpu ? 0 : Nd * Nd * dsz, RW, "G_X", err)) ||
         (status = mkbuf(s, &s->dYw, cpu ? N * D * dsz : 0, RO, "Y W", err)) ||
+        (status = mkbuf(s, &s->dSp, cpu ? (N + 7) / 8 * 8 * D * dsz : 0, RW, "S^T packed",
+                        err)) ||
         (status = mkbuf(s, &s->dBx, Nd * q * dsz, RW, "K_X^-1 X_out", err)) ||
         (status = mkbuf(s, &s->ddU, Nd * 2 * q * dsz, RW, "dL/dU", err)) ||
         (status = mkbuf(s, &s->dPx, Nd * 4 * dsz, RW, "partials X", err)) ||
@@ -1460,8 +1508,9 @@ int gpdm_obj_backend_cl_create(gpdm_obj_backend *b, const gpdm_backend_opts *opt
     if ((status = parse_gemm_tile(s, err))) return status;
     snprintf(s->defines, sizeof s->defines,
              "GEMM_TS=%d GEMM_WPT=%d ROW_WG=%d RED_WG=%d GEMM_TN_R=%d GEMM_TN_C=%d "
-             "GEMM_TN_W=%d",
-             s->gemm_ts, s->gemm_wpt, CLB_ROW_WG, CLB_RED_WG, CLB_TN_R, CLB_TN_C, CLB_TN_W);
+             "GEMM_TN_W=%d GEMM_P8_NB=%d",
+             s->gemm_ts, s->gemm_wpt, CLB_ROW_WG, CLB_RED_WG, CLB_TN_R, CLB_TN_C, CLB_TN_W,
+             CLB_P8_NB);
     snprintf(s->cdefines, sizeof s->cdefines, "%s OBJ_NB=%d OBJ_Q=%d", s->defines, CLB_OBJ_NB,
              s->q);
     if ((status = open_device(s, opts, err)) || (status = get_kernels(s, err)) ||
