@@ -607,6 +607,18 @@ def main():
         R.w("- Dominant batched products at half the dgemm ceiling or better on PoCL: energy "
             "product stage best %.0f%% of dgemm (C = %d) -> %s." % (
                 100 * bb["gemm_stage_frac"], bb["C"], "met" if bb["gemm_stage_frac"] >= 0.5 else "not met"))
+    if obj.get("ref") and obj.get("cl"):  # issue 14: the OpenCL objective on the CPU device
+        refN = {r["N"]: fnum(r["median_ms"]) for r in obj["ref"]}
+        for r in obj["cl"]:
+            if r["N"] in ("316", "1000") and r["N"] in refN:
+                ratio = refN[r["N"]] / fnum(r["median_ms"])
+                wg = [w for w in obj.get("cl-wg", []) if w["N"] == r["N"]]
+                R.w("- Objective + gradient, cl >= 1.5x ref per evaluation at N = %s: ref %s ms, "
+                    "cl %s ms -> %.2fx%s -> %s."
+                    % (r["N"], fmt(refN[r["N"]], 2), fmt(fnum(r["median_ms"]), 2), ratio,
+                       " (the work-group form on the same device: %s ms, %.2fx)"
+                       % (fmt(fnum(wg[0]["median_ms"]), 2), refN[r["N"]] / fnum(wg[0]["median_ms"]))
+                       if wg else "", "met" if ratio >= 1.5 else "not met"))
     if obj.get("cl"):
         bo = max(obj["cl"], key=lambda r: fnum(r["frac_peak"]))
         R.w("- (For comparison, the whole objective evaluation on cl reaches at best %s%% of the "
