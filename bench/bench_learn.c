@@ -32,7 +32,19 @@
  *
  * --dump-y / --dump-x write the first clip's Y (N x D) and PCA start X (N x q) as CSV
  * (one row per frame, %.17g, no header), for peer_gpy.py to fit the identical numbers.
- * With --csv, stdout carries CSV only (the table goes to stderr). */
+ * With --csv, stdout carries CSV only (the table goes to stderr).
+ *
+ * OPTIMIZERS TO THE SAME L (--same-l; bench/README.md "Optimizers to the same L"):
+ *   bench_learn --same-l [--clips ...] [--subsample 2] [--iters 1000] [--lbfgs-cap 3000]
+ *               [--threads 1,2] [--csv]
+ * per clip (default: the quality benchmark's eight, 07_01 ... 124_01, every 2nd frame), the
+ * `gpdm learn` defaults on the ref backend: SCG runs to its cap (--iters); its final L is
+ * the target; then L-BFGS runs until its L first reaches the target (stopped there) or
+ * --lbfgs-cap iterations. Per run: the iteration and the evaluation count (deterministic)
+ * at which L first reached the target, the wall and process CPU seconds to there (all
+ * threads), and, for SCG, the whole run. Each at every --threads count (gpdm learn
+ * --threads: the runs must be identical, else "(runs differ!)"). Load average before and
+ * after each clip. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -219,7 +231,7 @@ static int run_case(clip *c, const char *mode, const char *backend, const char *
             gpdm_obj_problem p;
             gpdm_model_problem(&m, &p);
             gpdm_obj_backend *b = NULL;
-            gpdm_backend_opts o = {device, 0};
+            gpdm_backend_opts o = {device, 0, 0};
             if (gpdm_obj_backend_create("cl", &p, &o, &b, NULL) == GPDM_OK)
                 snprintf(r->describe, sizeof r->describe, "%s", gpdm_obj_backend_describe(b));
             gpdm_obj_backend_free(&b);
@@ -233,6 +245,219 @@ static int run_case(clip *c, const char *mode, const char *backend, const char *
     return rc;
 }
 
+/* ---- optimizers to the same L (--same-l) ------------------------------------------------ */
+
+static void load_avg(char *buf, size_t n)
+{
+    snprintf(buf, n, "?");
+    FILE *f = fopen("/proc/loadavg", "r");
+    if (!f) return;
+    if (!fgets(buf, (int)n, f)) snprintf(buf, n, "?");
+    fclose(f);
+    buf[strcspn(buf, "\n")] = '\0';
+    /* the three averages only */
+    int sp = 0;
+    for (char *c = buf; *c; c++)
+        if (*c == ' ' && ++sp == 3) *c = '\0';
+}
+
+typedef struct trace_ctx {
+    double target;            /* stop at the first L <= target (HUGE_VAL: never) */
+    int stop_at_target;
+    double t0, c0;            /* wall / CPU clock at the start of the run */
+    int hit_iter, hit_eval;   /* first iteration (and evaluations so far) with L <= target */
+    double hit_wall, hit_cpu;
+    int n;                    /* iterations recorded */
+    int cap;
+    double *f, *wall, *cpu;   /* per iteration 1..cap at [iteration - 1] */
+    int *ev;
+} trace_ctx;
+
+static int on_trace(void *ctx, const gpdm_learn_report *r)
+{
+    trace_ctx *t = ctx;
+    const double w = gpdm_bench_now() - t->t0, c = cpu_now() - t->c0;
+    if (r->iteration >= 1 && r->iteration <= t->cap) {
+        int k = r->iteration - 1;
+        t->f[k] = r->f, t->wall[k] = w, t->cpu[k] = c, t->ev[k] = r->n_eval;
+        if (r->iteration > t->n) t->n = r->iteration;
+    }
+    if (t->hit_iter < 0 && r->f <= t->target) {
+        t->hit_iter = r->iteration, t->hit_eval = r->n_eval, t->hit_wall = w, t->hit_cpu = c;
+        if (t->stop_at_target) return 1;
+    }
+    return 0;
+}
+
+typedef struct same_row {
+    const char *opt;
+    int threads;
+    int N;
+    int hit_iter, hit_eval;     /* -1: not reached */
+    double hit_wall, hit_cpu;
+    int iters, n_eval;          /* the whole run */
+    double wall, cpu, f_final;
+    const char *stop;
+} same_row;
+
+/* One learning run of clip c with optimizer opt at threads, stopping at target when
+ * stop_at_target. Fills r; the trace of L per iteration is left in t. */
+static int same_run(clip *c, int subsample, const char *opt, int threads, int cap, double target,
+                    int stop_at_target, trace_ctx *t, same_row *r)
+{
+    gpdm_learn_settings set;
+    settings_for(&set, "gpdm", "ref", NULL, cap, 0);
+    set.subsample = subsample;
+    set.threads = threads;
+    snprintf(set.optimizer, sizeof set.optimizer, "%s", opt);
+    const gpdm_motion *mots[1] = {c->mot};
+    gpdm_err err = {0};
+    gpdm_model m;
+    gpdm_model_init(&m);
+    int rc = gpdm_learn_init(&m, &c->skel, mots, 1, &set, &err);
+    if (rc) {
+        fprintf(stderr, "bench_learn: %s: %s\n", c->name, err.msg);
+        gpdm_model_free(&m);
+        return rc;
+    }
+    t->target = target, t->stop_at_target = stop_at_target, t->cap = cap;
+    t->hit_iter = t->hit_eval = -1, t->n = 0;
+    gpdm_learn_result res;
+    t->c0 = cpu_now(), t->t0 = gpdm_bench_now();
+    rc = gpdm_learn_run(&m, on_trace, t, &res, &err);
+    const double wall = gpdm_bench_now() - t->t0, cpu = cpu_now() - t->c0;
+    if (rc == GPDM_ERR_CANCELLED && stop_at_target && t->hit_iter >= 0) rc = GPDM_OK;
+    if (rc) {
+        fprintf(stderr, "bench_learn: %s %s: %s (%s)\n", c->name, opt, gpdm_strerror(rc), err.msg);
+        gpdm_model_free(&m);
+        return rc;
+    }
+    memset(r, 0, sizeof *r);
+    r->opt = opt, r->threads = threads, r->N = m.N;
+    r->hit_iter = t->hit_iter, r->hit_eval = t->hit_eval;
+    r->hit_wall = t->hit_wall, r->hit_cpu = t->hit_cpu;
+    r->iters = res.iterations, r->n_eval = res.n_eval, r->wall = wall, r->cpu = cpu;
+    r->f_final = res.f_final;
+    r->stop = t->hit_iter >= 0 && stop_at_target ? "at-target" : gpdm_opt_strstatus(res.status);
+    gpdm_model_free(&m);
+    return GPDM_OK;
+}
+
+static void same_print(FILE *out, const char *clip, const same_row *r, double target, int cap,
+                       const char *note)
+{
+    char it[32], ev[32], wl[32], cp[32];
+    if (r->hit_iter >= 0) {
+        snprintf(it, sizeof it, "%d", r->hit_iter);
+        snprintf(ev, sizeof ev, "%d", r->hit_eval);
+        snprintf(wl, sizeof wl, "%.2f", r->hit_wall);
+        snprintf(cp, sizeof cp, "%.2f", r->hit_cpu);
+    } else {
+        snprintf(it, sizeof it, "> %d", cap);
+        snprintf(ev, sizeof ev, "-");
+        snprintf(wl, sizeof wl, "-");
+        snprintf(cp, sizeof cp, "-");
+    }
+    fprintf(out, "%-7s %4d %-6s %2d %14.4f %7s %7s %8s %8s %6d %6d %8.2f %8.2f %-10s%s\n", clip,
+            r->N, r->opt, r->threads, target, it, ev, wl, cp, r->iters, r->n_eval, r->wall,
+            r->cpu, r->stop, note);
+}
+
+/* 1 when two runs of one optimizer (other thread counts) are not identical. */
+static int same_differs(const same_row *a, const same_row *b)
+{
+    return a->hit_iter != b->hit_iter || a->hit_eval != b->hit_eval || a->iters != b->iters ||
+           a->n_eval != b->n_eval || memcmp(&a->f_final, &b->f_final, sizeof a->f_final);
+}
+
+static int same_l_main(clip *cl, int nclips, int subsample, int cap, int lbfgs_cap,
+                       const list *threads, int csv)
+{
+    FILE *out = csv ? stderr : stdout;
+    gpdm_bench_banner(out, NULL);
+    if (!getenv("OPENBLAS_NUM_THREADS")) openblas_set_num_threads(1);
+    fprintf(out, "# optimizers to the same L: ref backend, `gpdm learn` defaults, every %d%s "
+                 "frame; target = SCG's L after %d iterations; L-BFGS stopped when it first "
+                 "reaches it, at most %d iterations; %d OpenBLAS thread(s) per caller\n",
+            subsample, subsample == 1 ? "" : (subsample == 2 ? "nd" : "th"), cap, lbfgs_cap,
+            openblas_get_num_threads());
+    if (csv) {
+        static const char *const cols[] = {
+            "clip",        "N",          "optimizer", "threads",   "target_L", "iters_to_target",
+            "evals_to_target", "wall_s_to_target", "cpu_s_to_target", "reached", "iters",
+            "n_eval",      "wall_s",     "cpu_s",     "f_final",   "stop",     "identical",
+            "load_before", "load_after"};
+        gpdm_bench_csv_header(stdout, cols, (int)(sizeof cols / sizeof cols[0]));
+    }
+    fprintf(out, "\n%-7s %4s %-6s %2s %14s %7s %7s %8s %8s %6s %6s %8s %8s %-10s\n", "clip", "N",
+            "opt", "th", "target L", "iters", "evals", "wall s", "CPU s", "run it", "run ev",
+            "run wall", "run CPU", "stop");
+    fprintf(out, "%-7s %4s %-6s %2s %14s %7s %7s %8s %8s %6s %6s %8s %8s\n", "", "", "", "", "",
+            "to L", "to L", "to L", "to L", "", "", "", "");
+    const int maxcap = cap > lbfgs_cap ? cap : lbfgs_cap;
+    trace_ctx t;
+    memset(&t, 0, sizeof t);
+    t.f = malloc((size_t)maxcap * sizeof *t.f);
+    t.wall = malloc((size_t)maxcap * sizeof *t.wall);
+    t.cpu = malloc((size_t)maxcap * sizeof *t.cpu);
+    t.ev = malloc((size_t)maxcap * sizeof *t.ev);
+    if (!t.f || !t.wall || !t.cpu || !t.ev) {
+        free(t.f), free(t.wall), free(t.cpu), free(t.ev);
+        return 1;
+    }
+    int status = 0;
+    for (int ci = 0; ci < nclips; ci++) {
+        char lb[128], la[128];
+        load_avg(lb, sizeof lb);
+        same_row scg[MAXLIST], lbf[MAXLIST];
+        double target = NAN;
+        int ok = 1;
+        for (int ti = 0; ti < threads->n && ok; ti++) {
+            const int th = atoi(threads->item[ti]);
+            /* SCG to its cap; its final L (the best point's) is the target */
+            ok = !same_run(&cl[ci], subsample, "scg", th, cap, -HUGE_VAL, 0, &t, &scg[ti]);
+            if (!ok) break;
+            if (ti == 0) target = scg[0].f_final;
+            /* the first iteration at which SCG's own L reached its final value */
+            for (int k = 0; k < t.n; k++)
+                if (t.f[k] <= target) {
+                    scg[ti].hit_iter = k + 1, scg[ti].hit_eval = t.ev[k];
+                    scg[ti].hit_wall = t.wall[k], scg[ti].hit_cpu = t.cpu[k];
+                    break;
+                }
+            ok = !same_run(&cl[ci], subsample, "lbfgs", th, lbfgs_cap, target, 1, &t, &lbf[ti]);
+        }
+        load_avg(la, sizeof la);
+        if (!ok) {
+            status = 1;
+            continue;
+        }
+        for (int pass = 0; pass < 2; pass++) {
+            const same_row *rows = pass ? lbf : scg;
+            for (int ti = 0; ti < threads->n; ti++) {
+                const int same = ti == 0 || !same_differs(&rows[0], &rows[ti]);
+                same_print(out, cl[ci].name, &rows[ti], target, pass ? lbfgs_cap : cap,
+                           same ? "" : " (runs differ!)");
+                if (csv)
+                    gpdm_bench_csv_row(stdout,
+                                       "%s,%d,%s,%d,%.17g,%d,%d,%.6f,%.6f,%d,%d,%d,%.6f,%.6f,"
+                                       "%.17g,%s,%d,%s,%s",
+                                       cl[ci].name, rows[ti].N, rows[ti].opt, rows[ti].threads,
+                                       target, rows[ti].hit_iter, rows[ti].hit_eval,
+                                       rows[ti].hit_wall, rows[ti].hit_cpu, rows[ti].hit_iter >= 0,
+                                       rows[ti].iters, rows[ti].n_eval, rows[ti].wall,
+                                       rows[ti].cpu, rows[ti].f_final, rows[ti].stop, same, lb,
+                                       la);
+            }
+        }
+        fprintf(out, "#   %s: load average %s before, %s after\n", cl[ci].name, lb, la);
+        fflush(stdout);
+        fflush(out);
+    }
+    free(t.f), free(t.wall), free(t.cpu), free(t.ev);
+    return status;
+}
+
 static void usage(void)
 {
     fprintf(stderr,
@@ -240,7 +465,9 @@ static void usage(void)
             "                   [--device SPEC] [--modes gpdm,gplvm] [--gplvm-clips 07_01]\n"
             "                   [--reps 3] [--warmup-iters 5] [--iters 1000]\n"
             "                   [--gplvm-iters 300] [--csv] [--no-dgemm]\n"
-            "                   [--dump-y FILE] [--dump-x FILE] [--dump-only]\n");
+            "                   [--dump-y FILE] [--dump-x FILE] [--dump-only]\n"
+            "       bench_learn --same-l [--clips LIST] [--subsample 2] [--iters 1000]\n"
+            "                   [--lbfgs-cap 3000] [--threads 1,2] [--data DIR] [--csv]\n");
 }
 
 int main(int argc, char **argv)
@@ -254,7 +481,9 @@ int main(int argc, char **argv)
     list_parse("gpdm,gplvm", &modes);
     list_parse("07_01", &gclips);
     int reps = 3, warm = 5, iters = GPDM_LEARN_ITERS, giters = 300, csv = 0, dgemm = 1;
-    int dump_only = 0;
+    int dump_only = 0, same_l = 0, clips_given = 0, subsample = 0, lbfgs_cap = 3000;
+    list threads;
+    list_parse("1,2", &threads);
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
         const char *v = i + 1 < argc ? argv[i + 1] : NULL;
@@ -264,6 +493,21 @@ int main(int argc, char **argv)
             dir = v, i++;
         } else if (!strcmp(a, "--clips") && v) {
             bad = list_parse(v, &clips), i++;
+            clips_given = 1;
+        } else if (!strcmp(a, "--same-l")) {
+            same_l = 1;
+        } else if (!strcmp(a, "--threads") && v) {
+            bad = list_parse(v, &threads), i++;
+            for (int k = 0; !bad && k < threads.n; k++)
+                bad = !gpdm_parse_int(threads.item[k], &lv) || lv < 1 || lv > 64;
+        } else if ((!strcmp(a, "--subsample") || !strcmp(a, "--lbfgs-cap")) && v) {
+            if (!gpdm_parse_int(v, &lv) || lv < 1 || lv > 100000000)
+                bad = 1;
+            else if (!strcmp(a, "--subsample"))
+                subsample = (int)lv;
+            else
+                lbfgs_cap = (int)lv;
+            i++;
         } else if (!strcmp(a, "--backends") && v) {
             bad = list_parse(v, &backends), i++;
         } else if (!strcmp(a, "--modes") && v) {
@@ -320,6 +564,14 @@ int main(int argc, char **argv)
             return 2;
         }
 
+    if (same_l && !clips_given)
+        list_parse("07_01,07_02,07_05,10_01,10_03,16_01,16_05,124_01", &clips);
+    if (same_l && subsample == 0) subsample = 2;
+    if (subsample == 0) subsample = 1;
+    if (!same_l && subsample != 1) {
+        fprintf(stderr, "bench_learn: --subsample is for --same-l\n");
+        return 2;
+    }
     FILE *out = csv ? stderr : stdout;
     clip cl[MAXLIST];
     gpdm_err err = {0};
@@ -330,6 +582,11 @@ int main(int argc, char **argv)
             for (int j = 0; j <= i; j++) clip_free(&cl[j]);
             return 1;
         }
+    }
+    if (same_l) {
+        int st = same_l_main(cl, clips.n, subsample, iters, lbfgs_cap, &threads, csv);
+        for (int i = 0; i < clips.n; i++) clip_free(&cl[i]);
+        return st;
     }
     if (dump_y || dump_x) {
         gpdm_learn_settings set;

@@ -3,6 +3,7 @@
  *
  *   bench_objective [--sizes N1,N2,...] [--D 50] [--q 3] [--seqs 1] [--reps 20] [--warmup 3]
  *                   [--device SPEC] [--profile] [--csv] [--no-dgemm] [--seed 1]
+ *                   [--inducing M1,M2,...] [--exact-max N] [--no-cl]
  *
  * Data: synthetic, of the size of CMU 07_01 by default (N = 316 frames, D = 50 pose
  * channels, q = 3): X is a noisy closed loop in R^q (a walk cycle's shape), Y a random
@@ -27,7 +28,12 @@
  * The ceiling is cblas_dgemm (OpenBLAS) on 1024^3 measured in the same run; "of peak" is
  * achieved GFLOP/s over that rate. With --profile the cl backend's per-stage times (CL
  * profiling events for device commands, host timers for the LAPACKE part) are printed.
- * With --csv, stdout carries CSV only (the table goes to stderr). */
+ * With --csv, stdout carries CSV only (the table goes to stderr).
+ * --inducing M1,M2,...: after the exact rows, one row per M of the sparse DTC objective
+ * (backend "sparse", model/gpdm_sparse.h; rows "dtcM"), its nominal FLOP count
+ * flops_sparse below, its speed-up over ref and |L_sparse - L_ref| / |L_ref| when ref ran.
+ * --exact-max N: no ref / cl rows for sizes above N (their N x N matrices: 10 000 frames
+ * need 6 N^2 doubles = 4.8 GB and minutes per evaluation). --no-cl: no cl rows. */
 #include <math.h>
 #include <cblas.h>
 #include <stdio.h>
@@ -54,6 +60,23 @@ static double flops_eval(double N, double D, double q, double S)
     f += 3 * N + 4 * Nd + 10 * N * q;
     return f;
 }
+
+/* Nominal FLOPs of one sparse (DTC) evaluation with gradient, m = min(M, N) and
+ * mx = min(M, Nd) inducing points (gpdm_sparse.c's header): per GP 5 n m^2 + 6 n m d and
+ * about 3.3 m^3, the kernel builds as the exact count's per entry, the contraction 4 n m q
+ * (the dynamics GP's 8 n m Q: RBF and linear part) plus 6 n m. */
+static double flops_sparse(double N, double D, double q, double S, double M)
+{
+    const double Nd = N - 2 * S, Q = 2 * q, m = M < N ? M : N, mx = M < Nd ? M : Nd;
+    double f = 5 * N * m * m + 6 * N * m * D + 3.3 * m * m * m;
+    f += N * m * (3 * q + 3) + N * m * (6 + 4 * q);
+    f += 5 * Nd * mx * mx + 6 * Nd * mx * q + 3.3 * mx * mx * mx;
+    f += Nd * mx * (5 * Q + 6) + Nd * mx * (6 + 8 * Q);
+    return f;
+}
+
+/* opts.inducing of the next backend created (the sparse rows) */
+static int bench_inducing = 0;
 
 static double urand(unsigned long long *s)
 {
@@ -135,11 +158,21 @@ static int run_backend(const char *name, bdata *d, const char *device, int warm,
 {
     memset(r, 0, sizeof *r);
     r->backend = name;
-    gpdm_backend_opts o = {device, 0};
+    gpdm_backend_opts o = {device, 0, bench_inducing};
     gpdm_obj_backend *b = NULL;
     gpdm_err err = {0};
     double t0 = gpdm_bench_now();
-    int st = gpdm_obj_backend_create(name, &d->p, &o, &b, &err);
+    /* "cl-wg": the cl backend in its work-group form (backend_cl.c FORMS) */
+    /* "ref-2t": the reference with its dynamics side on a second thread (gpdm_objective.h) */
+    const int wg = !strcmp(name, "cl-wg"), r2 = !strcmp(name, "ref-2t");
+    if (wg) setenv("GPDM_CL_OBJ_FORM", "wg", 1);
+    int st = gpdm_obj_backend_create(wg ? "cl" : r2 ? "ref" : name, &d->p, &o, &b, &err);
+    if (wg) unsetenv("GPDM_CL_OBJ_FORM");
+    if (!st && r2 && gpdm_obj_backend_set_threads(b, 2) != 2) {
+        fprintf(stderr, "bench: ref-2t: the reference did not take 2 threads\n");
+        gpdm_obj_backend_free(&b);
+        return GPDM_ERR_INVALID;
+    }
     r->create_ms = 1e3 * (gpdm_bench_now() - t0);
     if (st) {
         fprintf(stderr, "bench: %s backend: %s (%s)\n", name, gpdm_strerror(st), err.msg);
@@ -188,8 +221,10 @@ static void usage(void)
     fprintf(stderr,
             "usage: bench_objective [--sizes N1,N2,...] [--D 50] [--q 3] [--seqs 1] [--reps 20]\n"
             "                       [--warmup 3] [--device SPEC] [--profile] [--csv]\n"
-            "                       [--no-dgemm] [--seed 1]\n"
-            "  defaults: --sizes 316 (CMU 07_01: N 316, D 50, q 3), 1 sequence, 20 repeats\n");
+            "                       [--no-dgemm] [--seed 1] [--inducing M1,M2,...]\n"
+            "                       [--exact-max N] [--no-cl]\n"
+            "  defaults: --sizes 316 (CMU 07_01: N 316, D 50, q 3), 1 sequence, 20 repeats\n"
+            "  --inducing: sparse DTC rows for each M; --exact-max: no ref/cl rows above N\n");
 }
 
 int main(int argc, char **argv)
@@ -198,7 +233,7 @@ int main(int argc, char **argv)
      * ceiling describe the configuration users get; OPENBLAS_NUM_THREADS overrides */
     if (!getenv("OPENBLAS_NUM_THREADS")) openblas_set_num_threads(1);
     int sizes[32], nsizes = 0, D = 50, q = 3, S = 1, reps = 20, warm = 3, csv = 0, prof = 0;
-    int dgemm = 1;
+    int dgemm = 1, ind[16], nind = 0, exact_max = 1 << 30, no_cl = 0;
     unsigned long long seed = 1;
     const char *device = NULL;
     for (int i = 1; i < argc; i++) {
@@ -225,6 +260,17 @@ int main(int argc, char **argv)
             device = v, i++;
         } else if (!strcmp(a, "--seed") && v) {
             seed = strtoull(v, NULL, 10), i++;
+        } else if (!strcmp(a, "--inducing") && v) {
+            char *dup = strdup(v), *save = NULL;
+            for (char *t = strtok_r(dup, ",", &save); t && nind < 16;
+                 t = strtok_r(NULL, ",", &save))
+                ind[nind++] = atoi(t);
+            free(dup);
+            i++;
+        } else if (!strcmp(a, "--no-cl")) {
+            no_cl = 1;
+        } else if (!strcmp(a, "--exact-max") && v) {
+            exact_max = atoi(v), i++;
         } else if (!strcmp(a, "--csv")) {
             csv = 1;
         } else if (!strcmp(a, "--profile")) {
@@ -237,6 +283,11 @@ int main(int argc, char **argv)
         }
     }
     if (nsizes == 0) sizes[nsizes++] = 316;
+    for (int k = 0; k < nind; k++)
+        if (ind[k] < 1) {
+            usage();
+            return 2;
+        }
     if (reps < 1 || warm < 0 || D < 1 || q < 1 || S < 1) {
         usage();
         return 2;
@@ -260,7 +311,7 @@ int main(int argc, char **argv)
                                            "frac_peak", "f"};
         gpdm_bench_csv_header(stdout, cols, 16);
     }
-    int rc = 0, banner_dev = 0;
+    int rc = 0, banner_dev = 0, cl_cpu_form = 0;
     for (int k = 0; k < nsizes; k++) {
         const int N = sizes[k];
         bdata d;
@@ -271,34 +322,46 @@ int main(int argc, char **argv)
         double *grad = malloc(sizeof(double) * gpdm_obj_nparams(&d.p));
         double *gref = malloc(sizeof(double) * gpdm_obj_nparams(&d.p));
         if (!grad || !gref) return 1;
+        if (!banner_dev && no_cl) {
+            banner_dev = 1;
+            fprintf(out, "\n%5s %3s %2s %-6s %10s %10s %10s %9s %9s %9s %8s %s\n", "N", "D", "q",
+                    "be", "create ms", "median ms", "min ms", "IQR ms", "MFLOP", "GFLOP/s",
+                    "of peak", "note");
+        }
         if (!banner_dev) {
             gpdm_obj_backend *b = NULL;
-            gpdm_backend_opts o = {device, 0};
-            if (gpdm_obj_backend_create("cl", &d.p, &o, &b, NULL) == GPDM_OK)
+            gpdm_backend_opts o = {device, 0, 0};
+            if (gpdm_obj_backend_create("cl", &d.p, &o, &b, NULL) == GPDM_OK) {
                 fprintf(out, "# device: %s\n", gpdm_obj_backend_describe(b));
+                cl_cpu_form = strstr(gpdm_obj_backend_describe(b), "cpu form") != NULL;
+            }
             gpdm_obj_backend_free(&b);
             banner_dev = 1;
-            fprintf(out, "\n%5s %3s %2s %-4s %10s %10s %10s %9s %9s %9s %8s %s\n", "N", "D", "q",
+            fprintf(out, "\n%5s %3s %2s %-6s %10s %10s %10s %9s %9s %9s %8s %s\n", "N", "D", "q",
                     "be", "create ms", "median ms", "min ms", "IQR ms", "MFLOP", "GFLOP/s",
                     "of peak", "note");
         }
         const double F = flops_eval(N, D, q, S);
-        result r[2];
-        const char *names[2] = {"ref", "cl"};
-        for (int bi = 0; bi < 2; bi++) {
+        /* ref, cl (the device's form), when that is the CPU form cl-wg beside it, and the
+         * reference on two threads */
+        result r[4];
+        const char *names[4] = {"ref", "cl", "cl-wg", "ref-2t"};
+        double gmax = 0, werr = 0;
+        const size_t n = gpdm_obj_nparams(&d.p);
+        for (int bi = 0; bi < 4; bi++) {
+            memset(&r[bi], 0, sizeof r[bi]);
+            if (N > exact_max || ((bi == 1 || bi == 2) && no_cl) || (bi == 2 && !cl_cpu_form))
+                continue;
             if (run_backend(names[bi], &d, device, warm, reps, 0, bi ? grad : gref, &r[bi],
                             out))
                 rc = 1;
+            if (bi == 1 && r[0].ok && r[1].ok) { /* sanity: cl agrees with ref at this theta */
+                for (size_t i = 0; i < n; i++) gmax = fmax(gmax, fabs(gref[i]));
+                for (size_t i = 0; i < n; i++)
+                    werr = fmax(werr, fabs(grad[i] - gref[i]) / (fabs(gref[i]) + 1e-3 * gmax));
+            }
         }
-        /* sanity: cl agrees with ref at this theta */
-        double gmax = 0, werr = 0;
-        const size_t n = gpdm_obj_nparams(&d.p);
-        if (r[0].ok && r[1].ok) {
-            for (size_t i = 0; i < n; i++) gmax = fmax(gmax, fabs(gref[i]));
-            for (size_t i = 0; i < n; i++)
-                werr = fmax(werr, fabs(grad[i] - gref[i]) / (fabs(gref[i]) + 1e-3 * gmax));
-        }
-        for (int bi = 0; bi < 2; bi++) {
+        for (int bi = 0; bi < 4; bi++) {
             if (!r[bi].ok) continue;
             const double g = F / r[bi].st.median * 1e-9;
             char note[128] = "";
@@ -309,7 +372,7 @@ int main(int argc, char **argv)
             if (r[bi].jy > 0 || r[bi].jx > 0)
                 snprintf(note + strlen(note), sizeof note - strlen(note), " jitter %g/%g",
                          r[bi].jy, r[bi].jx);
-            fprintf(out, "%5d %3d %2d %-4s %10.1f %10.3f %10.3f %9.3f %9.2f %9.2f %7.1f%% %s\n",
+            fprintf(out, "%5d %3d %2d %-6s %10.1f %10.3f %10.3f %9.3f %9.2f %9.2f %7.1f%% %s\n",
                     N, D, q, names[bi], r[bi].create_ms, 1e3 * r[bi].st.median,
                     1e3 * r[bi].st.min, 1e3 * r[bi].st.iqr, F * 1e-6, g, 100.0 * g / peak, note);
             if (csv)
@@ -319,6 +382,33 @@ int main(int argc, char **argv)
                                    1e3 * r[bi].st.median, 1e3 * r[bi].st.q1,
                                    1e3 * r[bi].st.q3, 1e3 * r[bi].st.iqr, F * 1e-6, g, peak,
                                    g / peak, r[bi].f);
+        }
+        for (int k = 0; k < nind; k++) { /* the sparse rows */
+            result rs;
+            char nm[16];
+            snprintf(nm, sizeof nm, "dtc%d", ind[k]);
+            bench_inducing = ind[k];
+            int src = run_backend("sparse", &d, device, warm, reps, 0, grad, &rs, out);
+            bench_inducing = 0;
+            if (src) {
+                rc = 1;
+                continue;
+            }
+            const double Fs = flops_sparse(N, D, q, S, ind[k]);
+            const double g = Fs / rs.st.median * 1e-9;
+            char note[128] = "";
+            if (r[0].ok)
+                snprintf(note, sizeof note, "ref/dtc %.1fx; |L-L_ref|/|L_ref| %.1e",
+                         r[0].st.median / rs.st.median, fabs(rs.f - r[0].f) / fabs(r[0].f));
+            fprintf(out, "%5d %3d %2d %-6s %10.1f %10.3f %10.3f %9.3f %9.2f %9.2f %7.1f%% %s\n", N,
+                    D, q, nm, rs.create_ms, 1e3 * rs.st.median, 1e3 * rs.st.min,
+                    1e3 * rs.st.iqr, Fs * 1e-6, g, 100.0 * g / peak, note);
+            if (csv)
+                gpdm_bench_csv_row(stdout, "%d,%d,%d,%d,%s,%.3f,%.4f,%.4f,%.4f,%.4f,%.4f,%.3f,"
+                                           "%.3f,%.3f,%.4f,%.17g",
+                                   N, D, q, S, nm, rs.create_ms, 1e3 * rs.st.min,
+                                   1e3 * rs.st.median, 1e3 * rs.st.q1, 1e3 * rs.st.q3,
+                                   1e3 * rs.st.iqr, Fs * 1e-6, g, peak, g / peak, rs.f);
         }
         if (prof && r[1].ok) {
             result tmp;

@@ -43,6 +43,31 @@ grep -q "^learn.optimizer scg$" "$T/pl.gpdm" && grep -q "^learn.plateau_k 20$" "
 grep -q "^learn.optimizer lbfgs$" "$T/pl.gpdm" && grep -q "^learn.plateau_k 0$" "$T/pl.gpdm" \
   && grep -q "^iterations 30$" "$T/pl.gpdm" && ok || { bad "lbfgs, plateau off"; cat "$T/e"; }
 
+# --- the objective backend: auto picks by size and device, and the last line says which ---
+"$GPDM" learn -a "$A" -m "$M" --subsample 4 --iters 2 -o "$T/small.gpdm" 2>"$T/e" &&
+  grep -Eq "backend ref \(auto: N 79 < 200\)(, 2 threads)?\)$" "$T/e" && ok || { bad "auto, N 79: ref"; tail -1 "$T/e"; }
+OCL_ICD_VENDORS="$T/no-vendors" "$GPDM" learn -a "$A" -m "$M" --iters 2 -o "$T/nocl.gpdm" 2>"$T/e" &&
+  grep -Eq "backend ref \(auto: no usable OpenCL device\)(, 2 threads)?\)$" "$T/e" && ok ||
+  { bad "auto, N 316, no OpenCL platform: ref"; tail -1 "$T/e"; }
+"$GPDM" learn -a "$A" -m "$M" --iters 2 --backend ref -o "$T/ref.gpdm" 2>"$T/e" &&
+  grep -Eq "backend ref(, 2 threads)?\)$" "$T/e" && ok || { bad "--backend ref named"; tail -1 "$T/e"; }
+# the selected device: a CPU one (PoCL) gets ref, a GPU cl
+sel=$("$GPDM" devices --json 2>/dev/null | python3 -c 'import json, sys
+d = json.load(sys.stdin)
+for p in d["platforms"]:
+    for v in p["devices"]:
+        if v.get("selected") and v.get("fp64"): print(v["type"])' 2>/dev/null)
+if [ -n "$sel" ]; then
+  "$GPDM" learn -a "$A" -m "$M" --iters 2 -o "$T/big.gpdm" 2>"$T/e"
+  if [ "$sel" = CPU ]; then
+    grep -Eq "backend ref \(auto: the OpenCL device is a CPU\)(, 2 threads)?\)$" "$T/e" && ok ||
+      { bad "auto, N 316 on a CPU device: ref"; tail -1 "$T/e"; }
+  else
+    grep -q "backend cl (auto: N 316 >= 200, OpenCL GPU))$" "$T/e" && ok ||
+      { bad "auto, N 316 on a GPU: cl"; tail -1 "$T/e"; }
+  fi
+fi
+
 # --- the model part of gpdm info ---
 if "$GPDM" info "$T/model.gpdm" >"$T/i" 2>/dev/null && grep -q "terms of L" "$T/i"; then
   INFO=("$GPDM" info)

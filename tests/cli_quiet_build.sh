@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # cli_quiet_build: OpenCL kernel builds print nothing unless -v is given or a build fails
-# (cl/cl_program.h). A short `gpdm learn --backend cl` (it builds kern_rbf.cl, gemm.cl,
-# objective.cl, kern_linrbf.cl; PoCL 3.1 prints "15 warnings generated." for gemm.cl when
-# the build is not silenced) is run
+# (cl/cl_program.h). A short `gpdm learn --backend cl` in the objective's CPU form, the one
+# PoCL gets by default, pinned (GPDM_CL_OBJ_FORM=cpu) so the same four programs build on any
+# device (objective_cpu.cl, gemm.cl, objective.cl, kern_linrbf.cl; PoCL 3.1 prints "15
+# warnings generated." for gemm.cl when the build is not silenced) is run
 #   - with the embedded kernels, uncached (POCL_KERNEL_CACHE=0: PoCL compiles every time);
-#   - with a copy of src/cl (GPDM_CL_DIR) whose kern_rbf.cl carries a #warning on purpose,
+#   - with a copy of src/cl (GPDM_CL_DIR) whose objective_cpu.cl carries a #warning on purpose,
 #     so a warning is there whatever the driver or CPU, through a fresh PoCL kernel cache
 #     (the first run fills it, the second is served from it);
 # and checks: with -q, stderr is empty (no compiler chatter between or instead of gpdm's
@@ -35,14 +36,14 @@ CHATTER='warnings? generated|errors? generated|^(warning|error|note): |\.clh?:[0
 PURPOSE='cli_quiet_build: a warning on purpose'
 mkdir -p "$T/cl"
 cp "$GPDM_SRC"/src/cl/*.cl "$GPDM_SRC"/src/cl/*.clh "$T/cl/" || { echo "FAIL: copy src/cl"; exit 1; }
-printf '#warning "%s"\n' "$PURPOSE" >>"$T/cl/kern_rbf.cl"
+printf '#warning "%s"\n' "$PURPOSE" >>"$T/cl/objective_cpu.cl"
 
 # learn NAME [args...]: a 1-iteration OpenCL learning run, stderr in $T/NAME.err
 learn() {
   local name=$1
   shift
-  "$GPDM" learn -a "$D/cmu/07.asf" -m "$D/cmu/07_01.amc" --subsample 4 --iters 1 \
-    --backend cl -o "$T/$name.gpdm" "$@" >"$T/$name.out" 2>"$T/$name.err"
+  GPDM_CL_OBJ_FORM=cpu "$GPDM" learn -a "$D/cmu/07.asf" -m "$D/cmu/07_01.amc" --subsample 4 \
+    --iters 1 --backend cl -o "$T/$name.gpdm" "$@" >"$T/$name.out" 2>"$T/$name.err"
   echo $? >"$T/$name.rc"
 }
 rc_of() { cat "$T/$1.rc"; }
@@ -55,17 +56,17 @@ quiet() {
 verbose() {
   local name=$1 want=$2 n
   [ "$(rc_of "$name")" -eq 0 ] && ok || { bad "$name: exit $(rc_of "$name")"; head -20 "$T/$name.err"; }
-  for f in kern_rbf.cl gemm.cl objective.cl kern_linrbf.cl; do
+  for f in objective_cpu.cl gemm.cl objective.cl kern_linrbf.cl; do
     grep -q "^gpdm: kernel build log of $f (defines '.*', options '-cl-std=CL1.2', .*):$" \
       "$T/$name.err" && ok || { bad "$name: no build-log header for $f"; head -20 "$T/$name.err"; }
   done
   n=$(grep -c '^gpdm: kernel build log of ' "$T/$name.err")
   [ "$n" -eq 4 ] && ok || bad "$name: $n build-log headers, want 4 (one per program)"
   if [ "$want" = 1 ]; then
-    # the #warning in the log printed after kern_rbf.cl's header, before the next header
-    awk -v p="$PURPOSE" '/^gpdm: kernel build log of kern_rbf.cl /{s=1; next}
+    # the #warning in the log printed after objective_cpu.cl's header, before the next header
+    awk -v p="$PURPOSE" '/^gpdm: kernel build log of objective_cpu.cl /{s=1; next}
       /^gpdm: kernel build log of /{s=0} s && index($0, p){f=1} END{exit !f}' "$T/$name.err" &&
-      ok || { bad "$name: kern_rbf.cl's log lacks the #warning"; head -20 "$T/$name.err"; }
+      ok || { bad "$name: objective_cpu.cl's log lacks the #warning"; head -20 "$T/$name.err"; }
   fi
 }
 
@@ -109,11 +110,11 @@ if [ "$pocl" = 1 ]; then
 fi
 
 # --- a kernel that does not compile: the whole log, warnings included, without -v ---------
-cp "$T/cl/kern_rbf.cl" "$T/kern_rbf.good"
-printf '__kernel void cli_quiet_build_broken(__global double *K) { K[0] = 1.0 +* ; }\n' >>"$T/cl/kern_rbf.cl"
+cp "$T/cl/objective_cpu.cl" "$T/objective_cpu.good"
+printf '__kernel void cli_quiet_build_broken(__global double *K) { K[0] = 1.0 +* ; }\n' >>"$T/cl/objective_cpu.cl"
 GPDM_CL_DIR="$T/cl" POCL_KERNEL_CACHE=0 learn broken -q
 [ "$(rc_of broken)" -eq 1 ] && ok || bad "broken kernel: exit $(rc_of broken), want 1"
-grep -q "^gpdm: clBuildProgram (kern_rbf.cl, options '-cl-std=CL1.2'): CL_BUILD_PROGRAM_FAILURE (-11)$" \
+grep -q "^gpdm: clBuildProgram (objective_cpu.cl, options '-cl-std=CL1.2'): CL_BUILD_PROGRAM_FAILURE (-11)$" \
   "$T/broken.err" && ok || { bad "broken kernel: no 'gpdm: clBuildProgram (...)' line"; head -20 "$T/broken.err"; }
 grep -q 'build log' "$T/broken.err" && grep -q 'error' "$T/broken.err" && ok ||
   { bad "broken kernel: message without the build log's error"; head -20 "$T/broken.err"; }

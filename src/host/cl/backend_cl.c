@@ -1259,7 +1259,8 @@ static int parse_gemm_tile(clb *s, gpdm_err *err)
 
 /* Context and in-order queue on the selected device (opts->device, may be NULL) into s->ctx;
  * s->serialize: no host/device overlap on a CPU device, or as env GPDM_CL_OVERLAP says. */
-static int open_device(clb *s, const gpdm_backend_opts *opts, gpdm_err *err)
+static int open_device(gpdm_obj_backend *b, clb *s, const gpdm_backend_opts *opts,
+                       gpdm_err *err)
 {
     int status = gpdm_cl_ctx_init(&s->ctx, opts ? opts->device : NULL, err);
     if (status) return status;
@@ -1267,6 +1268,7 @@ static int open_device(clb *s, const gpdm_backend_opts *opts, gpdm_err *err)
     const char *ov = getenv("GPDM_CL_OVERLAP");
     if (ov && (!strcmp(ov, "0") || !strcmp(ov, "1"))) s->serialize = ov[0] == '0';
     s->form = (s->ctx.info.type & CL_DEVICE_TYPE_CPU) ? CLB_FORM_CPU : CLB_FORM_WG;
+    b->cpu_device = (s->ctx.info.type & CL_DEVICE_TYPE_CPU) != 0;
     const char *fm = getenv("GPDM_CL_OBJ_FORM");
     if (fm && *fm) {
         if (!strcmp(fm, "cpu"))
@@ -1513,7 +1515,7 @@ int gpdm_obj_backend_cl_create(gpdm_obj_backend *b, const gpdm_backend_opts *opt
              CLB_P8_NB);
     snprintf(s->cdefines, sizeof s->cdefines, "%s OBJ_NB=%d OBJ_Q=%d", s->defines, CLB_OBJ_NB,
              s->q);
-    if ((status = open_device(s, opts, err)) || (status = get_kernels(s, err)) ||
+    if ((status = open_device(b, s, opts, err)) || (status = get_kernels(s, err)) ||
         (status = choose_local_sizes(s, err)) || (status = alloc_host(s, err)) ||
         (status = create_buffers(s, err)) || (status = upload_constants(s, p, err)))
         return status; /* b->state is released by gpdm_obj_backend_free -> cl_free */

@@ -23,6 +23,7 @@ static void usage(FILE *f)
 {
     fprintf(f,
             "usage: gpdm learn -a SKEL.asf -m CLIP.amc [-m CLIP2.amc ...] -o MODEL [options]\n"
+            "       gpdm learn -a A.asf -m A_01.amc -a B.asf -m B_01.amc ... -o MODEL [options]\n"
             "       gpdm learn -m CLIP.bvh [-m CLIP2.bvh ...] -o MODEL [options]\n"
             "\n"
             "Learns a Gaussian process dynamical model (docs/gpdm-spec.md section 2) from the\n"
@@ -31,10 +32,10 @@ static void usage(FILE *f)
             "(text, docs/model-format.md; written to a temporary file and renamed).\n"
             "Progress (iteration, objective L, |gradient|_inf, step) goes to stderr.\n"
             "\n"
-            "  -a, --skeleton SKEL   ASF skeleton of AMC motions (default: SUBJECT.asf beside\n"
-            "                        SUBJECT_TRIAL.amc); BVH motions carry their own\n"
+            "  -a, --skeleton SKEL   ASF skeleton of the AMC motions after it (motions before\n"
+            "                        the first -a take the first; default: SUBJECT.asf beside\n"
+            "                        each SUBJECT_TRIAL.amc); BVH motions carry their own\n"
             "  -m, --motion FILE     training motion, .amc or .bvh; repeat for more sequences\n"
-            "                        (all on one skeleton)\n"
             "  -o, --output MODEL    model file to write\n"
             "  -d, --q-dim N         latent dimension q >= 1 (default 3)\n"
             "      --dofs SPEC       DOF set: 'default' (the paper's 50 of CMU's 62 channels,\n"
@@ -63,10 +64,23 @@ static void usage(FILE *f)
             CLI_STR(GPDM_LEARN_PLATEAU_K_SUGGESTED) "," CLI_STR(GPDM_LEARN_PLATEAU_TOL_SUGGESTED)
             " (raise --iters so the\n"
             "                        cap does not stop first); 'off' or 0: none (default off)\n"
-            "      --backend B       objective backend: ref (scalar C) or cl (OpenCL)\n"
-            "                        (default ref)\n"
+            "      --inducing M      sparse objective for long training sets (docs/sparse.md):\n"
+            "                        both GPs on M inducing points tied to M evenly spaced\n"
+            "                        frames (pairs), O(N M^2) per evaluation and no N x N\n"
+            "                        matrix; M >= 2q+1; M >= N frames falls back to the exact\n"
+            "                        objective with a note; 0: exact (default 0)\n"
+            "      --sparse FORM     with --inducing: dtc (projected process, default) or fitc\n"
+            "      --backend B       objective backend: auto, ref (scalar C) or cl (OpenCL);\n"
+            "                        auto (default): cl from 200 frames on when an OpenCL\n"
+            "                        GPU with fp64 opens, else ref (on a CPU device the\n"
+            "                        two-thread ref is faster); the last line says which\n"
+            "                        ran\n"
             "      --device SPEC     OpenCL device for --backend cl (default: GPDM_DEVICE or\n"
             "                        the first GPU)\n"
+            "      --threads N       host threads per evaluation of the ref backend: 1, or 2\n"
+            "                        (K_Y and K_X sides at once; more act as 2); the model is\n"
+            "                        bit-identical either way; auto (default): 2 when 2 or\n"
+            "                        more CPUs are online, else 1\n"
             "      --seed S          random seed, recorded in the model (default 1; learning\n"
             "                        itself is deterministic)\n"
             "      --fps F           frame rate of AMC motions (default 120); given, it\n"
@@ -80,11 +94,11 @@ static void usage(FILE *f)
             "      --resume[=FILE]   continue an interrupted run from FILE (default\n"
             "                        MODEL.ckpt; a finished model works too): the set-up comes\n"
             "                        from it (only -o, --iters, --gtol, --ftol, --backend,\n"
-            "                        --device and the checkpoint options may be given); the\n"
-            "                        iteration count continues, --iters stays the total; it\n"
-            "                        goes on from the best state so far with a fresh SCG\n"
-            "                        search direction, so it is close to, not bit-identical\n"
-            "                        with, an uninterrupted run\n"
+            "                        --device, --threads and the checkpoint options may be\n"
+            "                        given); the iteration count continues, --iters stays\n"
+            "                        the total; it goes on from the best state so far with a\n"
+            "                        fresh SCG search direction, so it is close to, not\n"
+            "                        bit-identical with, an uninterrupted run\n"
             "      --info MODEL      print the summary and every term of L of a saved MODEL\n"
             "                        (as 'gpdm info MODEL'; with --json as JSON) and exit\n"
             "      --json            with --info: JSON output\n"
@@ -93,6 +107,17 @@ static void usage(FILE *f)
             "                        cl, the OpenCL kernels' build logs (default: kernels\n"
             "                        build silently)\n"
             "  -h, --help            this help\n"
+            "\n"
+            "Several motions make one model with one training sequence each; they may come from\n"
+            "different skeletons (CMU subjects: the same bone names and DOFs, other bone\n"
+            "lengths): every motion is mapped onto the FIRST motion's skeleton, the model's -\n"
+            "joint angles as recorded, root translation times the ratio of the hip heights so\n"
+            "that strides fit the model's legs (src/host/mocap/mocap_retarget.h), e.g.\n"
+            "  gpdm learn -a 07.asf -m 07_01.amc -a 10.asf -m 10_03.amc -o walk_kick.gpdm\n"
+            "  gpdm learn -m 07_01.amc -m 10_03.amc -o walk_kick.gpdm   (each SUBJECT.asf)\n"
+            "Refused in one line naming both motions: skeletons with other joint names,\n"
+            "hierarchy, DOFs or axes, AMC mixed with BVH, other frame rates (--fps F sets one\n"
+            "rate for every motion). `gpdm crowd` spreads its agents over the sequences.\n"
             "\n"
             "Ctrl-C (SIGINT) or SIGTERM stops at the end of the current iteration, saves the\n"
             "checkpoint, prints where it is and how to resume, and exits 130 (143 for SIGTERM);\n"
@@ -231,13 +256,15 @@ static void test_hook(progress_ctx *pc)
 }
 
 typedef struct learn_job {
-    const char *skel, *out, *ckpt, *resume_from;
+    const char *const *skels; /* nmot: each motion's ASF (an entry NULL: guessed) */
+    const char *out, *ckpt, *resume_from;
     const char *const *motions;
     int nmot, fps_given, verbosity, ckpt_every, resume;
     const gpdm_learn_settings *set;
     int iters_given, gtol_given, ftol_given, backend_given, device_given;
     gpdm_model *rm;      /* resume: the loaded state (run_learning frees it) */
     gpdm_learn_ckpt rck; /* and its checkpoint block */
+    double *scale;       /* nmot: each motion's translation scale onto the model's skeleton */
 } learn_job;
 
 /* The checkpoint counters of a run from its start: a fresh ctx pc for job (its output,
@@ -258,7 +285,7 @@ static void init_run(const learn_job *job, progress_ctx *pc /* OUT */,
 }
 
 /* --resume: the loaded settings st with the options the command line may change
- * (--iters, --gtol, --ftol, --backend, --device) put in, checked. */
+ * (--iters, --gtol, --ftol, --backend, --device, --threads) put in, checked. */
 static int resume_settings(const learn_job *job, gpdm_learn_settings *st, gpdm_err *err)
 {
     if (job->iters_given) st->max_iter = job->set->max_iter;
@@ -266,6 +293,7 @@ static int resume_settings(const learn_job *job, gpdm_learn_settings *st, gpdm_e
     if (job->ftol_given) st->ftol = job->set->ftol;
     if (job->backend_given) memcpy(st->backend, job->set->backend, sizeof st->backend);
     if (job->device_given) memcpy(st->device, job->set->device, sizeof st->device);
+    st->threads = job->set->threads; /* not in the model file */
     return gpdm_learn_settings_check(st, err);
 }
 
@@ -296,9 +324,12 @@ static int learn_fresh(const learn_job *job, gpdm_model *m /* OUT */, progress_c
         fprintf(stderr, "gpdm: learning from %d motion(s), q %d, lambda %s, W %s, backend %s\n",
                 job->nmot, set->q, set->lambda_spec,
                 set->use_w ? (set->w_every ? "closed-form" : "gradient") : "off", set->backend);
+    if (job->verbosity > 1 && set->inducing > 0)
+        fprintf(stderr, "gpdm: sparse objective %s, M = %d inducing points per GP\n", set->sparse,
+                set->inducing);
     pc->t0 = now_s();
-    return gpdm_learn_files_hooked(job->skel, job->motions, job->nmot, set, job->fps_given, hk,
-                                   on_progress, pc, m, res, err);
+    return gpdm_learn_files_each(job->skels, job->motions, job->nmot, set, job->fps_given, hk,
+                                 on_progress, pc, m, res, job->scale, err);
 }
 
 /* Interrupted by a signal: m is at its best state; saves the checkpoint (not MODEL), says
@@ -347,15 +378,35 @@ static int report_finished(const learn_job *job, const gpdm_model *m, const gpdm
         fprintf(
             stderr,
             "gpdm: wrote %s (N %d frames in %d sequence(s), D %d, q %d, lambda %.6g; L %.10g -> "
-            "%.10g in %d iterations%s, %s, %.2f s)\n",
+            "%.10g in %d iterations%s, %s, %.2f s, backend %s)\n",
             out, m->N, m->S, m->D, m->q, m->lambda, res->f_init, res->f_final, m->iterations,
-            resumed, m->stop_reason, pc->base.seconds + res->seconds);
+            resumed, m->stop_reason, pc->base.seconds + res->seconds,
+            res->backend[0] ? res->backend : m->settings.backend);
+        if (m->settings.inducing > 0)
+            fprintf(stderr,
+                    "gpdm: note: sparse objective (%s, M = %d inducing points per GP, N %d): L is "
+                    "the sparse L%s\n",
+                    m->settings.sparse, m->settings.inducing, m->N,
+                    job->backend_given && strcmp(job->set->backend, "ref")
+                        ? "; it runs on the host, --backend was not used"
+                        : "");
+        else if (!job->resume && job->set->inducing > 0)
+            fprintf(stderr,
+                    "gpdm: note: --inducing %d >= N = %d frames: learned with the exact "
+                    "objective\n",
+                    job->set->inducing, m->N);
         if (res->jitter_y > 0 || res->jitter_x > 0)
             fprintf(stderr, "gpdm: note: jitter was needed (largest %.3g on K_Y, %.3g on K_X)\n",
                     res->jitter_y, res->jitter_x);
         if (res->n_failed > 0)
             fprintf(stderr, "gpdm: note: %d evaluation(s) failed and were rejected as steps\n",
                     res->n_failed);
+        for (int i = 1; !job->resume && i < job->nmot; i++)
+            if (job->scale[i] != 1.0)
+                fprintf(stderr,
+                        "gpdm: note: %s mapped onto the skeleton of %s: joint angles as "
+                        "recorded, root translation x%.4g (ratio of the hip heights)\n",
+                        job->motions[i], job->motions[0], job->scale[i]);
     }
     return failed ? 1 : 0;
 }
@@ -430,7 +481,10 @@ enum {
     O_CKPT_EVERY,
     O_RESUME,
     O_OPTIMIZER,
-    O_PLATEAU
+    O_PLATEAU,
+    O_INDUCING,
+    O_SPARSE,
+    O_THREADS
 };
 
 static const struct option opts[] = {{"skeleton", required_argument, 0, 'a'},
@@ -458,6 +512,9 @@ static const struct option opts[] = {{"skeleton", required_argument, 0, 'a'},
                                      {"resume", optional_argument, 0, O_RESUME},
                                      {"optimizer", required_argument, 0, O_OPTIMIZER},
                                      {"plateau", required_argument, 0, O_PLATEAU},
+                                     {"inducing", required_argument, 0, O_INDUCING},
+                                     {"sparse", required_argument, 0, O_SPARSE},
+                                     {"threads", required_argument, 0, O_THREADS},
                                      {"quiet", no_argument, 0, 'q'},
                                      {"verbose", no_argument, 0, 'v'},
                                      {"help", no_argument, 0, 'h'},
@@ -466,8 +523,11 @@ static const struct option opts[] = {{"skeleton", required_argument, 0, 'a'},
 /* The command line of `gpdm learn`, parsed. refused: the first option --resume does not
  * allow (0: none); *_given: whether the option was on the command line. */
 typedef struct learn_cli {
-    const char *skel, *out, *info, *ckpt, *resume_from;
+    const char *out, *info, *ckpt, *resume_from;
     const char *motions[MAX_MOTIONS];
+    const char *skels[MAX_MOTIONS]; /* every -a, in order, and the motions given before it */
+    int skel_at[MAX_MOTIONS], nskel;
+    const char *mskel[MAX_MOTIONS]; /* motion i's ASF (NULL: guessed), from resolve_skeletons */
     int nmot, json, fps_given, verbosity, ckpt_every, resume, refused;
     int iters_given, gtol_given, ftol_given, backend_given, device_given;
     gpdm_learn_settings set;
@@ -478,15 +538,22 @@ typedef struct learn_cli {
 static void note_option(int c, learn_cli *o)
 {
     int allowed = c == 'o' || c == 'q' || c == 'v' || c == 'h' || c == O_ITERS || c == O_GTOL ||
-                  c == O_FTOL || c == O_BACKEND || c == O_DEVICE || c == O_CKPT ||
-                  c == O_CKPT_EVERY || c == O_RESUME || c == O_INFO || c == O_JSON || c == '?' ||
-                  c == ':';
+                  c == O_FTOL || c == O_BACKEND || c == O_DEVICE || c == O_THREADS ||
+                  c == O_CKPT || c == O_CKPT_EVERY || c == O_RESUME || c == O_INFO ||
+                  c == O_JSON || c == '?' || c == ':';
     if (!o->refused && !allowed) o->refused = c;
     o->iters_given |= c == O_ITERS;
     o->gtol_given |= c == O_GTOL;
     o->ftol_given |= c == O_FTOL;
     o->backend_given |= c == O_BACKEND;
     o->device_given |= c == O_DEVICE;
+}
+
+/* --threads auto: 2 when two or more CPUs are online (the K_X side on the second), else 1. */
+static int auto_threads(void)
+{
+    long n = sysconf(_SC_NPROCESSORS_ONLN);
+    return n >= 2 ? 2 : 1;
 }
 
 /* --plateau K,TOL (or off / 0: none) into s. 0 on a bad argument. */
@@ -587,8 +654,9 @@ static int parse_opt_option(int c, const char *arg, gpdm_learn_settings *s)
             s->ftol = v;
         return GO_ON;
     case O_BACKEND:
-        if (strcmp(arg, "ref") && strcmp(arg, "cl"))
-            return gpdm_cli_usage_error("learn", "--backend must be ref or cl, got '%s'", arg);
+        if (strcmp(arg, "ref") && strcmp(arg, "cl") && strcmp(arg, "auto"))
+            return gpdm_cli_usage_error("learn", "--backend must be auto, ref or cl, got '%s'",
+                                        arg);
         snprintf(s->backend, sizeof s->backend, "%s", arg);
         return GO_ON;
     case O_DEVICE:
@@ -607,6 +675,24 @@ static int parse_opt_option(int c, const char *arg, gpdm_learn_settings *s)
                 "learn", "--plateau needs K,TOL (integer K >= 1, number TOL > 0) or off, got '%s'",
                 arg);
         return GO_ON;
+    case O_INDUCING:
+        if (!gpdm_cli_parse_int(arg, 0, 100000000, &s->inducing))
+            return gpdm_cli_usage_error("learn", "--inducing needs an integer M >= 0, got '%s'",
+                                        arg);
+        return GO_ON;
+    case O_SPARSE:
+        if (strcmp(arg, "dtc") && strcmp(arg, "fitc"))
+            return gpdm_cli_usage_error("learn", "--sparse must be dtc or fitc, got '%s'", arg);
+        snprintf(s->sparse, sizeof s->sparse, "%s", arg);
+        return GO_ON;
+    case O_THREADS:
+        if (!strcmp(arg, "auto")) {
+            s->threads = auto_threads();
+        } else if (!gpdm_cli_parse_int(arg, 1, 1024, &s->threads)) {
+            return gpdm_cli_usage_error("learn", "--threads needs auto or an integer >= 1, got "
+                                                 "'%s'", arg);
+        }
+        return GO_ON;
     default: return NOT_MINE;
     }
 }
@@ -616,7 +702,12 @@ static int parse_io_option(int c, const char *arg, const char *word, learn_cli *
 {
     double v;
     switch (c) {
-    case 'a': o->skel = arg; return GO_ON;
+    case 'a':
+        if (o->nskel >= MAX_MOTIONS)
+            return gpdm_cli_usage_error("learn", "at most %d skeletons", MAX_MOTIONS);
+        o->skel_at[o->nskel] = o->nmot;
+        o->skels[o->nskel++] = arg;
+        return GO_ON;
     case 'm':
         if (o->nmot >= MAX_MOTIONS)
             return gpdm_cli_usage_error("learn", "at most %d motions", MAX_MOTIONS);
@@ -660,6 +751,7 @@ static int parse_args(int argc, char **argv, learn_cli *o)
     o->verbosity = gpdm_cli_verbosity;
     o->ckpt_every = GPDM_CKPT_EVERY;
     gpdm_learn_settings_init(&o->set);
+    o->set.threads = auto_threads();
     optind = 1;
     opterr = 0;
     int c;
@@ -675,6 +767,25 @@ static int parse_args(int argc, char **argv, learn_cli *o)
     if (optind != argc)
         return gpdm_cli_usage_error("learn", "unexpected argument '%s'", argv[optind]);
     gpdm_cli_kernel_logs(o->verbosity);
+    return GO_ON;
+}
+
+/* Each motion's ASF into o->mskel: the last -a before it, for the motions before the first
+ * -a the first one (so one -a anywhere applies to every motion), none: guessed. GO_ON, or 2
+ * when an -a after the first is followed by no motion (it would apply to nothing). */
+static int resolve_skeletons(learn_cli *o)
+{
+    for (int k = 1; k < o->nskel; k++)
+        if (o->skel_at[k] >= (k + 1 < o->nskel ? o->skel_at[k + 1] : o->nmot))
+            return gpdm_cli_usage_error("learn",
+                                        "-a %s is followed by no -m motion: give each skeleton "
+                                        "before its motions (-a A.asf -m A_01.amc -a B.asf -m "
+                                        "B_01.amc)",
+                                        o->skels[k]);
+    for (int i = 0, k = 0; i < o->nmot; i++) {
+        while (k + 1 < o->nskel && o->skel_at[k + 1] <= i) k++;
+        o->mskel[i] = o->nskel ? o->skels[k] : NULL;
+    }
     return GO_ON;
 }
 
@@ -754,13 +865,26 @@ int gpdm_cli_learn(int argc, char **argv)
     } else {
         if (o.nmot == 0) return gpdm_cli_usage_error("learn", "no training motion (-m FILE)");
         if (!o.out) return gpdm_cli_usage_error("learn", "no output model (-o MODEL)");
+        if (o.set.inducing > 0 && o.set.inducing < 2 * o.set.q + 1)
+            return gpdm_cli_usage_error("learn",
+                                        "--inducing %d is too few for q = %d: at least 2q + 1 = "
+                                        "%d (the dynamics inputs have 2q dimensions), or 0 for "
+                                        "the exact objective",
+                                        o.set.inducing, o.set.q, 2 * o.set.q + 1);
+        if (o.set.inducing == 0 && strcmp(o.set.sparse, "dtc"))
+            return gpdm_cli_usage_error("learn", "--sparse %s needs --inducing M", o.set.sparse);
+        st = resolve_skeletons(&o);
+        if (st != GO_ON) return st;
     }
     st = resolve_checkpoint(&o, ckpt_buf, sizeof ckpt_buf, &rm);
     if (st != GO_ON) return st;
-    learn_job job = {o.skel,         o.out,         o.ckpt,       o.resume_from, o.motions,
+    double scale[MAX_MOTIONS];
+    for (int i = 0; i < MAX_MOTIONS; i++)
+        scale[i] = 1.0;
+    learn_job job = {o.mskel,        o.out,         o.ckpt,       o.resume_from, o.motions,
                      o.nmot,         o.fps_given,   o.verbosity,  o.ckpt_every,  o.resume,
                      &o.set,         o.iters_given, o.gtol_given, o.ftol_given,  o.backend_given,
-                     o.device_given, &rm,           rck};
+                     o.device_given, &rm,           rck,          scale};
     st = run_learning(&job);
     gpdm_model_free(&rm);
     return st;

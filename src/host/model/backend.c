@@ -17,8 +17,11 @@ int gpdm_obj_backend_create(const char *name, const gpdm_obj_problem *p,
         rc = gpdm_obj_backend_ref_create(b, opts, err);
     else if (!strcmp(name, "cl"))
         rc = gpdm_obj_backend_cl_create(b, opts, err);
+    else if (!strcmp(name, "sparse") || !strcmp(name, "sparse-fitc"))
+        rc = gpdm_obj_backend_sparse_create(b, opts, name[6] == '-', err);
     else
-        rc = gpdm_err_set(err, GPDM_ERR_INVALID, "unknown backend '%s' (ref or cl)", name);
+        rc = gpdm_err_set(err, GPDM_ERR_INVALID,
+                          "unknown backend '%s' (ref, cl, sparse or sparse-fitc)", name);
     if (rc) {
         gpdm_obj_backend_free(&b);
         return rc;
@@ -41,6 +44,15 @@ void gpdm_obj_backend_jitter(const gpdm_obj_backend *b, double *jy, double *jx)
     if (jy) *jy = b->jitter_y;
     if (jx) *jx = b->jitter_x;
 }
+
+int gpdm_obj_backend_set_threads(gpdm_obj_backend *b, int n)
+{
+    if (b && b->iface && !strcmp(b->iface->name, "ref"))
+        return gpdm_obj_backend_ref_set_threads(b, n);
+    return 1;
+}
+
+int gpdm_obj_backend_cpu_device(const gpdm_obj_backend *b) { return b ? b->cpu_device : 0; }
 
 void gpdm_obj_backend_free(gpdm_obj_backend **bp)
 {

@@ -17,11 +17,17 @@ struct gpdm_obj_backend {
     const gpdm_obj_problem *p;  /* borrowed */
     char describe[256];
     double jitter_y, jitter_x;  /* of the last evaluation */
+    int cpu_device;             /* cl: 1 when its OpenCL device is a CPU (set by create) */
     void *state;                /* backend-private, released by free_state */
 };
 
 /* Fill b->iface, b->state, b->describe. b->p is set before the call. */
 int gpdm_obj_backend_ref_create(gpdm_obj_backend *b, const gpdm_backend_opts *opts, gpdm_err *err);
 int gpdm_obj_backend_cl_create(gpdm_obj_backend *b, const gpdm_backend_opts *opts, gpdm_err *err);
+/* backend_ref.c: gpdm_obj_backend_set_threads for "ref". */
+int gpdm_obj_backend_ref_set_threads(gpdm_obj_backend *b, int n);
+/* backend_sparse.c: fitc 0 = "sparse" (DTC), 1 = "sparse-fitc". */
+int gpdm_obj_backend_sparse_create(gpdm_obj_backend *b, const gpdm_backend_opts *opts, int fitc,
+                                   gpdm_err *err);
 
 #endif

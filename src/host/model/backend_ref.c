@@ -1,4 +1,5 @@
-/* backend_ref: the scalar reference backend - gpdm_obj_eval over its workspace. */
+/* backend_ref: the scalar reference backend - gpdm_obj_eval over its workspace (one thread,
+ * or two with gpdm_obj_backend_set_threads: gpdm_objective.h THREADS). */
 #include <stdio.h>
 #include <stdlib.h>
 
@@ -22,6 +23,19 @@ static void ref_free(gpdm_obj_backend *b)
     b->state = NULL;
 }
 
+static void ref_describe(gpdm_obj_backend *b, int threads)
+{
+    snprintf(b->describe, sizeof b->describe, "reference (scalar C + LAPACKE, fp64%s)",
+             threads > 1 ? "; K_X side on a 2nd thread" : "");
+}
+
+int gpdm_obj_backend_ref_set_threads(gpdm_obj_backend *b, int n)
+{
+    int t = gpdm_obj_work_set_threads(b->state, n);
+    ref_describe(b, t);
+    return t;
+}
+
 static const gpdm_obj_backend_i ref_iface = {"ref", ref_eval, ref_free};
 
 int gpdm_obj_backend_ref_create(gpdm_obj_backend *b, const gpdm_backend_opts *opts, gpdm_err *err)
@@ -31,6 +45,6 @@ int gpdm_obj_backend_ref_create(gpdm_obj_backend *b, const gpdm_backend_opts *op
     if (!w) return gpdm_err_set(err, GPDM_ERR_NOMEM, "out of memory for a workspace");
     b->iface = &ref_iface;
     b->state = w;
-    snprintf(b->describe, sizeof b->describe, "reference (scalar C + LAPACKE, fp64)");
+    ref_describe(b, 1);
     return gpdm_obj_work_init(w, b->p, err);
 }

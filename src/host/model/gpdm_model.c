@@ -26,12 +26,14 @@ void gpdm_learn_settings_init(gpdm_learn_settings *s)
     s->max_iter = GPDM_LEARN_ITERS;
     s->gtol = GPDM_LEARN_GTOL;
     s->ftol = GPDM_LEARN_FTOL;
-    snprintf(s->backend, sizeof s->backend, "ref");
+    snprintf(s->backend, sizeof s->backend, "auto");
     s->seed = 1;
     s->fps = 120.0;
     snprintf(s->optimizer, sizeof s->optimizer, "%s", GPDM_LEARN_OPTIMIZER);
     s->plateau_k = GPDM_LEARN_PLATEAU_K;
     s->plateau_tol = GPDM_LEARN_PLATEAU_TOL;
+    s->inducing = 0;
+    snprintf(s->sparse, sizeof s->sparse, "dtc");
 }
 
 void gpdm_model_init(gpdm_model *m)

@@ -65,7 +65,8 @@ typedef struct gpdm_learn_settings {
     int max_iter;                    /* iteration cap (default GPDM_LEARN_ITERS) */
     double gtol;                     /* stop when |dL/dtheta|_inf <= gtol */
     double ftol;                     /* stop when L changes by < ftol * max(1, |L|) */
-    char backend[16];                /* "ref" or "cl" */
+    char backend[16];                /* "auto" (default; learn.h GPDM_LEARN_AUTO_CL_MIN_N), "ref"
+                                      * or "cl" */
     char device[GPDM_MODEL_STR_MAX]; /* OpenCL device spec ("" = default) */
     unsigned long long seed;         /* recorded; PCA fill uses its own fixed seeds (pca.h) */
     double fps;                      /* AMC frame rate (default 120) */
@@ -73,6 +74,13 @@ typedef struct gpdm_learn_settings {
     int plateau_k;                   /* plateau rule: stop when L fell by less than */
     double plateau_tol;              /* plateau_tol * max(1,|L|) over the last plateau_k
                                       * iterations; plateau_k = 0: off (learn.h) */
+    int inducing;                    /* sparse objective (gpdm_sparse.h): M inducing points per
+                                      * GP; 0 = the exact objective (default; learn.h) */
+    char sparse[8];                  /* with inducing > 0: "dtc" (default) or "fitc" */
+    int threads;                     /* host threads per evaluation of the "ref" backend:
+                                      * 0 or 1 one (default), 2 the dynamics side on a second
+                                      * (gpdm_objective.h THREADS). Not in the model file: the
+                                      * results are bit-identical at any count */
 } gpdm_learn_settings;
 
 void gpdm_learn_settings_init(gpdm_learn_settings *s /* OUT */);

@@ -3,10 +3,21 @@
  *
  * Cost per evaluation with gradient: two Cholesky factorisations and inverses (N^3/3 +
  * 2N^3/3, N_d likewise), one dpotrs with D right-hand sides (2 N^2 D), one dsyrk (N^2 D),
- * then O(N^2 q) contraction loops over the lower triangles. No allocation. */
+ * then O(N^2 q) contraction loops over the lower triangles. No allocation.
+ *
+ * TWO SIDES. An evaluation is the reconstruction side (K_Y: y_terms, y_grad) and the
+ * dynamics side (K_X: dyn_side = pairs, K_X, its factor and inverse, the contraction into
+ * dU and the a gradients), which share nothing they write: the dynamics side has its own
+ * Cholesky scratch (scratch_x), jitter field (jitter_x), terms record and error record, and
+ * writes no gradient entry. What it leaves in the work struct (dU, Bx, ga) is added into the
+ * gradient afterwards by dyn_finish, with the start priors, in the same order whether the
+ * sides ran one after the other (threads 1) or at once (threads 2, the dynamics side on the
+ * work struct's persistent worker thread): the two are bit-identical. */
 #include "model/gpdm_objective.h"
 
 #include <math.h>
+#include <pthread.h>
+#include <stdatomic.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -240,7 +251,7 @@ void gpdm_obj_unpack(const gpdm_obj_problem *p, const double *theta, double *X, 
 static size_t work_doubles(size_t N, size_t D, size_t q, size_t Nd)
 {
     return 3 * N * N + 2 * N * D + 3 * D + 3 * Nd * Nd + 2 * q * Nd * 2 + 2 * q * Nd +
-           (N > Nd ? N : Nd);
+           (N > Nd ? N : Nd) + Nd;
 }
 
 size_t gpdm_obj_work_size(const gpdm_obj_problem *p)
@@ -250,9 +261,12 @@ size_t gpdm_obj_work_size(const gpdm_obj_problem *p)
     return work_doubles((size_t)p->N, (size_t)p->D, (size_t)p->q, Nd);
 }
 
+static void worker_stop(gpdm_obj_work *w);
+
 void gpdm_obj_work_free(gpdm_obj_work *w)
 {
     if (!w) return;
+    worker_stop(w);
     free(w->mem);
     free(w->pair_t);
     memset(w, 0, sizeof *w);
@@ -287,7 +301,9 @@ int gpdm_obj_work_init(gpdm_obj_work *w, const gpdm_obj_problem *p, gpdm_err *er
     w->dU = m; m += 2 * q * Nd;
     w->Xo = m; m += q * Nd;
     w->Bx = m; m += q * Nd;
+    w->scratch_x = m; m += Nd;
     w->scratch = m;
+    w->threads = 1;
     w->N = p->N;
     w->D = p->D;
     w->q = p->q;
@@ -477,7 +493,7 @@ static int x_terms(const gpdm_obj_problem *p, gpdm_obj_work *w, gpdm_obj_terms *
     double *K = w->Kx, *Xo = w->Xo;
     double ldx = 0.0, trx = 0.0;
     if (Nd > 0) {
-        int st = gpdm_linalg_chol(Nd, K, Nd, GPDM_LINALG_JITTER_MAX_REL, w->scratch,
+        int st = gpdm_linalg_chol(Nd, K, Nd, GPDM_LINALG_JITTER_MAX_REL, w->scratch_x,
                                   &w->jitter_x, err);
         if (st) return prefix_err(err, st, "K_X");
         ldx = gpdm_linalg_chol_logdet(Nd, K, Nd);
@@ -532,12 +548,13 @@ static void x_contract(int Nd, int q2, const double *U, const double *G, const d
     s[3] = trG;
 }
 
-/* Gradient of the dynamics terms from x_terms' state in w (Nd > 0): adds dL/dX into
- * gX[0 .. N q), writes dL/d ln a_j (before the activity factor) into ga. */
-static int x_grad(const gpdm_obj_problem *p, const hyp *h, gpdm_obj_work *w, double *gX,
-                  double ga[4], gpdm_err *err)
+/* Gradient of the dynamics terms from x_terms' state in w (Nd > 0), all but adding it into
+ * the X gradient: dL/dU into w->dU (x_scatter adds it), dL/d ln a_j (before the activity
+ * factor) into ga. */
+static int x_grad(const gpdm_obj_problem *p, const hyp *h, gpdm_obj_work *w, double ga[4],
+                  gpdm_err *err)
 {
-    const int N = p->N, q = p->q, Nd = w->Nd, q2 = 2 * q;
+    const int q = p->q, Nd = w->Nd, q2 = 2 * q;
     const double lambda = p->lambda, a2 = h->a[1], a3 = h->a[2], a4 = h->a[3];
     double *G = w->Gx, *dU = w->dU;
     int st = gpdm_linalg_chol_inverse(Nd, w->Kx, Nd, G, Nd, err);
@@ -551,6 +568,15 @@ static int x_grad(const gpdm_obj_problem *p, const hyp *h, gpdm_obj_work *w, dou
     ga[1] = -0.5 * a2 * s[1] + 1.0;
     ga[2] = a3 * s[2] + 1.0;
     ga[3] = -s[3] / a4 + 1.0;
+    return GPDM_OK;
+}
+
+/* Adds x_grad's dL/dU (w->dU) and dL/dX_out (lambda K_X^-1 X_out) into gX[0 .. N q). */
+static void x_scatter(const gpdm_obj_problem *p, const gpdm_obj_work *w, double *gX)
+{
+    const int N = p->N, q = p->q, Nd = w->Nd;
+    const double lambda = p->lambda;
+    const double *dU = w->dU;
     for (int pi = 0; pi < Nd; pi++) {
         int tt = w->pair_t[pi];
         for (int d = 0; d < q; d++) {
@@ -559,7 +585,6 @@ static int x_grad(const gpdm_obj_problem *p, const hyp *h, gpdm_obj_work *w, dou
             gX[IDX(tt, d, N)] += lambda * w->Bx[IDX(pi, d, Nd)];
         }
     }
-    return GPDM_OK;
 }
 
 /* The start priors 1/2 |x_1|^2 + 1/2 |x_2 - x_1|^2 summed over the sequences (before the
@@ -583,22 +608,215 @@ static double start_prior(const gpdm_obj_problem *p, const double *X, double *gX
     return sp;
 }
 
-/* Everything of L that lambda > 0 brings in: x_logdet, x_trace, x_start into t; with grad,
- * their gradient into it (X part added, ln a entries written). */
-static int dyn_terms(const gpdm_obj_problem *p, const gpdm_obj_layout *lay, const double *X,
-                     const hyp *h, gpdm_obj_work *w, double *grad, gpdm_obj_terms *t,
-                     gpdm_err *err)
+/* The dynamics side of an evaluation (lambda > 0): what it reads is read-only for the
+ * reconstruction side, what it writes is its own (see TWO SIDES). */
+typedef struct dyn_job {
+    const gpdm_obj_problem *p;
+    const double *X;
+    const hyp *h;
+    gpdm_obj_work *w;
+    int want_grad;
+    double ga[4];       /* OUT: dL/d ln a_j before the activity factor */
+    gpdm_obj_terms t;   /* OUT: x_logdet, x_trace */
+    gpdm_err *err;      /* the caller's (one thread) or own_err (two threads) */
+    gpdm_err own_err;
+    int st;             /* OUT */
+} dyn_job;
+
+/* x_logdet, x_trace into j->t; with j->want_grad, dU and ga in the work struct / j (Nd > 0).
+ * Leaves the gradient alone. */
+static void dyn_side(dyn_job *j)
 {
-    x_pairs(p, X, w);
-    build_kx(w->Nd, 2 * p->q, w->U, h->a, w->Kx, w->Rx);
-    int st = x_terms(p, w, t, err);
-    if (st) return st;
-    double ga[4] = {1.0, 1.0, 1.0, 1.0};
-    if (grad && w->Nd > 0 && (st = x_grad(p, h, w, grad, ga, err))) return st;
+    const gpdm_obj_problem *p = j->p;
+    gpdm_obj_work *w = j->w;
+    for (int k = 0; k < 4; k++) j->ga[k] = 1.0;
+    x_pairs(p, j->X, w);
+    build_kx(w->Nd, 2 * p->q, w->U, j->h->a, w->Kx, w->Rx);
+    j->st = x_terms(p, w, &j->t, j->err);
+    if (!j->st && j->want_grad && w->Nd > 0) j->st = x_grad(p, j->h, w, j->ga, j->err);
+}
+
+/* ---- the second thread: a persistent worker per work struct -------------------------- *
+ * The caller posts the dynamics side (state POSTED), runs the reconstruction side, then
+ * takes the job back if the worker has not started it (POSTED -> TAKEN by compare-and-swap:
+ * on a busy machine the caller never waits for a worker that got no CPU), else waits for
+ * DONE. Whoever runs it runs the same dyn_side, so the result does not depend on which. */
+enum { JOB_IDLE = 0, JOB_POSTED, JOB_TAKEN, JOB_DONE };
+
+/* Fewer dynamics pairs than this: one thread even at threads 2. Measured (D 46, q 3, 2 idle
+ * Zen cores): at N 32 and below the worker never starts before the reconstruction side ends
+ * (1.00x, and 0.9x on a busy machine: the hand-off's cost), at N 40 1.07x, 48 1.66x. */
+#define OBJ_THREADS_MIN_ND 40
+
+typedef struct obj_worker {
+    pthread_t th;
+    pthread_mutex_t mu;
+    pthread_cond_t cv_post; /* the worker waits here for a job or quit */
+    pthread_cond_t cv_done; /* the caller waits here for DONE */
+    dyn_job *job;           /* under mu: the posted job, NULL once taken */
+    int quit;               /* under mu */
+    atomic_int state;       /* JOB_* */
+} obj_worker;
+
+static void *worker_main(void *arg)
+{
+    obj_worker *k = arg;
+    pthread_mutex_lock(&k->mu);
+    for (;;) {
+        while (!k->quit && !k->job) pthread_cond_wait(&k->cv_post, &k->mu);
+        if (k->quit) break;
+        dyn_job *j = k->job;
+        k->job = NULL;
+        int expect = JOB_POSTED;
+        if (!atomic_compare_exchange_strong(&k->state, &expect, JOB_TAKEN))
+            continue; /* the caller took it back */
+        pthread_mutex_unlock(&k->mu);
+        dyn_side(j);
+        pthread_mutex_lock(&k->mu);
+        atomic_store(&k->state, JOB_DONE);
+        pthread_cond_signal(&k->cv_done);
+    }
+    pthread_mutex_unlock(&k->mu);
+    return NULL;
+}
+
+/* Starts w's worker (none yet). 0 on success; on failure nothing is left behind. */
+static int worker_start(gpdm_obj_work *w)
+{
+    obj_worker *k = calloc(1, sizeof *k);
+    if (!k) return -1;
+    atomic_init(&k->state, JOB_IDLE);
+    if (pthread_mutex_init(&k->mu, NULL)) goto fail_mu;
+    if (pthread_cond_init(&k->cv_post, NULL)) goto fail_post;
+    if (pthread_cond_init(&k->cv_done, NULL)) goto fail_done;
+    if (pthread_create(&k->th, NULL, worker_main, k)) goto fail_thread;
+    w->worker = k;
+    return 0;
+fail_thread:
+    pthread_cond_destroy(&k->cv_done);
+fail_done:
+    pthread_cond_destroy(&k->cv_post);
+fail_post:
+    pthread_mutex_destroy(&k->mu);
+fail_mu:
+    free(k);
+    return -1;
+}
+
+static void worker_stop(gpdm_obj_work *w)
+{
+    obj_worker *k = w->worker;
+    if (!k) return;
+    pthread_mutex_lock(&k->mu);
+    k->quit = 1;
+    pthread_cond_signal(&k->cv_post);
+    pthread_mutex_unlock(&k->mu);
+    pthread_join(k->th, NULL);
+    pthread_cond_destroy(&k->cv_done);
+    pthread_cond_destroy(&k->cv_post);
+    pthread_mutex_destroy(&k->mu);
+    free(k);
+    w->worker = NULL;
+}
+
+int gpdm_obj_work_set_threads(gpdm_obj_work *w, int n)
+{
+    if (!w) return 1;
+    if (n >= 2 && !w->worker && w->mem) worker_start(w);
+    if (n < 2) worker_stop(w);
+    w->threads = w->worker ? 2 : 1;
+    return w->threads;
+}
+
+/* Posts j to the worker. */
+static void worker_post(obj_worker *k, dyn_job *j)
+{
+    pthread_mutex_lock(&k->mu);
+    k->job = j;
+    atomic_store(&k->state, JOB_POSTED);
+    pthread_cond_signal(&k->cv_post);
+    pthread_mutex_unlock(&k->mu);
+}
+
+/* After the caller's own side: runs j here if the worker has not taken it, else waits until
+ * the worker is done with it. */
+static void worker_finish(obj_worker *k, dyn_job *j)
+{
+    int expect = JOB_POSTED;
+    if (atomic_compare_exchange_strong(&k->state, &expect, JOB_TAKEN)) {
+        pthread_mutex_lock(&k->mu);
+        k->job = NULL;
+        pthread_mutex_unlock(&k->mu);
+        dyn_side(j);
+    } else {
+        pthread_mutex_lock(&k->mu);
+        while (atomic_load(&k->state) != JOB_DONE) pthread_cond_wait(&k->cv_done, &k->mu);
+        pthread_mutex_unlock(&k->mu);
+    }
+    atomic_store(&k->state, JOB_IDLE);
+}
+
+/* After dyn_side succeeded: its terms into t; with grad, its X gradient added into grad (after
+ * the reconstruction side's), the ln a entries written, and the start priors (value into t,
+ * gradient added) - one fixed order whatever thread dyn_side ran on. */
+static void dyn_finish(const dyn_job *j, const gpdm_obj_layout *lay, double *grad,
+                       gpdm_obj_terms *t)
+{
+    const gpdm_obj_problem *p = j->p;
+    t->x_logdet = j->t.x_logdet;
+    t->x_trace = j->t.x_trace;
+    if (grad && j->w->Nd > 0) x_scatter(p, j->w, grad);
     if (grad)
-        for (int j = 0; j < 4; j++)
-            if (lay->ia[j] >= 0) grad[lay->ia[j]] = h->act_a[j] * ga[j];
-    t->x_start = p->lambda * start_prior(p, X, grad);
+        for (int k = 0; k < 4; k++)
+            if (lay->ia[k] >= 0) grad[lay->ia[k]] = j->h->act_a[k] * j->ga[k];
+    t->x_start = p->lambda * start_prior(p, j->X, grad);
+}
+
+/* The reconstruction side, then the dynamics side (lambda > 0), both into t and grad: on one
+ * thread, or with w->threads 2 the dynamics side on the worker (or here, after the
+ * reconstruction side, when the worker has not started it by then). A failure is reported
+ * as on one thread: the reconstruction side's first. */
+static int both_sides(const gpdm_obj_problem *p, const gpdm_obj_layout *lay, const double *X,
+                      const hyp *h, gpdm_obj_work *w, double *grad, gpdm_obj_terms *t,
+                      gpdm_err *err)
+{
+    int st;
+    if (!(p->lambda > 0.0)) { /* GP-LVM: no dynamics side */
+        if ((st = y_terms(p, X, h, w, t, err))) return st;
+        if (grad && (st = y_grad(p, lay, X, h, w, grad, err))) return st;
+        if (grad)
+            for (int k = 0; k < 4; k++)
+                if (lay->ia[k] >= 0) grad[lay->ia[k]] = h->act_a[k];
+        return GPDM_OK;
+    }
+    dyn_job j;
+    j.p = p;
+    j.X = X;
+    j.h = h;
+    j.w = w;
+    j.want_grad = grad != NULL;
+    j.st = GPDM_OK;
+    memset(&j.t, 0, sizeof j.t);
+    obj_worker *wk = w->threads >= 2 && w->Nd >= OBJ_THREADS_MIN_ND ? w->worker : NULL;
+    if (wk) {
+        gpdm_err_clear(&j.own_err);
+        j.err = err ? &j.own_err : NULL;
+        worker_post(wk, &j);
+    } else {
+        j.err = err;
+    }
+    st = y_terms(p, X, h, w, t, err);
+    if (!st && grad) st = y_grad(p, lay, X, h, w, grad, err);
+    if (wk) {
+        worker_finish(wk, &j);
+        if (st) w->jitter_x = 0.0; /* as on one thread, where the dynamics side never ran */
+        if (!st && j.st && err && !err->code) *err = j.own_err;
+    } else if (!st) {
+        dyn_side(&j);
+    }
+    if (st) return st;
+    if (j.st) return j.st;
+    dyn_finish(&j, lay, grad, t);
     return GPDM_OK;
 }
 
@@ -645,17 +863,8 @@ static int compute(const gpdm_obj_problem *p, const double *theta, double *grad,
     w->jitter_x = 0.0;
     if (grad) memset(grad, 0, lay.n * sizeof *grad);
 
-    /* reconstruction: K_Y */
-    if ((st = y_terms(p, X, &h, w, t, err))) return st;
-    if (grad && (st = y_grad(p, &lay, X, &h, w, grad, err))) return st;
-
-    /* dynamics: K_X over u_t = [x_{t-1}; x_{t-2}], and the start priors */
-    if (lambda > 0.0) {
-        if ((st = dyn_terms(p, &lay, X, &h, w, grad, t, err))) return st;
-    } else if (grad) {
-        for (int j = 0; j < 4; j++)
-            if (lay.ia[j] >= 0) grad[lay.ia[j]] = h.act_a[j];
-    }
+    /* reconstruction: K_Y; dynamics: K_X over u_t = [x_{t-1}; x_{t-2}], the start priors */
+    if ((st = both_sides(p, &lay, X, &h, w, grad, t, err))) return st;
 
     /* W terms, hyperpriors, constants */
     t->constant = (0.5 * N * D + lambda * (0.5 * Nd * q + (double)S * q)) * LN_2PI;

@@ -56,7 +56,26 @@
  * gpdm_obj_work owns its buffers (one allocation in gpdm_obj_work_init, released by the
  * idempotent gpdm_obj_work_free); evaluation never allocates. A work struct is bound to the
  * sizes (N, D, q, sequences) of the problem it was initialised for; lambda, W mode, fixed
- * masks, a, b, w, kappa^2 may change between calls. Not thread-safe per work struct. */
+ * masks, a, b, w, kappa^2 may change between calls. Not thread-safe per work struct.
+ *
+ * THREADS. One evaluation has two independent halves: the reconstruction side (K_Y, its
+ * factor and inverse, the products and the contraction) and the dynamics side (the pairs,
+ * K_X, its factor and inverse, the contraction; only when lambda > 0). With
+ * gpdm_obj_work_set_threads(w, 2) the dynamics side runs on a second thread: a worker the
+ * call starts (gpdm_obj_work_free or set_threads(w, 1) ends it) and each evaluation wakes;
+ * an evaluation takes the job back and runs it itself when the worker has not started it by
+ * the time the reconstruction side is done (a busy machine), so it never waits for a
+ * thread that got no CPU. The result - L, every gradient component, the terms, the
+ * jitter, the status and the error message - is BIT-IDENTICAL to one thread's: each side
+ * has its own buffers, Cholesky scratch, jitter field and error record, and the dynamics
+ * side's dL/dX is added into the gradient after the reconstruction side's, in one fixed
+ * order, on the calling thread. When both sides fail the reconstruction side's error is the
+ * one reported, as on one thread. The two threads call OpenBLAS / LAPACKE at once: that is
+ * safe with the pthreads (or OpenMP) OpenBLAS, at one BLAS thread per caller as `gpdm` runs
+ * it (OPENBLAS_NUM_THREADS). lambda = 0, and fewer than 40 dynamics pairs (where the
+ * hand-off costs what it saves), evaluate on the calling thread only. The two sides are
+ * about equal in cost (measured at N 64-316, D 46, q 3: within 5 %); on 2 idle cores an
+ * evaluation takes 0.52-0.63x the time of one thread's from N 48 to 500. */
 #ifndef GPDM_OBJECTIVE_H
 #define GPDM_OBJECTIVE_H
 
@@ -130,7 +149,10 @@ typedef struct gpdm_obj_work {
     double *U, *Xo, *Bx;    /* Nd x 2q inputs, Nd x q outputs, K_X^-1 X_out */
     double *dU;             /* Nd x 2q */
     double *wv, *wact;      /* D: w in use (clamped), 1/0 = ln w_k free and not clamped */
-    double *scratch;        /* max(N, Nd) */
+    double *scratch;        /* max(N, Nd): K_Y's Cholesky scratch */
+    double *scratch_x;      /* Nd: K_X's Cholesky scratch (the dynamics side's own) */
+    int threads;            /* 1 (gpdm_obj_work_init's default) or 2: see THREADS */
+    void *worker;           /* threads 2: the second thread (internal) */
     double jitter_y, jitter_x; /* jitter added to K_Y, K_X in the last evaluation */
 } gpdm_obj_work;
 
@@ -140,6 +162,10 @@ size_t gpdm_obj_work_size(const gpdm_obj_problem *p);
 int gpdm_obj_work_init(gpdm_obj_work *w, const gpdm_obj_problem *p, gpdm_err *err);
 /* Idempotent; accepts a zeroed or partly built struct. */
 void gpdm_obj_work_free(gpdm_obj_work *w);
+/* Threads of the evaluations with w (see THREADS): n <= 1 one (the default; ends the worker),
+ * n >= 2 two (starts it; one when it cannot be started). Returns the count now in effect (1
+ * or 2). Any time between evaluations, after gpdm_obj_work_init. */
+int gpdm_obj_work_set_threads(gpdm_obj_work *w, int n);
 
 /* L at theta into *f (OUT); the full gradient dL/dtheta into grad (OUT, gpdm_obj_nparams
  * long) unless grad is NULL. Returns GPDM_OK, GPDM_ERR_INVALID (work does not match problem,

@@ -6,6 +6,7 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <time.h>
 
 #include "model/backend.h"
@@ -13,6 +14,8 @@
 #include "mocap/mocap_amc.h"
 #include "mocap/mocap_asf.h"
 #include "mocap/mocap_bvh.h"
+#include "mocap/mocap_retarget.h"
+#include "model/gpdm_sparse.h"
 #include "model/opt.h"
 #include "model/pca.h"
 
@@ -27,37 +30,63 @@ void gpdm_learn_motions_free(gpdm_motion **motions, int n)
     *motions = NULL;
 }
 
-/* 0 when a and b are the same skeleton; else writes what differs into why. */
-static int skel_differs(const gpdm_skel *a, const gpdm_skel *b, char *why, size_t n)
+/* 1 when a and b name the same existing file (or the same string). */
+static int same_path(const char *a, const char *b)
 {
-    if (a->njoints != b->njoints || a->nchan != b->nchan) {
-        snprintf(why, n, "%d joints / %d channels vs %d / %d", b->njoints, b->nchan, a->njoints,
-                 a->nchan);
-        return 1;
-    }
-    for (int j = 0; j < a->njoints; j++) {
-        const gpdm_joint *x = &a->joints[j], *y = &b->joints[j];
-        if (strcmp(x->name, y->name) || x->parent != y->parent || x->nchan != y->nchan ||
-            x->is_end != y->is_end) {
-            snprintf(why, n, "joint %d is '%s', expected '%s'", j + 1, y->name, x->name);
-            return 1;
-        }
-        for (int k = 0; k < x->nchan; k++)
-            if (x->chan[k] != y->chan[k]) {
-                snprintf(why, n, "joint '%s' has other channels", x->name);
-                return 1;
-            }
-        for (int k = 0; k < 3; k++)
-            if (fabs(x->offset[k] - y->offset[k]) > 1e-6 * (1.0 + fabs(x->offset[k]))) {
-                snprintf(why, n, "joint '%s' has another offset (bone length)", x->name);
-                return 1;
-            }
-    }
-    return 0;
+    if (!strcmp(a, b)) return 1;
+    struct stat sa, sb;
+    return !stat(a, &sa) && !stat(b, &sb) && sa.st_dev == sb.st_dev && sa.st_ino == sb.st_ino;
 }
 
-int gpdm_learn_load(const char *skel_path, const char *const *paths, int n, double fps,
-                    int fps_bvh_too, gpdm_skel *skel, gpdm_motion **out, gpdm_err *err)
+static double fps_of(const gpdm_motion *m)
+{
+    return m->frame_time > 0 ? 1.0 / m->frame_time : 0;
+}
+
+/* The ASF of AMC motion amc: given, else SUBJECT.asf beside SUBJECT_TRIAL.amc, into buf. */
+static int asf_of(const char *given, const char *amc, char *buf, size_t n, gpdm_err *err)
+{
+    if (given) {
+        if (gpdm_mocap_format_of(given) != GPDM_FMT_ASF)
+            return gpdm_err_set(err, GPDM_ERR_INVALID, "%s: not an .asf skeleton file", given);
+        snprintf(buf, n, "%s", given);
+        return GPDM_OK;
+    }
+    if (!gpdm_mocap_guess_asf(amc, buf, n)) {
+        char miss[4096];
+        snprintf(miss, sizeof miss, "%s", buf[0] ? buf : "no SUBJECT.asf");
+        return gpdm_err_set(err, GPDM_ERR_INVALID,
+                            "%s: no skeleton given (-a SKEL.asf) and %s not found", amc, miss);
+    }
+    return GPDM_OK;
+}
+
+/* Motion i (path, its ASF asf when AMC) on its own skeleton: the model's (*own = skel, when
+ * it is motion 0 or shares motion 0's ASF file) or one read into *si. */
+static int load_one(int i, const char *path, gpdm_mocap_format f, const char *asf, const char *asf0,
+                    gpdm_skel *skel, gpdm_skel *si, const gpdm_skel **own, gpdm_motion *m,
+                    gpdm_err *err)
+{
+    int rc;
+    if (f == GPDM_FMT_AMC) {
+        if (i == 0 || !same_path(asf, asf0)) {
+            gpdm_skel *dst = i == 0 ? skel : si;
+            rc = gpdm_asf_read(asf, dst, err);
+            if (rc) return rc;
+            *own = dst;
+        } else {
+            *own = skel;
+        }
+        return gpdm_amc_read(path, *own, m, err);
+    }
+    gpdm_skel *dst = i == 0 ? skel : si;
+    *own = dst;
+    return gpdm_bvh_read(path, dst, m, err);
+}
+
+int gpdm_learn_load_each(const char *const *skel_paths, const char *const *paths, int n, double fps,
+                         int fps_bvh_too, gpdm_skel *skel, gpdm_motion **out, double *scale,
+                         gpdm_err *err)
 {
     memset(skel, 0, sizeof *skel);
     *out = NULL;
@@ -73,57 +102,83 @@ int gpdm_learn_load(const char *skel_path, const char *const *paths, int n, doub
                                 paths[i]);
         if (f != f0)
             return gpdm_err_set(err, GPDM_ERR_MISMATCH,
-                                "%s: cannot mix AMC and BVH motions in one model", paths[i]);
+                                "%s: cannot mix AMC and BVH motions in one model (%s is %s): an "
+                                "ASF skeleton and a BVH hierarchy never share one pose vector",
+                                paths[i], paths[0], f0 == GPDM_FMT_AMC ? "AMC" : "BVH");
     }
     gpdm_motion *ms = calloc((size_t)n, sizeof *ms);
     if (!ms) return gpdm_err_set(err, GPDM_ERR_NOMEM, "out of memory");
+    char asf0[4096] = "", asf[4096] = "";
     int rc = GPDM_OK;
-    if (f0 == GPDM_FMT_AMC) {
-        char guess[4096];
-        if (!skel_path) {
-            if (!gpdm_mocap_guess_asf(paths[0], guess, sizeof guess)) {
-                rc = gpdm_err_set(err, GPDM_ERR_INVALID,
-                                  "%s: no skeleton given (-a SKEL.asf) and %s not found", paths[0],
-                                  guess[0] ? guess : "no SUBJECT.asf");
-                goto fail;
+    for (int i = 0; i < n && !rc; i++) {
+        if (f0 == GPDM_FMT_AMC) {
+            rc = asf_of(skel_paths ? skel_paths[i] : NULL, paths[i], asf, sizeof asf, err);
+            if (rc) break;
+            if (i == 0) memcpy(asf0, asf, sizeof asf0);
+        }
+        gpdm_skel si = {0};
+        const gpdm_skel *own = NULL;
+        gpdm_motion m = {0};
+        rc = load_one(i, paths[i], f0, asf, asf0, skel, &si, &own, &m, err);
+        if (!rc && fps > 0 && (f0 == GPDM_FMT_AMC || fps_bvh_too)) m.frame_time = 1.0 / fps;
+        double s = 1.0;
+        if (!rc && i == 0) {
+            ms[0] = m;
+            memset(&m, 0, sizeof m);
+        } else if (!rc) {
+            char why[300], a[4200], b[4200];
+            snprintf(a, sizeof a, "%s%s%s", paths[i], f0 == GPDM_FMT_AMC ? " on " : "",
+                     f0 == GPDM_FMT_AMC ? asf : "");
+            snprintf(b, sizeof b, "%s%s%s", paths[0], f0 == GPDM_FMT_AMC ? " on " : "",
+                     f0 == GPDM_FMT_AMC ? asf0 : "");
+            if (own != skel && !gpdm_retarget_check(skel, own, why, sizeof why)) {
+                rc = gpdm_err_set(err, GPDM_ERR_MISMATCH,
+                                  "%s: not the skeleton of %s (%s); the motions of one model "
+                                  "must share one pose vector: the same joint names, hierarchy "
+                                  "and channels (bone lengths may differ)",
+                                  a, b, why);
+            } else if (fabs(m.frame_time - ms[0].frame_time) > 1e-9 * ms[0].frame_time) {
+                rc = gpdm_err_set(err, GPDM_ERR_MISMATCH,
+                                  "%s: %.6g fps, not the %.6g fps of %s; the motions of one model "
+                                  "need one frame rate (--fps F sets it for every motion)",
+                                  a, fps_of(&m), fps_of(&ms[0]), b);
+            } else if (own == skel) {
+                ms[i] = m;
+                memset(&m, 0, sizeof m);
+            } else {
+                rc = gpdm_retarget_motion(skel, own, &m, &ms[i], &s, err);
             }
-            skel_path = guess;
-        } else if (gpdm_mocap_format_of(skel_path) != GPDM_FMT_ASF) {
-            rc = gpdm_err_set(err, GPDM_ERR_INVALID, "%s: not an .asf skeleton file", skel_path);
-            goto fail;
         }
-        rc = gpdm_asf_read(skel_path, skel, err);
-        if (rc) goto fail;
-        for (int i = 0; i < n && !rc; i++) {
-            rc = gpdm_amc_read(paths[i], skel, &ms[i], err);
-            if (!rc && fps > 0) ms[i].frame_time = 1.0 / fps;
-        }
-        if (rc) goto fail;
-    } else {
-        for (int i = 0; i < n; i++) {
-            gpdm_skel si = {0};
-            rc = gpdm_bvh_read(paths[i], i == 0 ? skel : &si, &ms[i], err);
-            if (rc) goto fail;
-            if (fps > 0 && fps_bvh_too) ms[i].frame_time = 1.0 / fps;
-            if (i > 0) {
-                char why[256];
-                int d = skel_differs(skel, &si, why, sizeof why);
-                gpdm_skel_free(&si);
-                if (d) {
-                    rc = gpdm_err_set(err, GPDM_ERR_MISMATCH,
-                                      "%s: not the skeleton of %s (%s); all motions of one model "
-                                      "must share a skeleton",
-                                      paths[i], paths[0], why);
-                    goto fail;
-                }
-            }
-        }
+        if (!rc && scale) scale[i] = s;
+        gpdm_motion_free(&m);
+        gpdm_skel_free(&si);
+    }
+    if (rc) {
+        gpdm_learn_motions_free(&ms, n);
+        gpdm_skel_free(skel);
+        return rc;
     }
     *out = ms;
     return GPDM_OK;
-fail:
-    gpdm_learn_motions_free(&ms, n);
-    gpdm_skel_free(skel);
+}
+
+int gpdm_learn_load(const char *skel_path, const char *const *paths, int n, double fps,
+                    int fps_bvh_too, gpdm_skel *skel, gpdm_motion **out, gpdm_err *err)
+{
+    memset(skel, 0, sizeof *skel);
+    *out = NULL;
+    if (n < 1 || !paths) return gpdm_err_set(err, GPDM_ERR_INVALID, "no training motion given");
+    /* one skeleton for every AMC motion: the one given, else the first motion's SUBJECT.asf */
+    char guess[4096] = "";
+    if (!skel_path && gpdm_mocap_format_of(paths[0]) == GPDM_FMT_AMC &&
+        gpdm_mocap_guess_asf(paths[0], guess, sizeof guess))
+        skel_path = guess;
+    const char **sp = malloc((size_t)n * sizeof *sp);
+    if (!sp) return gpdm_err_set(err, GPDM_ERR_NOMEM, "out of memory");
+    for (int i = 0; i < n; i++)
+        sp[i] = skel_path;
+    int rc = gpdm_learn_load_each(sp, paths, n, fps, fps_bvh_too, skel, out, NULL, err);
+    free(sp);
     return rc;
 }
 
@@ -181,10 +236,17 @@ int gpdm_learn_settings_check(const gpdm_learn_settings *s, gpdm_err *err)
     }
     if (s->fix_a > 0xF || s->fix_b > 0x7)
         return gpdm_err_set(err, GPDM_ERR_INVALID, "bad fixed-hyperparameter mask");
-    if (strcmp(s->backend, "ref") && strcmp(s->backend, "cl"))
-        return gpdm_err_set(err, GPDM_ERR_INVALID, "backend '%s' (ref or cl)", s->backend);
+    if (strcmp(s->backend, "ref") && strcmp(s->backend, "cl") && strcmp(s->backend, "auto"))
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "backend '%s' (auto, ref or cl)", s->backend);
     if (strcmp(s->optimizer, "scg") && strcmp(s->optimizer, "lbfgs"))
         return gpdm_err_set(err, GPDM_ERR_INVALID, "optimizer '%s' (scg or lbfgs)", s->optimizer);
+    if (s->inducing < 0 || (s->inducing > 0 && s->inducing < 2 * s->q + 1))
+        return gpdm_err_set(err, GPDM_ERR_INVALID,
+                            "%d inducing points (0 = the exact objective, else at least 2q + 1 "
+                            "= %d: the dynamics inputs have 2q = %d dimensions)",
+                            s->inducing, 2 * s->q + 1, 2 * s->q);
+    if (strcmp(s->sparse, "dtc") && strcmp(s->sparse, "fitc"))
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "sparse form '%s' (dtc or fitc)", s->sparse);
     if (s->plateau_k < 0 || !(s->plateau_tol >= 0) || !isfinite(s->plateau_tol) ||
         (s->plateau_k > 0 && !(s->plateau_tol > 0)))
         return gpdm_err_set(err, GPDM_ERR_INVALID,
@@ -194,6 +256,13 @@ int gpdm_learn_settings_check(const gpdm_learn_settings *s, gpdm_err *err)
 }
 
 /* ---- init ------------------------------------------------------------------------------ */
+
+/* The sparse objective's options of settings s (s->inducing > 0). */
+static void learn_sparse_opts(const gpdm_learn_settings *s, gpdm_sparse_opts *o)
+{
+    gpdm_sparse_opts_init(o, s->inducing);
+    gpdm_sparse_kind_parse(s->sparse, &o->kind);
+}
 
 int gpdm_learn_init(gpdm_model *m, const gpdm_skel *s, const gpdm_motion *const *motions, int n,
                     const gpdm_learn_settings *set, gpdm_err *err)
@@ -237,6 +306,7 @@ int gpdm_learn_init(gpdm_model *m, const gpdm_skel *s, const gpdm_motion *const 
         m->codec = keep;
     }
     if (rc) goto done;
+    if (m->settings.inducing >= pd.N) m->settings.inducing = 0; /* M >= N: the exact L */
     memcpy(m->Y, pd.Y, (size_t)pd.N * (size_t)pd.D * sizeof *m->Y);
     memcpy(m->starts, pd.starts, ((size_t)pd.nseq + 1) * sizeof *m->starts);
     rc = gpdm_learn_lambda_parse(set->lambda_spec, pd.D, set->q, &m->lambda, err);
@@ -259,7 +329,13 @@ int gpdm_learn_init(gpdm_model *m, const gpdm_skel *s, const gpdm_motion *const 
     rc = gpdm_pca_init(m->Y, m->N, m->D, m->N, m->q, m->X, var, err);
     if (rc) goto done;
     gpdm_obj_terms t;
-    rc = gpdm_model_terms(m, &t, err);
+    if (m->settings.inducing > 0) {
+        gpdm_sparse_opts so;
+        learn_sparse_opts(&m->settings, &so);
+        rc = gpdm_sparse_model_terms(m, &so, &t, err);
+    } else {
+        rc = gpdm_model_terms(m, &t, err);
+    }
     if (rc) goto done;
     m->objective_init = m->objective = t.total;
     m->jitter_y = t.jitter_y;
@@ -299,10 +375,44 @@ typedef struct run_ctx {
     int plateau_hit;        /* the rule asked the optimiser to stop */
     int user_stop;          /* progress or snapshot asked to stop */
     /* learning curve (gpdm_model.h LEARNING CURVE): a row per iteration into m->curve */
-    double *rms_work;       /* gpdm_model_recon_rms workspace */
+    double *rms_work;       /* gpdm_model_recon_rms workspace (exact objective) */
+    gpdm_sparse_work *sw;   /* settings.inducing > 0: the sparse objective's workspace for the
+                               curve's RMS and the closed-form W update (no N x N matrix) */
     double rms, rms_f;      /* the last RMS and the best f it was computed at */
     int curve_off;          /* recording failed (out of memory): no curve is kept */
+    char backend_note[96];  /* the backend that runs, and why when chosen by "auto" */
 } run_ctx;
+
+/* The "auto" backend (learn.h BACKEND): cl when the problem is large enough for the OpenCL
+ * path to pay and a GPU (any device but a CPU) with fp64 opens, else ref; why into note. Only
+ * a missing or unusable OpenCL falls back (any other failure of cl is an error, as with
+ * --backend cl). */
+static int create_auto(const gpdm_obj_problem *p, const gpdm_backend_opts *bo,
+                       gpdm_obj_backend **be, char *note, size_t cap, gpdm_err *err)
+{
+    if (p->N < GPDM_LEARN_AUTO_CL_MIN_N) {
+        snprintf(note, cap, "ref (auto: N %d < %d)", p->N, GPDM_LEARN_AUTO_CL_MIN_N);
+        return gpdm_obj_backend_create("ref", p, bo, be, err);
+    }
+    gpdm_err e = {0};
+    int rc = gpdm_obj_backend_create("cl", p, bo, be, &e);
+    if (rc == GPDM_OK && !gpdm_obj_backend_cpu_device(*be)) {
+        snprintf(note, cap, "cl (auto: N %d >= %d, OpenCL GPU)", p->N, GPDM_LEARN_AUTO_CL_MIN_N);
+        return GPDM_OK;
+    }
+    if (rc == GPDM_OK) { /* a CPU device: the reference on the same cores is faster */
+        gpdm_obj_backend_free(be);
+        snprintf(note, cap, "ref (auto: the OpenCL device is a CPU)");
+        return gpdm_obj_backend_create("ref", p, bo, be, err);
+    }
+    if (rc != GPDM_ERR_NO_OPENCL && rc != GPDM_ERR_UNSUPPORTED) {
+        if (err) *err = e;
+        return rc;
+    }
+    gpdm_obj_backend_free(be);
+    snprintf(note, cap, "ref (auto: no usable OpenCL device)");
+    return gpdm_obj_backend_create("ref", p, bo, be, err);
+}
 
 /* Reconstruction RMS at theta (the optimiser's best point), recomputed only when the best f
  * changed since the last time (a rejected step leaves the point as it was). -1: failed. */
@@ -311,7 +421,9 @@ static double curve_rms(run_ctx *c, const double *theta, double f)
     if (c->rms_f == f && c->rms != -2) return c->rms;
     gpdm_model_set_theta(c->m, c->p, theta);
     double r;
-    c->rms = gpdm_model_recon_rms(c->m, c->rms_work, &r, NULL) == GPDM_OK ? r : -1;
+    int rc = c->sw ? gpdm_sparse_model_rms(c->m, c->sw, &r, NULL)
+                   : gpdm_model_recon_rms(c->m, c->rms_work, &r, NULL);
+    c->rms = rc == GPDM_OK ? r : -1;
     c->rms_f = f;
     return c->rms;
 }
@@ -508,14 +620,37 @@ static int run_setup(run_ctx *c, run_bufs *b, int n, int use_lbfgs, gpdm_err *er
     size_t nwork = use_lbfgs ? gpdm_opt_lbfgs_work_size(n, NULL) : gpdm_opt_scg_work_size(n);
     b->opt = malloc(nwork * sizeof *b->opt);
     if (c->plateau_k > 0) c->plateau_f = malloc(((size_t)c->plateau_k + 1) * sizeof *c->plateau_f);
-    c->rms_work = malloc(gpdm_model_recon_rms_work_size(m) * sizeof *c->rms_work);
+    const int sparse = set->inducing > 0; /* the sparse objective: no N x N matrix anywhere */
+    if (sparse)
+        c->sw = calloc(1, sizeof *c->sw);
+    else
+        c->rms_work = malloc(gpdm_model_recon_rms_work_size(m) * sizeof *c->rms_work);
     if (!b->theta || !b->g || !b->wsave || !b->opt || (c->plateau_k > 0 && !c->plateau_f) ||
-        !c->rms_work)
+        !(sparse ? (void *)c->sw : (void *)c->rms_work))
         return gpdm_err_set(err, GPDM_ERR_NOMEM, "learn: out of memory (%d parameters)", n);
-    gpdm_backend_opts bo = {set->device[0] ? set->device : NULL, 0};
-    int rc = gpdm_obj_backend_create(set->backend, c->p, &bo, &c->be, err);
+    gpdm_backend_opts bo = {set->device[0] ? set->device : NULL, 0, set->inducing};
+    int rc;
+    if (sparse) {
+        gpdm_sparse_opts so;
+        learn_sparse_opts(set, &so);
+        rc = gpdm_sparse_work_init(c->sw, c->p, &so, err);
+        if (!rc)
+            rc = gpdm_obj_backend_create(so.kind == GPDM_SPARSE_FITC ? "sparse-fitc" : "sparse",
+                                         c->p, &bo, &c->be, err);
+    } else {
+        if (!strcmp(set->backend, "auto"))
+            rc = create_auto(c->p, &bo, &c->be, c->backend_note, sizeof c->backend_note, err);
+        else
+            rc = gpdm_obj_backend_create(set->backend, c->p, &bo, &c->be, err);
+    }
     if (rc) return rc;
-    if (m->w_mode == GPDM_OBJ_W_FIXED) {
+    if (!c->backend_note[0])
+        snprintf(c->backend_note, sizeof c->backend_note, "%s", gpdm_obj_backend_name(c->be));
+    if (gpdm_obj_backend_set_threads(c->be, set->threads) > 1) { /* settings.threads */
+        size_t nl = strlen(c->backend_note);
+        snprintf(c->backend_note + nl, sizeof c->backend_note - nl, ", 2 threads");
+    }
+    if (m->w_mode == GPDM_OBJ_W_FIXED && !sparse) {
         rc = gpdm_obj_work_init(&b->ww, c->p, err);
         if (rc) return rc;
     }
@@ -535,6 +670,8 @@ static void run_free(run_ctx *c, run_bufs *b)
     free(b->opt);
     free(c->plateau_f);
     free(c->rms_work);
+    if (c->sw) gpdm_sparse_work_free(c->sw);
+    free(c->sw);
 }
 
 /* Evaluates the start point into *f, b->g and r (f_init, gnorm_inf, status), and starts the
@@ -606,7 +743,8 @@ static void run_w_update(run_ctx *c, run_bufs *b, int n, int done_iter, double *
     gpdm_err_clear(&e);
     memcpy(b->wsave, m->w, (size_t)m->D * sizeof *b->wsave);
     double f2 = *f;
-    int wrc = gpdm_obj_w_update(c->p, b->theta, m->w, &b->ww, &e);
+    int wrc = c->sw ? gpdm_sparse_w_update(c->p, b->theta, m->w, c->sw, &e)
+                    : gpdm_obj_w_update(c->p, b->theta, m->w, &b->ww, &e);
     if (!wrc) wrc = run_eval(c, b->theta, &f2, b->g, n);
     if (!wrc && f2 <= *f) {
         c->w_updates = ++r->w_updates;
@@ -736,6 +874,7 @@ int gpdm_learn_run_hooked(gpdm_model *m, const gpdm_learn_hooks *hooks, gpdm_lea
     if (!rc) rc = run_finish(&c, &b, done_iter, f, &r, err);
 
     r.seconds = now_s() - t0;
+    snprintf(r.backend, sizeof r.backend, "%s", c.backend_note);
     size_t len = strnlen(c.last_fail.msg, sizeof r.last_fail - 1); /* cut: msg is longer */
     memcpy(r.last_fail, c.last_fail.msg, len);
     r.last_fail[len] = '\0';
@@ -760,11 +899,33 @@ int gpdm_learn_files_hooked(const char *skel_path, const char *const *paths, int
                             void *ctx, gpdm_model *m, gpdm_learn_result *res, gpdm_err *err)
 {
     gpdm_model_free(m);
+    /* one skeleton for every AMC motion (gpdm_learn_load) */
+    char guess[4096] = "";
+    if (!skel_path && n >= 1 && paths && gpdm_mocap_format_of(paths[0]) == GPDM_FMT_AMC &&
+        gpdm_mocap_guess_asf(paths[0], guess, sizeof guess))
+        skel_path = guess;
+    const char **sp = malloc((size_t)(n > 0 ? n : 1) * sizeof *sp);
+    if (!sp) return gpdm_err_set(err, GPDM_ERR_NOMEM, "out of memory");
+    for (int i = 0; i < n; i++)
+        sp[i] = skel_path;
+    int rc = gpdm_learn_files_each(sp, paths, n, set, fps_given, hooks, progress, ctx, m, res,
+                                   NULL, err);
+    free(sp);
+    return rc;
+}
+
+int gpdm_learn_files_each(const char *const *skel_paths, const char *const *paths, int n,
+                          const gpdm_learn_settings *set, int fps_given,
+                          const gpdm_learn_hooks *hooks, gpdm_learn_progress progress,
+                          void *ctx, gpdm_model *m, gpdm_learn_result *res, double *scale,
+                          gpdm_err *err)
+{
+    gpdm_model_free(m);
     int rc = gpdm_learn_settings_check(set, err);
     if (rc) return rc;
     gpdm_skel s;
     gpdm_motion *ms = NULL;
-    rc = gpdm_learn_load(skel_path, paths, n, set->fps, fps_given, &s, &ms, err);
+    rc = gpdm_learn_load_each(skel_paths, paths, n, set->fps, fps_given, &s, &ms, scale, err);
     if (rc) return rc;
     const gpdm_motion **mp = malloc((size_t)n * sizeof *mp);
     if (!mp) {
@@ -775,7 +936,8 @@ int gpdm_learn_files_hooked(const char *skel_path, const char *const *paths, int
         mp[i] = &ms[i];
     rc = gpdm_learn_init(m, &s, mp, n, set, err);
     if (rc) goto done;
-    const char *sp = s.kind != GPDM_SKEL_ASF ? paths[0] : skel_path ? skel_path : s.source;
+    const char *given = skel_paths ? skel_paths[0] : NULL;
+    const char *sp = s.kind != GPDM_SKEL_ASF ? paths[0] : given ? given : s.source;
     snprintf(m->skel_path, sizeof m->skel_path, "%s", sp);
     char *abs = realpath(sp, NULL);
     snprintf(m->skel_abspath, sizeof m->skel_abspath, "%s", abs ? abs : sp);

@@ -1,7 +1,19 @@
 /* learn: the learning driver. Motions -> pose data (pose.h) -> PCA initialisation of X
  * (pca.h) -> scaled conjugate gradients (opt.h) over an objective backend (backend.h), with
  * the closed-form W update, failure handling, a progress callback and a stopping rule.
- * Owner: learn. Knows nothing of OpenCL: the backend is picked by name ("ref" | "cl").
+ * Owner: learn. Knows nothing of OpenCL: the backend is picked by name ("ref" | "cl"), or
+ * with "auto" (the default) by size and device: cl when N >= GPDM_LEARN_AUTO_CL_MIN_N frames
+ * and an OpenCL GPU (any device but a CPU) with fp64 opens, else ref (no device: ref, not an
+ * error); the result's backend field says which ran and why. Measured with bench_objective
+ * on PoCL's CPU device (2 cores, bench/README.md "Objective evaluation"): the reference on
+ * two threads (settings.threads) is faster than cl there at every N (N 316: 6.2 vs 8.9 ms,
+ * N 1000: 92 vs 114 ms; cl's own CPU form factors K_Y and K_X on two threads as well, and
+ * its kernels do not beat OpenBLAS + scalar C on the rest), so a CPU device gets ref. The
+ * GPU threshold is a guess (no GPU was measured): below a few hundred frames the launches
+ * and waits of an evaluation cost more than a device saves.
+ * Threads: settings.threads 2 runs the ref backend's K_X side on a second thread
+ * (gpdm_objective.h THREADS: bit-identical results; the backend field then ends
+ * ", 2 threads"); other backends ignore it.
  *
  * THE RUN (gpdm_learn_run), on a model filled by gpdm_learn_init:
  *   W mode. settings.use_w = 0: W off (w = 1, the paper's model). Otherwise, with
@@ -16,6 +28,12 @@
  * on this stiff objective, so it is the default. In both W modes b1 is held (at settings.b0[0],
  * normally 1): scaling b1 by c^2, b3 by 1/c^2 and W by c leaves L unchanged, so b1 would only
  * drift. lambda = 0 holds all of a (its gradient is only the 1/a prior's, which has no minimum).
+ *   Sparse objective. settings.inducing = M > 0 (gpdm_learn_init records M >= N as 0: the
+ *   exact objective): the run evaluates the sparse L of gpdm_sparse.h - DTC, FITC with
+ *   settings.sparse "fitc" - through the backend "sparse" / "sparse-fitc" whatever
+ *   settings.backend says, and objective_init, the curve's RMS (the sparse predictive mean's)
+ *   and the closed-form W update use it too, so no step of the run forms an N x N matrix.
+ *   Settings with 0 < M < 2q + 1 are GPDM_ERR_INVALID.
  *   Optimiser. settings.optimizer "scg" (opt.h gpdm_opt_scg, at most 2 evaluations an
  *   iteration) or "lbfgs" (gpdm_opt_lbfgs: one line search an iteration, usually 1 evaluation;
  *   the resume hooks' beta_init applies to SCG only). Plateau rule (settings.plateau_k = K > 0,
@@ -47,13 +65,15 @@
  * gpdm_learn_load fills an OUT skeleton and an array of motions the caller releases with
  * gpdm_learn_motions_free. Errors: GPDM_ERR_INVALID for impossible settings (q < 1, q > D,
  * subsample < 1, lambda < 0 or NaN, iterations < 0, bad tolerances, non-positive a/b),
- * GPDM_ERR_MISMATCH for motions on different skeletons, the loaders' and the backend's
- * codes otherwise; the message is one line, "FILE:LINE: ..." for bad input files. */
+ * GPDM_ERR_MISMATCH for motions whose skeletons share no pose vector, the loaders' and the
+ * backend's codes otherwise; the message is one line, "FILE:LINE: ..." for bad input files. */
 #ifndef GPDM_LEARN_H
 #define GPDM_LEARN_H
 
 #include "model/gpdm_model.h"
 #include "mocap/mocap_skel.h"
+
+#define GPDM_LEARN_AUTO_CL_MIN_N 200 /* "auto" backend: cl from this many frames on */
 
 typedef struct gpdm_learn_report {
     int iteration;             /* cumulative SCG iteration, 1, 2, ... */
@@ -80,16 +100,34 @@ typedef struct gpdm_learn_result {
     char last_fail[512]; /* message of the last failed evaluation ("" = none), cut */
     int x_reinit;        /* 1: X was degenerate (all points equal) at the start of the run and
                             was re-initialised from PCA of Y (learning would never leave it) */
+    char backend[96];    /* the objective backend that ran ("ref", "cl", a sparse one), with
+                            the reason when settings.backend is "auto" */
 } gpdm_learn_result;
 
-/* Loads n motions: AMC files with the ASF at skel_path (loaded once), or BVH files (each
- * carries its skeleton; all must be the same skeleton - joint names, hierarchy, channels and
- * offsets - else GPDM_ERR_MISMATCH naming the file). AMC and BVH cannot be mixed. fps > 0
+/* Loads n motions: AMC files with the ASF at skel_path (loaded once; NULL: the first motion's
+ * SUBJECT.asf), or BVH files (each carries its skeleton; all must share the first one's pose
+ * vector - joint names, hierarchy and channels - else GPDM_ERR_MISMATCH naming the files; a
+ * BVH with other offsets is mapped onto the first, as gpdm_learn_load_each). AMC and BVH
+ * cannot be mixed. fps > 0
  * sets the frame rate of AMC motions (AMC stores none), and of BVH ones too when
  * fps_bvh_too is 1. *motions_out: n gpdm_motion (OUT; free with gpdm_learn_motions_free). */
 int gpdm_learn_load(const char *skel_path, const char *const *motion_paths, int n, double fps,
                     int fps_bvh_too, gpdm_skel *skel /* OUT */, gpdm_motion **motions_out /* OUT */,
                     gpdm_err *err);
+/* MOTIONS OF SEVERAL SKELETONS (mocap_retarget.h): as gpdm_learn_load, but AMC motion i is
+ * on the ASF skel_paths[i] (skel_paths NULL, or an entry NULL: SUBJECT.asf beside
+ * SUBJECT_TRIAL.amc), and every motion - AMC on another ASF, or BVH with other offsets - is
+ * mapped onto the FIRST motion's skeleton, the one returned in *skel (gpdm_retarget_motion:
+ * joint angles as they are, translations times the ratio of the hip heights, into
+ * scale[i] when scale is not NULL: n entries, 1 for motion 0 and for motions on its
+ * skeleton). An ASF file named twice is read once. GPDM_ERR_MISMATCH, one line naming both
+ * motions (and their ASF files), when a motion's skeleton does not share the first one's
+ * pose vector ("B.amc on 10x.asf: not the skeleton of A.amc on 07.asf (joint 3 is ...)")
+ * or when its frame rate differs ("B.bvh: 60 fps, not the 120 fps of A.bvh"). */
+int gpdm_learn_load_each(const char *const *skel_paths, const char *const *motion_paths, int n,
+                         double fps, int fps_bvh_too, gpdm_skel *skel /* OUT */,
+                         gpdm_motion **motions_out /* OUT */, double *scale /* OUT, may be NULL */,
+                         gpdm_err *err);
 void gpdm_learn_motions_free(gpdm_motion **motions, int n);
 
 /* Resolves a lambda spec: "balanced" (D/q), or a number >= 0 ("1" = GPDM, "0" = GP-LVM). */
@@ -169,5 +207,13 @@ int gpdm_learn_files_hooked(const char *skel_path, const char *const *motion_pat
                             const gpdm_learn_hooks *hooks, gpdm_learn_progress progress,
                             void *ctx, gpdm_model *m /* OUT */, gpdm_learn_result *res /* OUT */,
                             gpdm_err *err);
+/* As gpdm_learn_files_hooked on motions of several skeletons (gpdm_learn_load_each: AMC
+ * motion i on skel_paths[i]); the model's skeleton is the first motion's (m->skel_path);
+ * scale (may be NULL) gets each motion's translation scale. */
+int gpdm_learn_files_each(const char *const *skel_paths, const char *const *motion_paths, int n,
+                          const gpdm_learn_settings *set, int fps_given,
+                          const gpdm_learn_hooks *hooks, gpdm_learn_progress progress,
+                          void *ctx, gpdm_model *m /* OUT */, gpdm_learn_result *res /* OUT */,
+                          double *scale /* OUT, may be NULL */, gpdm_err *err);
 
 #endif

@@ -74,17 +74,22 @@ static int build_table(gpdm_model *m, kv *tab)
     ADD_OPT("learn.optimizer", T_STR, st->optimizer, (int)sizeof st->optimizer, 0, 0);
     ADD_OPT("learn.plateau_k", T_INT, &st->plateau_k, 1, 0, 0);
     ADD_OPT("learn.plateau_tol", T_DBL, &st->plateau_tol, 1, 0, 0);
+    ADD_OPT("learn.inducing", T_INT, &st->inducing, 1, 0, 0);
+    ADD_OPT("learn.sparse", T_STR, st->sparse, (int)sizeof st->sparse, 0, 0);
     return n;
 }
 #undef ADD
 #undef ADD_OPT
 
-/* What a file without an optional key was learned with: SCG, no plateau rule. */
+/* What a file without an optional key was learned with: SCG, no plateau rule, the exact
+ * objective. */
 static void set_pre_key_values(gpdm_model *m)
 {
     snprintf(m->settings.optimizer, sizeof m->settings.optimizer, "scg");
     m->settings.plateau_k = 0;
     m->settings.plateau_tol = 0;
+    m->settings.inducing = 0;
+    snprintf(m->settings.sparse, sizeof m->settings.sparse, "dtc");
 }
 
 static const char *wmode_word(gpdm_obj_wmode w)
@@ -536,6 +541,9 @@ static int check_values(const gpdm_model *m, const loaded *ld, const char *path,
     if (strcmp(m->settings.optimizer, "scg") && strcmp(m->settings.optimizer, "lbfgs"))
         return pfail(err, path, line_of(tab, nk, m->settings.optimizer),
                      "'learn.optimizer' must be scg or lbfgs");
+    if (strcmp(m->settings.sparse, "dtc") && strcmp(m->settings.sparse, "fitc"))
+        return pfail(err, path, line_of(tab, nk, m->settings.sparse),
+                     "'learn.sparse' must be dtc or fitc");
     if (m->codec.D != m->D)
         return pfail(err, path, ld->codec_line, "the pose codec has %d columns, D is %d",
                      m->codec.D, m->D);
