@@ -510,6 +510,8 @@ def main():
       "placement, scene, writing) / agents.")
     P("")
 
+    multi_section(P, out, work, rows, configs[0], meta, notes)
+
     P("## 30 fps: ours beside GenMM")
     P("")
     P("| clip | system | drift | | nearest cm | | jitter ratio | | skate ratio | | pairwise mean / min cm "
@@ -622,7 +624,9 @@ def main():
     P("    %s" % "bash scripts/quality-bench   # with: " + " ".join(
         "%s=%s" % (k, json.dumps(v)) for k, v in (("QB_CROWD_FLAGS", flags.get(configs[0], "")),
                                                   ("QB_ALT_NAME", configs[1] if len(configs) > 1 else ""),
-                                                  ("QB_ALT_FLAGS", flags.get(configs[1], "") if len(configs) > 1 else ""))
+                                                  ("QB_ALT_FLAGS", flags.get(configs[1], "") if len(configs) > 1 else ""),
+                                                  ("QB_MULTI", "1" if meta.get("multi") else ""),
+                                                  ("QB_MULTI_SETS", meta.get("multi", "")))
         if v))
     P("")
     P("Every command the run executed, in order (`%s/commands.log`):" % work)
@@ -645,6 +649,117 @@ def main():
         fh.write("\n".join(L))
     os.replace(tmp, os.path.join(out, "QUALITY.md"))
     print("quality_report: wrote %s/QUALITY.md, quality.csv and %d plots" % (out, len(pngs)), file=sys.stderr)
+
+
+# ---------------------------------------------------------------------------------------
+# the multi-clip configuration (QB_MULTI=1, issue 14)
+
+def collect_multi(work):
+    """one dict per (set, sequence) and one per set ("all"), from multi.tsv and the runs' JSON."""
+    try:
+        with open(os.path.join(work, "multi.tsv")) as fh:
+            runs = list(csv.DictReader(fh, delimiter="\t"))
+    except OSError:
+        return []
+    out = []
+    for r in runs:
+        d = r["dir"]
+        cj = load_json(os.path.join(d, "crowd", "crowd.json")) or {}
+        var, smp, tim = cj.get("variety", {}), cj.get("sampling", {}), cj.get("timings", {})
+        crowd_s = sum(v for v in tim.values() if isnum(v)) if tim else NAN
+        seqs = (cj.get("clip") or {}).get("sequences") or []
+        used = [a.get("sequence") for a in cj.get("agents", [])]
+        base = dict(set=r["set"], clips=r["clips"], flags=r["flags"], rc=int(r["rc"]),
+                    learn=r.get("learn") or "mapped onto the first clip's skeleton",
+                    wall_s=float(r["wall_s"]), dir=d, frames=cj.get("frames", NAN),
+                    drifted=var.get("agents_drifted", NAN), redrawn=var.get("agents_redrawn", NAN),
+                    tau=smp.get("tau", NAN), crowd_s=crowd_s,
+                    s_per_motion=crowd_s / int(r["agents"]) if isnum(crowd_s) else NAN)
+        q = figures(load_json(os.path.join(d, "q60_all.json")))
+        out.append(dict(base, sequence="all", clip="all", agents=int(r["agents"]),
+                        pair_mean=q["pair_mean"], pair_min=q["pair_min"]))
+        for k, clip in enumerate(r["clips"].split()):
+            qk = figures(load_json(os.path.join(d, "q60_seq%d.json" % k)))
+            cyc = seqs[k].get("cyclic") if k < len(seqs) else None
+            out.append(dict(base, sequence=k, clip=clip, agents=used.count(k), cyclic=cyc, **qk))
+    return out
+
+
+def multi_section(P, out, work, rows, config, meta, notes):
+    mr = collect_multi(work)
+    if not mr:
+        return
+    cols = ["set", "clips", "learn", "sequence", "clip", "agents", "frames", "rc", "drifted", "redrawn",
+            "tau", "nearest", "nearest_max", "jitter_ratio", "skate_ratio", "pair_mean", "pair_min",
+            "coverage", "one_nearest", "one_jitter_ratio", "one_skate_ratio", "one_pair_mean",
+            "one_coverage", "s_per_motion", "wall_s"]
+    for r in mr:
+        one = find(rows, "gpdm-crowd", config, r["clip"], 8, 60) if r["clip"] != "all" else None
+        for k in ("nearest", "jitter_ratio", "skate_ratio", "pair_mean", "coverage"):
+            r["one_" + k] = one[k] if one else NAN
+    tmp = os.path.join(out, "quality_multi.csv.tmp")
+    with open(tmp, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(cols)
+        for r in mr:
+            w.writerow(["" if (isinstance(r.get(c), float) and math.isnan(r.get(c))) else
+                        ("%.6g" % r[c] if isinstance(r.get(c), float) else r.get(c, "")) for c in cols])
+    os.replace(tmp, os.path.join(out, "quality_multi.csv"))
+    scales = []
+    try:
+        with open(os.path.join(work, "multi_scales.tsv")) as fh:
+            for ln in fh:
+                p = ln.rstrip("\n").split("\t")
+                if len(p) == 4 and "%s x%s" % (p[2], p[3]) not in scales:
+                    scales.append("%s x%s" % (p[2], p[3]))
+    except OSError:
+        pass
+    scales = ", ".join(scales)
+    P("## Several clips in one model (issue 14)")
+    P("")
+    P("`QB_MULTI=1`: one model of several clips per set (`gpdm learn -a SUBJ.asf -m CLIP.amc ... "
+      "--subsample 2`: every clip mapped onto the first clip's skeleton - joint angles as "
+      "recorded, root translation times the ratio of the hip heights, mocap/mocap_retarget.h; "
+      "`@SUBJ` sets read every clip onto SUBJ.asf as it is, without that scale), a crowd of 8 "
+      "agents (`gpdm crowd` with the **%s** configuration's flags: the agents spread over the "
+      "sequences in proportion to their lengths), measured at 60 fps. Per sequence: the agents "
+      "that started from that clip (crowd.json `sequence`) against the clip as the model's "
+      "skeleton carries it - a clip of another subject is its AMC with the root translation "
+      "times the mapping's scale (%s), read onto the model's ASF, for the `@SUBJ` sets too, so "
+      "that `cross` and `cross_unscaled` share one reference -; pairwise = between those agents. Row `all`: the pairwise "
+      "distances between all 8 agents, across the sequences. Beside them, in the right-hand "
+      "columns, the one-clip model's 8-agent crowd of the same clip (table above). Every "
+      "figure is in [`quality_multi.csv`](quality_multi.csv)." % (config, scales or "none"))
+    P("")
+    P("| set | sequence: clip | agents | crowd frames | drift: flagged (redrawn) | nearest cm | jitter ratio "
+      "| skate ratio | pairwise mean / min cm | coverage % | | one clip: nearest cm | jitter | skate "
+      "| pairwise mean cm | coverage % |")
+    P("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in mr:
+        if r["clip"] == "all":
+            fail = " (run failed, rc %d)" % r["rc"] if r["rc"] != 0 else ""
+            P("| %s%s | all | %d | %s | %s (%s) | | | | %s / %s | | | | | | | |" % (
+                r["set"], fail, r["agents"], f(r["frames"], 0), f(r["drifted"], 0),
+                f(r["redrawn"], 0), f(r["pair_mean"]), f(r["pair_min"])))
+            continue
+        P("| | %d: %s%s | %d | | | %s | %s | %s | %s / %s | %s | | %s | %s | %s | %s | %s |" % (
+            r["sequence"], r["clip"], "" if r.get("cyclic") is not False else " (not cyclic)",
+            r["agents"], f(r["nearest"]), f(r["jitter_ratio"]), f(r["skate_ratio"]), f(r["pair_mean"]),
+            f(r["pair_min"]), f(r["coverage"], 1), f(r["one_nearest"]), f(r["one_jitter_ratio"]),
+            f(r["one_skate_ratio"]), f(r["one_pair_mean"]), f(r["one_coverage"], 1)))
+    P("")
+    P("A crowd of clips that are not all cyclic is as long as its shortest non-cyclic clip "
+      "allows (crowd.h THE LENGTH; cyclic ones loop from their first frame); a longer "
+      "non-cyclic clip (10_01 beside 10_03) shows its most active stretch of that length, so "
+      "its coverage can only reach the share of the clip that length spans (181 of 10_01's "
+      "401 frames: 45 %). One agent per sequence has no pairwise figure.")
+    P("")
+    for k in sorted(meta):
+        if k.startswith("learn_s_multi_"):
+            notes.append("learned the multi-clip model %s in %s s" % (k[14:], meta[k]))
+    for r in mr:
+        if r["clip"] == "all" and r["rc"] != 0:
+            notes.append("multi %s: exit status %d (see %s)" % (r["set"], r["rc"], r["dir"]))
 
 
 def mark_why(r):

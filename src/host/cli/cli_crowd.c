@@ -78,8 +78,31 @@ static void usage(FILE *f)
             "                          %g; 0: off); agents still beyond it are named in a warning\n"
             "      --redraw K          redraw rounds of the drift guard (default %d; 0: warn only)\n"
             "      --seed S            random seed of sampling and placement (default 1)\n"
-            "      --start-frame K     start from training frames K, K+1, or 'random' (default 0;\n"
-            "                          random adds no variety on 07_01, its agents drift away)\n"
+            "      --start-frame K     start from training frames K, K+1 (one sequence), 'random'\n"
+            "                          (adds no variety on 07_01, its agents drift away) or\n"
+            "                          'sequences' (default: the agents spread over the training\n"
+            "                          sequences in proportion to their lengths, each from its\n"
+            "                          first frame - a longer clip that is not cyclic from its\n"
+            "                          most active stretch -, so a model of several clips shows\n"
+            "                          them all; crowd.json names each agent's sequence)\n"
+            "      --preset P          fast, balanced (default) or best: the sampler's warm-up,\n"
+            "                          iterations and pool together (docs/variety.md \"Presets\"):\n"
+            "                            fast      --warmup %d --iters %d, a pilot per %d agents\n"
+            "                            balanced  --warmup %d --iters %d, a pilot per %d agents\n"
+            "                            best      --warmup %d --iters %d, a pilot per %d agents\n"
+            "                          (at least %d pilots; best adapts the mass matrix);\n"
+            "                          --warmup, --iters and --pool given as well override it\n"
+            "      --time-budget S     seconds for the sampler up to the end of HMC (start paths,\n"
+            "                          warm-up, sampling): a probe times the energy of the pilot's\n"
+            "                          and the agents' chain batches, then the agents' iterations\n"
+            "                          and, if needed, the warm-up are lowered until the predicted\n"
+            "                          time fits, the temperature following (tau K held, so the\n"
+            "                          variety stays); never below warm-up %d and %d iteration: if\n"
+            "                          even that does not fit it says so and runs those. Placement,\n"
+            "                          files and previews come on top. The choice and the predicted\n"
+            "                          and actual seconds go to stderr and crowd.json. The counts\n"
+            "                          then depend on the machine's speed and load: for a crowd\n"
+            "                          that repeats, use --seed with fixed --warmup/--iters\n"
             "      --warmup W          HMC warm-up iterations (default %d, of the pool's pilot)\n"
             "      --pool P            pooled warm-up: P pilot chains warm up (one step size and\n"
             "                          mass matrix from all of them) and hand their draws on as\n"
@@ -131,13 +154,37 @@ static void usage(FILE *f)
             "placed apart), 2 usage error.\n",
             GPDM_CROWD_AGENTS, GPDM_CROWD_SPACING_M, GPDM_CROWD_MIN_DIST_M,
             GPDM_CROWD_HEADING_DEG, GPDM_CROWD_VARIETY, GPDM_CROWD_MAX_DRIFT, GPDM_CROWD_REDRAW,
-            GPDM_CROWD_WARMUP, GPDM_CROWD_POOL, GPDM_CROWD_POOL_PER, GPDM_CROWD_ITERS, GPDM_SAMPLE_LEAPFROG, GPDM_CROWD_SMOOTH_S, GPDM_CROWD_TEMPO,
+            GPDM_CROWD_FAST_WARMUP, GPDM_CROWD_FAST_ITERS, GPDM_CROWD_FAST_POOL_PER,
+            GPDM_CROWD_WARMUP, GPDM_CROWD_ITERS, GPDM_CROWD_POOL_PER, GPDM_CROWD_BEST_WARMUP,
+            GPDM_CROWD_BEST_ITERS, GPDM_CROWD_BEST_POOL_PER, GPDM_CROWD_POOL,
+            GPDM_SAMPLE_BUDGET_MIN_WARMUP, GPDM_SAMPLE_BUDGET_MIN_ITERS, GPDM_CROWD_WARMUP,
+            GPDM_CROWD_POOL, GPDM_CROWD_POOL_PER, GPDM_CROWD_ITERS, GPDM_SAMPLE_LEAPFROG,
+            GPDM_CROWD_SMOOTH_S, GPDM_CROWD_TEMPO,
             GPDM_FOOTLOCK_CONTACT_M, GPDM_FOOTLOCK_SMOOTH);
+}
+
+/* TIME BUDGET: the choice on stderr (unless -q), and a warning when even the floor does not
+ * fit (also with -q: what was asked cannot be met). */
+static void budget_report(const gpdm_sample_budget *b, int verbosity)
+{
+    if (!b) return;
+    char line[512];
+    gpdm_sample_budget_describe(b, line, sizeof line);
+    if (verbosity > 0) fprintf(stderr, "%s\n", line);
+    if (!b->fits)
+        fprintf(stderr,
+                "gpdm: crowd: warning: --time-budget %g s is too short: even the floor (warm-up "
+                "%d, %d iteration(s)) is predicted to take %.2f s; running the floor\n",
+                b->budget_s, b->warmup, b->iters, b->predicted_s);
 }
 
 static int on_progress(void *inst, const gpdm_sample_report *r)
 {
     int verbosity = *(const int *)inst;
+    if (!strcmp(r->stage, "budget")) {
+        budget_report(r->budget, verbosity);
+        return 0;
+    }
     if (verbosity < 1) return 0;
     if (!strcmp(r->stage, "optimise"))
         fprintf(stderr, "optimise %d/%d\n", r->iteration, r->total);
@@ -190,7 +237,9 @@ enum {
     O_EXTRAP,
     O_TEMPO,
     O_CONTACT,
-    O_LOCKSMOOTH
+    O_LOCKSMOOTH,
+    O_PRESET,
+    O_BUDGET
 };
 
 /* The command line of `gpdm crowd`, parsed. */
@@ -198,6 +247,8 @@ typedef struct crowd_cli {
     const char *out, *skel_override, *model_path;
     int verbosity, previews, videos;
     gpdm_crowd_settings set;
+    gpdm_sample_preset preset;
+    int have_warmup, have_iters, have_pool; /* given explicitly: they override the preset */
 } crowd_cli;
 
 /* The scene's options (agents, frames, placement, variety, drift guard) into s. */
@@ -317,9 +368,13 @@ static int parse_sample_option(int c, const char *arg, gpdm_sample_settings *s)
     case O_START:
         if (!strcmp(arg, "random"))
             s->start_frame = GPDM_SAMPLE_START_RANDOM;
+        else if (!strcmp(arg, "sequences"))
+            s->start_frame = GPDM_SAMPLE_START_SEQUENCES;
         else if (!gpdm_cli_parse_int(arg, 0, 100000000, &s->start_frame))
-            return gpdm_cli_usage_error(
-                "crowd", "--start-frame needs a frame number >= 0 or 'random', got '%s'", arg);
+            return gpdm_cli_usage_error("crowd",
+                                        "--start-frame needs a frame number >= 0, 'random' or "
+                                        "'sequences', got '%s'",
+                                        arg);
         return GO_ON;
     case O_WARMUP:
         if (!gpdm_cli_parse_int(arg, 0, 100000000, &s->warmup))
@@ -333,6 +388,14 @@ static int parse_sample_option(int c, const char *arg, gpdm_sample_settings *s)
         if (!gpdm_cli_parse_int(arg, 1, 100000000, &s->iters))
             return gpdm_cli_usage_error("crowd", "--iters needs an integer >= 1, got '%s'", arg);
         return GO_ON;
+    case O_BUDGET: {
+        double v;
+        if (!gpdm_parse_double(arg, &v) || !(v > 0 && v <= GPDM_SAMPLE_BUDGET_MAX_S))
+            return gpdm_cli_usage_error("crowd", "--time-budget needs seconds in (0, %g], got '%s'",
+                                        GPDM_SAMPLE_BUDGET_MAX_S, arg);
+        s->time_budget = v;
+        return GO_ON;
+    }
     case O_LEAP:
         if (!gpdm_cli_parse_int(arg, 1, 1000000, &s->leapfrog))
             return gpdm_cli_usage_error("crowd", "--leapfrog needs an integer >= 1, got '%s'", arg);
@@ -414,6 +477,8 @@ static int parse_args(int argc, char **argv, crowd_cli *o)
                                          {"max-drift", required_argument, 0, O_MAXDRIFT},
                                          {"redraw", required_argument, 0, O_REDRAW},
                                          {"variety", required_argument, 0, O_VARIETY},
+                                         {"preset", required_argument, 0, O_PRESET},
+                                         {"time-budget", required_argument, 0, O_BUDGET},
                                          {"quiet", no_argument, 0, 'q'},
                                          {"verbose", no_argument, 0, 'v'},
                                          {"help", no_argument, 0, 'h'},
@@ -431,9 +496,18 @@ static int parse_args(int argc, char **argv, crowd_cli *o)
         if (st == NOT_MINE) st = parse_sample_option(c, optarg, &o->set.sample);
         if (st != NOT_MINE) {
             if (st != GO_ON) return st;
+            o->have_warmup |= c == O_WARMUP;
+            o->have_iters |= c == O_ITERS;
+            o->have_pool |= c == O_POOL;
             continue;
         }
         switch (c) {
+        case O_PRESET:
+            if (!gpdm_sample_preset_parse(optarg, &o->preset))
+                return gpdm_cli_usage_error("crowd",
+                                            "--preset must be fast, balanced or best, got '%s'",
+                                            optarg);
+            break;
         case 'o': o->out = optarg; break;
         case O_SKEL: o->skel_override = optarg; break;
         case O_NOPREV: o->previews = 0; break;
@@ -451,6 +525,12 @@ static int parse_args(int argc, char **argv, crowd_cli *o)
     if (optind != argc)
         return gpdm_cli_usage_error("crowd", "unexpected argument '%s'", argv[optind]);
     if (!o->out) return gpdm_cli_usage_error("crowd", "no output folder (-o DIR)");
+    /* the preset, then what was given explicitly over it (in any order on the line) */
+    const gpdm_sample_settings given = o->set.sample;
+    gpdm_crowd_preset_apply(&o->set, o->preset);
+    if (o->have_warmup) o->set.sample.warmup = given.warmup;
+    if (o->have_iters) o->set.sample.iters = given.iters;
+    if (o->have_pool) o->set.sample.pool = given.pool;
     gpdm_cli_kernel_logs(o->verbosity);
     return GO_ON;
 }
@@ -463,7 +543,7 @@ static int check_settings(gpdm_crowd_settings *set, gpdm_err *err)
     set->sample.frames = set->frames > 0 ? set->frames : 3; /* 0: the crowd's own rule; the
                                                                check here is of the rest */
     gpdm_sample_settings chk = set->sample;
-    chk.pool = gpdm_crowd_pool_of(chk.pool, set->agents); /* the default: by the agents */
+    chk.pool = gpdm_crowd_pool_rule(chk.pool, set->agents, set->pool_per); /* auto: by agents */
     if (gpdm_sample_settings_check(&chk, err))
         return gpdm_cli_usage_error("crowd", "%s",
                                     err->msg + (strncmp(err->msg, "sample: ", 8) ? 0 : 8));
@@ -499,10 +579,12 @@ static int build_crowd(crowd_cli *o, const gpdm_model *m, const gpdm_skel *skel,
     const gpdm_sample_settings *ss = &o->set.sample;
     if (o->verbosity > 0)
         fprintf(stderr,
-                "gpdm: crowd of %d agents from %s (N %d, q %d): sampling (warm-up %d, "
-                "%d iterations x %d leapfrog steps, pool %d, %s energy, %s backend) ...\n",
-                o->set.agents, o->model_path, m->N, m->q, ss->warmup, ss->iters, ss->leapfrog,
-                gpdm_crowd_pool_of(ss->pool, o->set.agents),
+                "gpdm: crowd of %d agents from %s (N %d, q %d): sampling (preset %s: warm-up %d, "
+                "%d iterations x %d leapfrog steps%s, pool %d, %s energy, %s backend) ...\n",
+                o->set.agents, o->model_path, m->N, m->q, gpdm_sample_preset_name(o->preset),
+                ss->warmup, ss->iters, ss->leapfrog,
+                ss->time_budget > 0 ? " at most, the time budget picks" : "",
+                gpdm_crowd_pool_rule(ss->pool, o->set.agents, o->set.pool_per),
                 ss->mode == GPDM_DYN_MARKOV ? "markov" : "joint",
                 ss->backend == GPDM_SAMPLE_CL ? "cl" : "ref");
     o->set.sample.progress = on_progress;
@@ -562,6 +644,11 @@ static void print_summary(const crowd_cli *o, const gpdm_crowd *cr, double t_pre
     if (cr->redrawn)
         printf("  redrawn: %d agent(s) had drifted beyond %g length scales\n", cr->redrawn,
                set->max_drift);
+    if (cr->res.budget.budget_s > 0)
+        printf("  time budget %g s: warm-up %d, %d iteration(s) (tau %.4g); sampler to the end "
+               "of HMC predicted %.2f s, took %.2f s\n",
+               cr->res.budget.budget_s, cr->res.warmup, cr->res.iters, cr->tau,
+               cr->res.budget.predicted_s, cr->res.budget.actual_s);
     if (cr->has_quality) {
         const gpdm_quality_result *q = &cr->quality;
         printf("  quality (vs the clip at %.0f fps; crowd/quality.h): jitter x%.2f, foot skate "

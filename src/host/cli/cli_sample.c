@@ -38,6 +38,23 @@ static void usage(FILE *f)
             "      --seed S          random seed, unsigned (default 1)\n"
             "      --start-frame K   start from training frames K, K+1 (0-based, one sequence),\n"
             "                        or 'random': a random training frame per chain (default 0)\n"
+            "      --preset P        fast, balanced (default) or best: the warm-up and sampling\n"
+            "                        iterations together (each chain warms up alone in all three):\n"
+            "                          fast      --warmup %d --iters %d\n"
+            "                          balanced  --warmup %d --iters %d\n"
+            "                          best      --warmup %d --iters %d\n"
+            "                        --warmup, --iters and --pool given as well override it\n"
+            "                        (measured: docs/variety.md \"Presets\")\n"
+            "      --time-budget S   seconds for the run up to the end of HMC (set-up, trajectory\n"
+            "                        optimisation, warm-up, sampling; not the reconstruction and\n"
+            "                        files): a probe times the energy of the chain batch, then\n"
+            "                        the sampling iterations and, if needed, the warm-up are\n"
+            "                        lowered until the predicted time fits (never below warm-up\n"
+            "                        %d and %d iteration, or --draws; if even that does not fit it\n"
+            "                        says so and runs those). The choice and the predicted and\n"
+            "                        actual seconds go to stderr and sample.json. The counts then\n"
+            "                        depend on the machine's speed and load: for results that\n"
+            "                        repeat, use --seed with fixed --warmup/--iters (no budget)\n"
             "      --warmup W        HMC warm-up iterations (step size, mass matrix; default %d)\n"
             "      --pool P          pooled warm-up: P pilot chains warm up with one shared step\n"
             "                        size and mass matrix, then every chain samples with those\n"
@@ -61,7 +78,7 @@ static void usage(FILE *f)
             "      --perturb P       start perturbation, in one-step predictive sd (default %g)\n"
             "      --opt-iters N     trajectory optimisation iterations (default %d)\n"
             "      --no-mass         no diagonal mass-matrix adaptation (default: adapted when\n"
-            "                        warm-up >= 20)\n"
+            "                        warm-up >= %d)\n"
             "      --shared-step     one step size for all chains (default: per chain; shared\n"
             "                        makes each chain depend on the others)\n"
             "      --no-draws        keep no draws (less memory; no R-hat/ESS, no fallback to an\n"
@@ -81,17 +98,39 @@ static void usage(FILE *f)
             "  -h, --help            this help\n"
             "\n"
             "Exit status: 0 ok, 1 bad model or failure (one line 'gpdm: ...'), 2 usage error.\n",
-            GPDM_SAMPLE_CHAINS, GPDM_SAMPLE_FRAMES, GPDM_SAMPLE_WARMUP, GPDM_SAMPLE_ITERS,
-            GPDM_SAMPLE_LEAPFROG, GPDM_SAMPLE_PERTURB, GPDM_SAMPLE_OPT_ITERS);
+            GPDM_SAMPLE_CHAINS, GPDM_SAMPLE_FRAMES, GPDM_SAMPLE_FAST_WARMUP,
+            GPDM_SAMPLE_FAST_ITERS, GPDM_SAMPLE_WARMUP, GPDM_SAMPLE_ITERS, GPDM_SAMPLE_BEST_WARMUP,
+            GPDM_SAMPLE_BEST_ITERS, GPDM_SAMPLE_BUDGET_MIN_WARMUP, GPDM_SAMPLE_BUDGET_MIN_ITERS,
+            GPDM_SAMPLE_WARMUP, GPDM_SAMPLE_ITERS, GPDM_SAMPLE_LEAPFROG, GPDM_SAMPLE_PERTURB,
+            GPDM_SAMPLE_OPT_ITERS, GPDM_SAMPLE_MASS_MIN_WARMUP);
 }
 
 typedef struct prog_ctx {
     int verbosity;
 } prog_ctx;
 
+/* TIME BUDGET: the choice on stderr (unless -q), and a warning when even the floor does not
+ * fit (also with -q: what was asked cannot be met). */
+static void budget_report(const gpdm_sample_budget *b, int verbosity)
+{
+    if (!b) return;
+    char line[512];
+    gpdm_sample_budget_describe(b, line, sizeof line);
+    if (verbosity > 0) fprintf(stderr, "%s\n", line);
+    if (!b->fits)
+        fprintf(stderr,
+                "gpdm: sample: warning: --time-budget %g s is too short: even the floor (warm-up "
+                "%d, %d iteration(s)) is predicted to take %.2f s; running the floor\n",
+                b->budget_s, b->warmup, b->iters, b->predicted_s);
+}
+
 static int on_progress(void *inst, const gpdm_sample_report *r)
 {
     prog_ctx *pc = inst;
+    if (!strcmp(r->stage, "budget")) {
+        budget_report(r->budget, pc->verbosity);
+        return 0;
+    }
     if (pc->verbosity < 1) return 0;
     if (!strcmp(r->stage, "optimise")) {
         fprintf(stderr, "optimise %d/%d\n", r->iteration, r->total);
@@ -129,7 +168,9 @@ enum {
     O_NODRAWS,
     O_THREADS,
     O_SMOOTH,
-    O_INIT
+    O_INIT,
+    O_PRESET,
+    O_BUDGET
 };
 
 /* The command line of `gpdm sample`, parsed. */
@@ -137,6 +178,8 @@ typedef struct sample_cli {
     const char *out, *skel_override, *model_path;
     int verbosity;
     gpdm_sample_settings set;
+    gpdm_sample_preset preset;
+    int have_warmup, have_iters, have_pool; /* given explicitly: they override the preset */
 } sample_cli;
 
 /* The chains' options (sizes, start, HMC, energy) into s. */
@@ -218,6 +261,12 @@ static int parse_chain_option(int c, const char *arg, gpdm_sample_settings *s)
         if (!gpdm_cli_parse_int(arg, 0, 100000000, &s->opt_iters))
             return gpdm_cli_usage_error("sample", "--opt-iters needs an integer >= 0, got '%s'",
                                         arg);
+        return GO_ON;
+    case O_BUDGET:
+        if (!gpdm_parse_double(arg, &v) || !(v > 0 && v <= GPDM_SAMPLE_BUDGET_MAX_S))
+            return gpdm_cli_usage_error("sample", "--time-budget needs seconds in (0, %g], got '%s'",
+                                        GPDM_SAMPLE_BUDGET_MAX_S, arg);
+        s->time_budget = v;
         return GO_ON;
     case O_NOMASS: s->adapt_mass = 0; return GO_ON;
     case O_SHARED: s->per_chain = 0; return GO_ON;
@@ -312,6 +361,8 @@ static int parse_args(int argc, char **argv, sample_cli *o)
                                          {"threads", required_argument, 0, O_THREADS},
                                          {"smooth", required_argument, 0, O_SMOOTH},
                                          {"init", required_argument, 0, O_INIT},
+                                         {"preset", required_argument, 0, O_PRESET},
+                                         {"time-budget", required_argument, 0, O_BUDGET},
                                          {"quiet", no_argument, 0, 'q'},
                                          {"verbose", no_argument, 0, 'v'},
                                          {"help", no_argument, 0, 'h'},
@@ -327,9 +378,18 @@ static int parse_args(int argc, char **argv, sample_cli *o)
         if (st == NOT_MINE) st = parse_output_option(c, optarg, &o->set);
         if (st != NOT_MINE) {
             if (st != GO_ON) return st;
+            o->have_warmup |= c == O_WARMUP;
+            o->have_iters |= c == O_ITERS;
+            o->have_pool |= c == O_POOL;
             continue;
         }
         switch (c) {
+        case O_PRESET:
+            if (!gpdm_sample_preset_parse(optarg, &o->preset))
+                return gpdm_cli_usage_error("sample",
+                                            "--preset must be fast, balanced or best, got '%s'",
+                                            optarg);
+            break;
         case 'o': o->out = optarg; break;
         case O_SKEL: o->skel_override = optarg; break;
         case 'q': o->verbosity = 0; break;
@@ -345,6 +405,12 @@ static int parse_args(int argc, char **argv, sample_cli *o)
     if (optind != argc)
         return gpdm_cli_usage_error("sample", "unexpected argument '%s'", argv[optind]);
     if (!o->out) return gpdm_cli_usage_error("sample", "no output folder (-o DIR)");
+    /* the preset, then what was given explicitly over it (in any order on the line) */
+    const gpdm_sample_settings given = o->set;
+    gpdm_sample_preset_apply(&o->set, o->preset);
+    if (o->have_warmup) o->set.warmup = given.warmup;
+    if (o->have_iters) o->set.iters = given.iters;
+    if (o->have_pool) o->set.pool = given.pool;
     gpdm_cli_kernel_logs(o->verbosity);
     return GO_ON;
 }
@@ -399,6 +465,12 @@ static void report_result(const sample_cli *o, const gpdm_sample_result *res)
                 res->M, o->out, res->backend_desc, res->hmc.mean_accept, res->hmc.hmean_accept,
                 res->hmc.total_divergences, res->hmc.eps, res->rhat_logp, res->sigma2_stat.mean,
                 res->nearest_stat.mean, res->t_total + res->t_write);
+    if (o->verbosity > 0 && res->budget.budget_s > 0)
+        fprintf(stderr,
+                "gpdm: time budget %g s: warm-up %d, %d iteration(s); up to the end of HMC "
+                "predicted %.2f s, took %.2f s\n",
+                res->budget.budget_s, res->warmup, res->iters, res->budget.predicted_s,
+                res->budget.actual_s);
 }
 
 /* Loads, samples, writes DIR and reports. Returns the exit status. */

@@ -397,6 +397,7 @@ void gpdm_crowd_settings_init(gpdm_crowd_settings *s)
     s->smooth_s = GPDM_CROWD_SMOOTH_S;
     s->tempo = GPDM_CROWD_TEMPO;
     s->sample.init = GPDM_SAMPLE_INIT_TRAINING;
+    s->sample.start_frame = GPDM_SAMPLE_START_SEQUENCES; /* one sequence: frame 0 */
     s->sample.mode = GPDM_CROWD_MODE;
     s->sample.pool = GPDM_CROWD_POOL_AUTO;
     s->sample.warmup = GPDM_CROWD_WARMUP;
@@ -407,13 +408,43 @@ void gpdm_crowd_settings_init(gpdm_crowd_settings *s)
     s->redraw = GPDM_CROWD_REDRAW;
     s->tau_auto = 1;
     s->variety = GPDM_CROWD_VARIETY;
+    s->pool_per = GPDM_CROWD_POOL_PER;
+}
+
+void gpdm_crowd_preset_apply(gpdm_crowd_settings *s, gpdm_sample_preset p)
+{
+    s->sample.preset = p;
+    s->sample.pool = GPDM_CROWD_POOL_AUTO;
+    switch (p) {
+    case GPDM_SAMPLE_PRESET_FAST:
+        s->sample.warmup = GPDM_CROWD_FAST_WARMUP;
+        s->sample.iters = GPDM_CROWD_FAST_ITERS;
+        s->pool_per = GPDM_CROWD_FAST_POOL_PER;
+        break;
+    case GPDM_SAMPLE_PRESET_BEST:
+        s->sample.warmup = GPDM_CROWD_BEST_WARMUP;
+        s->sample.iters = GPDM_CROWD_BEST_ITERS;
+        s->pool_per = GPDM_CROWD_BEST_POOL_PER;
+        break;
+    case GPDM_SAMPLE_PRESET_BALANCED:
+        s->sample.warmup = GPDM_CROWD_WARMUP;
+        s->sample.iters = GPDM_CROWD_ITERS;
+        s->pool_per = GPDM_CROWD_POOL_PER;
+        break;
+    }
+}
+
+int gpdm_crowd_pool_rule(int pool, int n, int per)
+{
+    if (pool != GPDM_CROWD_POOL_AUTO) return pool;
+    if (per < 1) per = 1;
+    const int k = (int)(((long)n + per - 1) / per);
+    return k > GPDM_CROWD_POOL ? k : GPDM_CROWD_POOL;
 }
 
 int gpdm_crowd_pool_of(int pool, int n)
 {
-    if (pool != GPDM_CROWD_POOL_AUTO) return pool;
-    const int per = (n + GPDM_CROWD_POOL_PER - 1) / GPDM_CROWD_POOL_PER;
-    return per > GPDM_CROWD_POOL ? per : GPDM_CROWD_POOL;
+    return gpdm_crowd_pool_rule(pool, n, GPDM_CROWD_POOL_PER);
 }
 
 void gpdm_crowd_init(gpdm_crowd *c)
@@ -528,10 +559,10 @@ static int redraw_drifted(const gpdm_model *m, const gpdm_crowd_settings *s,
                           gpdm_err *err)
 {
     const int n = c->n;
-    int *idx = malloc(sizeof(int) * (size_t)n);
+    int *idx = malloc(sizeof(int) * (size_t)n), *kstart = malloc(sizeof(int) * (size_t)n);
     gpdm_sample_result r;
     gpdm_sample_result_init(&r);
-    int rc = idx ? GPDM_OK : gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
+    int rc = idx && kstart ? GPDM_OK : gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
     for (int round = 1; !rc && round <= s->redraw; round++) {
         int k = 0;
         for (int i = 0; i < n; i++)
@@ -539,8 +570,20 @@ static int redraw_drifted(const gpdm_model *m, const gpdm_crowd_settings *s,
         if (!k) break;
         c->rounds = round;
         gpdm_sample_settings rs = *ss;
+        /* the first run's counts and temperature (a time budget's choice included), no
+         * budget of its own (crowd.h THE PRESETS AND THE TIME BUDGET) */
+        rs.warmup = c->res.warmup;
+        rs.iters = c->res.iters;
+        rs.tau = c->res.tau;
+        rs.time_budget = 0;
+        rs.tau_of = NULL;
         rs.chains = k;
         rs.seed = ss->seed + (uint64_t)round * 0x9E3779B97F4A7C15ull;
+        if (ss->start_frame == GPDM_SAMPLE_START_SEQUENCES) { /* each agent keeps its sequence */
+            for (int j = 0; j < k; j++)
+                kstart[j] = c->res.chain[idx[j]].start_frame;
+            rs.start_frames = kstart;
+        }
         rs.progress =
             s->sample.progress; /* the caller's: the crowd's traces stay the first run's */
         rs.progress_inst = s->sample.progress_inst;
@@ -563,6 +606,7 @@ static int redraw_drifted(const gpdm_model *m, const gpdm_crowd_settings *s,
         if (!back) break; /* the drift is the model's, not the draw's: more rounds cost only */
     }
     free(idx);
+    free(kstart);
     if (rc) return rc;
     gpdm_sample_result *res = &c->res;
     const size_t MT = (size_t)res->M * res->T;
@@ -610,6 +654,8 @@ static int crowd_settings_check(const gpdm_crowd_settings *s, gpdm_err *err)
         return gpdm_err_set(err, GPDM_ERR_INVALID, "crowd: tempo variation must be 0 .. 0.5");
     if (!(s->smooth_s >= 0 && s->smooth_s <= 100))
         return gpdm_err_set(err, GPDM_ERR_INVALID, "crowd: smoothing must be 0 .. 100 s");
+    if (s->pool_per < 1)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "crowd: agents per pilot chain must be >= 1");
     if (!(s->max_drift >= 0) || !isfinite(s->max_drift) || s->redraw < 0 || s->redraw > 1000)
         return gpdm_err_set(err, GPDM_ERR_INVALID,
                             "crowd: drift guard %g length scales, %d rounds (>= 0, 0..1000)",
@@ -619,15 +665,55 @@ static int crowd_settings_check(const gpdm_crowd_settings *s, gpdm_err *err)
 
 /* THE LENGTH (crowd.h): the start frame's sequence and whether it is cyclic into c->cycle,
  * c->avail, and the scene frames c->T (c->max_offset set before). */
+/* START_SEQUENCES (sample.h; the crowd's default): the sequences the agents start from, as
+ * the sampler draws them (slots: the pilots of the pooled warm-up). The crowd is cyclic when
+ * every one is; else its length is bounded by the non-cyclic one with the fewest frames
+ * (cyclic ones wrap around their loop): its cycle into c->cycle, its frames into c->avail,
+ * its first frame into *K. All cyclic: the first one's cycle, the fewest frames of all. */
+static int sequences_length(const gpdm_model *m, const gpdm_crowd_settings *s, gpdm_crowd *c,
+                            int *K, gpdm_err *err)
+{
+    const int n = s->agents, P = gpdm_crowd_pool_rule(s->sample.pool, n, s->pool_per);
+    int *starts = malloc(sizeof(int) * (size_t)n);
+    if (!starts) return gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
+    int rc = gpdm_sample_sequence_starts(m, n, P > 0 && s->sample.warmup > 0 ? P : n, starts, err);
+    int have = 0, bound = 0; /* bound: a non-cyclic sequence sets the length */
+    for (int q = 0; q < m->S && !rc; q++) {
+        int used = 0;
+        for (int i = 0; i < n && !used; i++)
+            used = starts[i] == m->starts[q];
+        if (!used) continue;
+        gpdm_cycle cy;
+        rc = gpdm_cycle_find(m, q, c->frame_time, &cy, err);
+        const int avail = m->starts[q + 1] - m->starts[q];
+        if (rc) break;
+        if (!have || (!cy.cyclic && (!bound || avail < c->avail))) {
+            c->cycle = cy;
+            c->avail = avail;
+            *K = m->starts[q];
+            bound = !cy.cyclic;
+        } else if (!bound && avail < c->avail) {
+            c->avail = avail; /* all cyclic so far: the first one's cycle, the fewest frames */
+        }
+        have = 1;
+    }
+    free(starts);
+    return rc;
+}
+
 static int crowd_length(const gpdm_model *m, const gpdm_crowd_settings *s, gpdm_crowd *c,
                         gpdm_err *err)
 {
-    const int K = s->sample.start_frame >= 0 ? s->sample.start_frame : 0;
-    int seq = 0;
-    while (seq + 1 < m->S && K >= m->starts[seq + 1]) seq++;
-    int rc = gpdm_cycle_find(m, seq, c->frame_time, &c->cycle, err);
+    int K = s->sample.start_frame >= 0 ? s->sample.start_frame : 0, rc;
+    if (s->sample.start_frame == GPDM_SAMPLE_START_SEQUENCES) {
+        rc = sequences_length(m, s, c, &K, err);
+    } else {
+        int seq = 0;
+        while (seq + 1 < m->S && K >= m->starts[seq + 1]) seq++;
+        rc = gpdm_cycle_find(m, seq, c->frame_time, &c->cycle, err);
+        c->avail = m->starts[seq + 1] - K;
+    }
     if (rc) return rc;
-    c->avail = m->starts[seq + 1] - K;
     if (s->frames > 0) {
         c->T = s->frames;
         c->length_rule = "given";
@@ -653,12 +739,35 @@ static int crowd_length(const gpdm_model *m, const gpdm_crowd_settings *s, gpdm_
     return GPDM_OK;
 }
 
+/* THE TEMPERATURE of K iterations (the markov energy's factor included); *step (OUT, may be
+ * NULL): s. */
+static double crowd_tau(const gpdm_model *m, double variety, gpdm_dyn_mode mode, int K,
+                        double *step)
+{
+    const double tau = gpdm_crowd_auto_tau(m, variety, K, step);
+    return mode == GPDM_DYN_MARKOV ? fmax(1, tau * GPDM_CROWD_MARKOV_TAU) : tau;
+}
+
+/* THE TEMPERATURE for the counts a time budget chose (sample.h settings.tau_of) */
+typedef struct crowd_tau_rule {
+    const gpdm_model *m;
+    double variety;
+    gpdm_dyn_mode mode;
+} crowd_tau_rule;
+
+static double crowd_tau_of(void *inst, int warmup, int iters)
+{
+    const crowd_tau_rule *r = inst;
+    return crowd_tau(r->m, r->variety, r->mode, warmup + iters, NULL);
+}
+
 /* The scene's sizes (agents, frames, unit, frame time, phase offsets) into c, and the
  * sampler's settings for it into *ss: one chain per agent, c->len frames each (the phase
- * offsets' lead-in included), at the crowd's temperature, progress through pw. */
+ * offsets' lead-in included), at the crowd's temperature (with a time budget: tr's rule for
+ * the counts it chooses), progress through pw. */
 static int crowd_setup(const gpdm_model *m, const gpdm_skel *skel, const gpdm_crowd_settings *s,
-                       prog_wrap *pw, gpdm_crowd *c, gpdm_sample_settings *ss /* OUT */,
-                       gpdm_err *err)
+                       prog_wrap *pw, crowd_tau_rule *tr, gpdm_crowd *c,
+                       gpdm_sample_settings *ss /* OUT */, gpdm_err *err)
 {
     c->n = s->agents;
     c->unit_m = scene_unit(skel, s->unit_m);
@@ -676,13 +785,16 @@ static int crowd_setup(const gpdm_model *m, const gpdm_skel *skel, const gpdm_cr
     const int nsampled = s->tempo > 0 && c->cycle.cyclic ? (int)ceil(c->len * (1 + s->tempo)) + 1 : c->len;
 
     *ss = s->sample;
-    ss->pool = gpdm_crowd_pool_of(ss->pool, c->n);
+    ss->pool = gpdm_crowd_pool_rule(ss->pool, c->n, s->pool_per);
     c->step = 0;
+    ss->tau_of = NULL;
     if (s->tau_auto) {
-        ss->tau = gpdm_crowd_auto_tau(m, s->variety, ss->warmup + ss->iters, &c->step);
-        if (ss->mode == GPDM_DYN_MARKOV) ss->tau = fmax(1, ss->tau * GPDM_CROWD_MARKOV_TAU);
+        ss->tau = crowd_tau(m, s->variety, ss->mode, ss->warmup + ss->iters, &c->step);
+        *tr = (crowd_tau_rule){m, s->variety, ss->mode};
+        ss->tau_of = crowd_tau_of;
+        ss->tau_inst = tr;
     }
-    c->tau = ss->tau;
+    c->tau = ss->tau; /* a time budget's choice replaces it (crowd_sample) */
     ss->smooth = fmin(s->smooth_s / c->frame_time, 1000);
     ss->chains = c->n;
     ss->frames = nsampled;
@@ -697,6 +809,72 @@ static int crowd_setup(const gpdm_model *m, const gpdm_skel *skel, const gpdm_cr
 /* The agents' latent trajectories and poses (c->res, one chain each), the warm-up traces
  * (filled by on_progress), each agent's source seed and chain, its variety and drift
  * diagnostics, and the drift guard's redraws. */
+/* SEVERAL CLIPS (crowd.h THE LENGTH): a crowd of clips that are not all cyclic is as long as
+ * the shortest non-cyclic one allows; a longer non-cyclic clip then shows its most active
+ * stretch of c->len frames - the window with the longest latent path, the sum of
+ * |x_t+1 - x_t| over its training latents (ties: the earliest) - not its first frames (CMU
+ * clips often open standing: 10_01 stands 4 s of its 6.7 s). Cyclic clips start at their
+ * first frame and loop. *kout: the agents' start frames (OUT, n, the caller frees), NULL
+ * when none moves (one clip, a length given with -T, a cyclic crowd, another start rule). */
+static int sequence_windows(const gpdm_model *m, const gpdm_crowd_settings *s,
+                            const gpdm_sample_settings *ss, const gpdm_crowd *c, int **kout,
+                            gpdm_err *err)
+{
+    *kout = NULL;
+    if (ss->start_frame != GPDM_SAMPLE_START_SEQUENCES || ss->start_frames || m->S < 2 ||
+        s->frames > 0 || c->cycle.cyclic)
+        return GPDM_OK;
+    const int n = c->n, need = c->len, q = m->q;
+    int *K = malloc(sizeof(int) * (size_t)n);
+    if (!K) return gpdm_err_set(err, GPDM_ERR_NOMEM, "crowd: out of memory");
+    const int slots = ss->pool > 0 && ss->warmup > 0 ? ss->pool : n;
+    int rc = gpdm_sample_sequence_starts(m, n, slots, K, err);
+    int moved = 0;
+    for (int sq = 0; sq < m->S && !rc; sq++) {
+        const int first = m->starts[sq], len = m->starts[sq + 1] - first;
+        int used = 0;
+        for (int i = 0; i < n; i++)
+            used |= K[i] == first;
+        if (!used || len <= need || need < 2) continue;
+        gpdm_cycle cy;
+        rc = gpdm_cycle_find(m, sq, c->frame_time, &cy, err);
+        if (rc || cy.cyclic) continue;
+        double sum = 0, best = -1;
+        int bestK = first;
+        for (int K0 = first; K0 + need <= first + len; K0++) { /* sliding window of steps */
+            for (int t = K0 == first ? first : K0 + need - 2; t <= K0 + need - 2; t++) {
+                double d2 = 0;
+                for (int k = 0; k < q; k++) {
+                    const double d = m->X[t + 1 + (size_t)k * m->N] - m->X[t + (size_t)k * m->N];
+                    d2 += d * d;
+                }
+                sum += sqrt(d2);
+            }
+            if (K0 > first) {
+                double d2 = 0;
+                for (int k = 0; k < q; k++) {
+                    const double d = m->X[K0 + (size_t)k * m->N] - m->X[K0 - 1 + (size_t)k * m->N];
+                    d2 += d * d;
+                }
+                sum -= sqrt(d2);
+            }
+            if (sum > best * (1 + 1e-12)) {
+                best = sum;
+                bestK = K0;
+            }
+        }
+        for (int i = 0; i < n; i++)
+            if (K[i] == first) K[i] = bestK;
+        moved |= bestK != first;
+    }
+    if (rc || !moved) {
+        free(K);
+        return rc;
+    }
+    *kout = K;
+    return GPDM_OK;
+}
+
 static int crowd_sample(const gpdm_model *m, const gpdm_crowd_settings *s,
                         const gpdm_sample_settings *ss, gpdm_crowd *c, gpdm_err *err)
 {
@@ -712,8 +890,24 @@ static int crowd_sample(const gpdm_model *m, const gpdm_crowd_settings *s,
         for (size_t i = 0; i < nw; i++)
             c->warm_accept[i] = c->warm_eps[i] = NAN;
     }
-    int rc = gpdm_sample_run(m, ss, &c->res, err);
+    int *kwin = NULL; /* SEVERAL CLIPS: the longer non-cyclic clips' windows */
+    int rc = sequence_windows(m, s, ss, c, &kwin, err);
     if (rc) return rc;
+    gpdm_sample_settings run = *ss;
+    if (kwin) run.start_frames = kwin;
+    rc = gpdm_sample_run(m, &run, &c->res, err);
+    free(kwin);
+    if (rc) return rc;
+    c->tau = c->res.tau;
+    if (c->warm_accept && c->res.warmup < c->nwarm) { /* a time budget's shorter warm-up */
+        const int w = c->res.warmup;
+        for (int i = 0; i < c->warm_chains; i++)
+            for (int k = 0; k < w; k++) {
+                c->warm_accept[(size_t)i * w + k] = c->warm_accept[(size_t)i * c->nwarm + k];
+                c->warm_eps[(size_t)i * w + k] = c->warm_eps[(size_t)i * c->nwarm + k];
+            }
+        c->nwarm = w;
+    }
     c->diag = malloc(sizeof *c->diag * (size_t)n);
     c->src_seed = malloc(sizeof *c->src_seed * (size_t)n);
     c->src_chain = malloc(sizeof *c->src_chain * (size_t)n);
@@ -935,8 +1129,9 @@ int gpdm_crowd_build(const gpdm_model *m, const gpdm_skel *skel, const gpdm_crow
     if (rc) return rc;
     const double t0 = now_s();
     prog_wrap pw = {s->sample.progress, s->sample.progress_inst, c};
+    crowd_tau_rule tr;
     gpdm_sample_settings ss;
-    rc = crowd_setup(m, skel, s, &pw, c, &ss, err);
+    rc = crowd_setup(m, skel, s, &pw, &tr, c, &ss, err);
     if (!rc) rc = crowd_sample(m, s, &ss, c, err);
     if (rc) goto fail;
     c->t_sample = now_s() - t0;
@@ -1028,12 +1223,18 @@ static void manifest_sampling(gpdm_json *j, const gpdm_model *m, const gpdm_crow
     gpdm_json_str(j, "seed", seed);
     gpdm_json_num(j, "tau", c->tau);
     if (s->tau_auto) {
-        gpdm_json_str(j, "tau_rule",
-                      s->sample.mode == GPDM_DYN_MARKOV
-                          ? "max(1, 0.16 max(1, a4 (variety * step)^2 * 50 / (warmup + iters))) "
-                            "(markov energy; crowd.h THE TEMPERATURE)"
-                          : "max(1, a4 (variety * step)^2 * 50 / (warmup + iters)) (crowd.h THE "
-                            "TEMPERATURE)");
+        char rule[160];
+        if (s->sample.mode == GPDM_DYN_MARKOV)
+            snprintf(rule, sizeof rule,
+                     "max(1, %g max(1, a4 (variety * step)^2 * %d / (warmup + iters))) (markov "
+                     "energy; crowd.h THE TEMPERATURE)",
+                     GPDM_CROWD_MARKOV_TAU, GPDM_CROWD_VARIETY_ITERS);
+        else
+            snprintf(rule, sizeof rule,
+                     "max(1, a4 (variety * step)^2 * %d / (warmup + iters)) (crowd.h THE "
+                     "TEMPERATURE)",
+                     GPDM_CROWD_VARIETY_ITERS);
+        gpdm_json_str(j, "tau_rule", rule);
         gpdm_json_num(j, "variety", s->variety);
         gpdm_json_num(j, "step", c->step);
         gpdm_json_num(j, "noise_sd", sqrt(c->tau / m->a[3])); /* one-step, at this tau */
@@ -1042,14 +1243,26 @@ static void manifest_sampling(gpdm_json *j, const gpdm_model *m, const gpdm_crow
     }
     if (s->sample.start_frame == GPDM_SAMPLE_START_RANDOM)
         gpdm_json_str(j, "start_frame", "random");
+    else if (s->sample.start_frame == GPDM_SAMPLE_START_SEQUENCES)
+        gpdm_json_str(j, "start_frame", "sequences");
     else
         gpdm_json_int(j, "start_frame", s->sample.start_frame);
-    gpdm_json_int(j, "warmup", s->sample.warmup);
-    gpdm_json_int(j, "iters", s->sample.iters);
+    gpdm_json_str(j, "preset", gpdm_sample_preset_name(s->sample.preset));
+    gpdm_json_int(j, "warmup", c->res.warmup); /* as run: the settings', or the budget's */
+    gpdm_json_int(j, "iters", c->res.iters);
     gpdm_json_int(j, "leapfrog", s->sample.leapfrog);
     gpdm_json_int(j, "pool", c->res.pool_chains);
-    if (s->sample.pool == GPDM_CROWD_POOL_AUTO)
-        gpdm_json_str(j, "pool_rule", "max(8, ceil(agents / 8)) (crowd.h THE SAMPLER)");
+    if (s->sample.pool == GPDM_CROWD_POOL_AUTO) {
+        char rule[96];
+        snprintf(rule, sizeof rule, "max(%d, ceil(agents / %d)) (crowd.h THE SAMPLER)",
+                 GPDM_CROWD_POOL, s->pool_per);
+        gpdm_json_str(j, "pool_rule", rule);
+    }
+    if (c->res.budget.budget_s > 0)
+        gpdm_sample_budget_json(j, &c->res.budget,
+                                "the sampler from its start to the end of HMC (timings.sample_s "
+                                "also holds the reconstruction, the drift guard and the "
+                                "variety)");
     if (c->res.pool_chains > 0) gpdm_json_num(j, "pool_eps", c->res.pool_eps);
     gpdm_json_int(j, "energy_calls", c->res.hmc.energy_calls);
     gpdm_json_int(j, "chain_evaluations", c->res.hmc.energy_calls * (long)c->res.C +
@@ -1085,7 +1298,42 @@ static void manifest_sampling(gpdm_json *j, const gpdm_model *m, const gpdm_crow
 }
 
 /* agent i: file, node, placement, source seed/chain, chain diagnostics, variety */
-static void manifest_agent(gpdm_json *j, const gpdm_crowd_settings *s, const gpdm_crowd *c, int i)
+/* the training sequence holding model row K */
+static int sequence_of(const gpdm_model *m, int K)
+{
+    int q = 0;
+    while (q + 1 < m->S && K >= m->starts[q + 1]) q++;
+    return q;
+}
+
+/* START_SEQUENCES: the model's training sequences, and how many agents start from each */
+static void manifest_sequences(gpdm_json *j, const gpdm_model *m, const gpdm_crowd *c)
+{
+    gpdm_json_arr_begin(j, "sequences");
+    for (int q = 0; q < m->S; q++) {
+        int agents = 0, start = m->starts[q];
+        for (int i = 0; i < c->n; i++)
+            if (sequence_of(m, c->res.chain[i].start_frame) == q && !agents++)
+                start = c->res.chain[i].start_frame;
+        gpdm_cycle cy;
+        gpdm_err e;
+        gpdm_err_clear(&e);
+        const int cyc = gpdm_cycle_find(m, q, c->frame_time, &cy, &e) == GPDM_OK;
+        gpdm_json_obj_begin(j, NULL);
+        gpdm_json_int(j, "sequence", q);
+        gpdm_json_str(j, "motion", q < m->nmotion ? m->motion_path[q] : "");
+        gpdm_json_int(j, "first_frame", m->starts[q]);
+        gpdm_json_int(j, "frames", m->starts[q + 1] - m->starts[q]);
+        gpdm_json_int(j, "start_frame", start); /* its agents' (a window of a longer clip) */
+        if (cyc) gpdm_json_bool(j, "cyclic", cy.cyclic);
+        gpdm_json_int(j, "agents", agents);
+        gpdm_json_obj_end(j);
+    }
+    gpdm_json_arr_end(j);
+}
+
+static void manifest_agent(gpdm_json *j, const gpdm_model *m, const gpdm_crowd_settings *s,
+                           const gpdm_crowd *c, int i)
 {
     const gpdm_crowd_agent *a = &c->place.agent[i];
     const gpdm_sample_chain *ch = &c->res.chain[i];
@@ -1110,6 +1358,10 @@ static void manifest_agent(gpdm_json *j, const gpdm_crowd_settings *s, const gpd
     gpdm_json_int(j, "chain", c->src_chain ? c->src_chain[i] : i);
     gpdm_json_int(j, "redraws", c->src_redraws ? c->src_redraws[i] : 0);
     gpdm_json_int(j, "replacements", a->replaced);
+    /* the training sequence (model rows starts[q] ..) and clip it started from */
+    const int q = sequence_of(m, ch->start_frame);
+    gpdm_json_int(j, "sequence", q);
+    gpdm_json_str(j, "sequence_motion", q < m->nmotion ? m->motion_path[q] : "");
     gpdm_json_obj_begin(j, "chain_diagnostics");
     gpdm_json_int(j, "start_frame", ch->start_frame);
     gpdm_json_num(j, "accept_rate", ch->accept_rate);
@@ -1229,12 +1481,13 @@ static int write_manifest(const char *path, const char *model_path, const char *
     gpdm_json_int(&j, "loop_end", c->cycle.loop_end < 0 ? -1 : c->cycle.loop_end - c->cycle.first);
     gpdm_json_num(&j, "period_s", c->cycle.period_s);
     gpdm_json_str(&j, "length_rule", c->length_rule ? c->length_rule : "given");
+    manifest_sequences(&j, m, c);
     gpdm_json_obj_end(&j);
     manifest_placement(&j, s, c);
     manifest_sampling(&j, m, s, c, seed);
     gpdm_json_arr_begin(&j, "agents");
     for (int i = 0; i < c->n; i++)
-        manifest_agent(&j, s, c, i);
+        manifest_agent(&j, m, s, c, i);
     gpdm_json_arr_end(&j);
     if (c->diag) manifest_variety(&j, s, c);
     if (c->has_quality) {

@@ -53,6 +53,14 @@
  * not cyclic (a kick, a jump) is as long as the clip by default - its frames from the start
  * frame on, less the largest phase offset - and a longer request is refused (one line that
  * names the limit) unless settings.extrapolate, when the dynamics run past the clip's end.
+ * SEVERAL CLIPS: the crowd's default start (sample.h GPDM_SAMPLE_START_SEQUENCES) puts the
+ * agents on every sequence of a multi-clip model, in proportion to their lengths, each from
+ * its clip's first frame (the drift guard's redraws keep each agent's start); the crowd is
+ * cyclic when all of them are, else as long as the shortest non-cyclic one allows (cyclic
+ * ones loop), and a longer non-cyclic clip - at the default length - shows its most active
+ * stretch of that many frames (the window of the longest training latent path) rather than
+ * its first frames (10_01 stands 4 of its 6.7 s). crowd.json: each agent's "sequence" and
+ * "sequence_motion", clip.sequences (each one's motion, frames, start frame, agents).
  *
  * THE TEMPO (settings.tempo = A > 0, an extension: docs/variety.md). People doing the same
  * thing do not keep the same time: every agent's sampled motion is replayed on its own clock
@@ -117,6 +125,14 @@
  * 40 + 10 iterations it is as close to the clip and as varied (issue 12's measures,
  * bench/report/THROUGHPUT.md) at a sixth of the chain evaluations; the joint form and
  * per-agent warm-up stay selectable (--mode joint --pool 0).
+ * THE PRESETS AND THE TIME BUDGET (settings.sample.preset, .time_budget; sample.h PRESETS
+ * and TIME BUDGET): fast, balanced (the defaults above) and best set the pilot's warm-up,
+ * the agents' sampling iterations and the agents per pilot chain (GPDM_CROWD_FAST_* /
+ * _BEST_*). A time budget lowers the sampling iterations, then the warm-up, until the
+ * sampler's predicted time to the end of HMC fits; with tau_auto the temperature follows
+ * the counts chosen (tau K held, THE TEMPERATURE: sample.tau_of), so the variety asked for
+ * stays. The drift guard's redraws run at the counts and temperature of the first run,
+ * without a budget of their own (they come on top of it; at the defaults there are none).
  * THE DRIFT GUARD (settings.max_drift = G > 0): after sampling, every agent with drift > G l
  * is redrawn: round r = 1 .. settings.redraw samples the k agents still beyond G as chains
  * 0..k-1 of one run with seed s + r * 0x9E3779B97F4A7C15 (mod 2^64; s = the crowd's seed,
@@ -234,6 +250,16 @@ double gpdm_crowd_min_distance(const double *xz, int n, int T, int *a, int *b, i
 #define GPDM_CROWD_WARMUP        20    /* the pilot's warm-up iterations */
 #define GPDM_CROWD_ITERS         3     /* every agent's sampling iterations */
 #define GPDM_CROWD_REDRAW        3     /* default redraw rounds */
+/* THE PRESETS (gpdm_crowd_preset_apply, `gpdm crowd --preset`; BALANCED is the defaults
+ * above; measured in docs/variety.md "Presets"): warm-up of the pilot, every agent's
+ * sampling iterations, agents per pilot chain of the pool (at least GPDM_CROWD_POOL) */
+#define GPDM_CROWD_FAST_WARMUP   10
+#define GPDM_CROWD_FAST_ITERS    1
+#define GPDM_CROWD_FAST_POOL_PER 16    /* fewer pilots: 8 for 100 agents, 63 for 1000 */
+#define GPDM_CROWD_BEST_WARMUP   40    /* >= sample.h GPDM_SAMPLE_MASS_MIN_WARMUP: mass matrix */
+#define GPDM_CROWD_BEST_ITERS    10
+#define GPDM_CROWD_BEST_POOL_PER 8     /* one per 4 put 07_01's agents further from the clip
+                                          (100 agents: nearest 2.36 against 1.63 cm) */
 
 typedef struct gpdm_crowd_diag {
     int similar;        /* the most similar other agent (-1 when there is none) */
@@ -267,6 +293,8 @@ double gpdm_crowd_dyn_length_scale(const gpdm_model *m);
 /* The pilot chains of the pooled warm-up for n agents: pool itself, or for
  * GPDM_CROWD_POOL_AUTO max(GPDM_CROWD_POOL, ceil(n / GPDM_CROWD_POOL_PER)) (THE SAMPLER). */
 int gpdm_crowd_pool_of(int pool, int n);
+/* The same with per agents per pilot (>= 1) for GPDM_CROWD_POOL_AUTO (settings.pool_per). */
+int gpdm_crowd_pool_rule(int pool, int n, int per);
 /* THE TEMPERATURE: tau for variety R (>= 0) and K = iterations (warm-up + sampling; <= 0:
  * K = GPDM_CROWD_VARIETY_ITERS); *step (OUT, may be NULL): s. */
 double gpdm_crowd_auto_tau(const gpdm_model *m, double R, int iterations, double *step /* OUT */);
@@ -304,10 +332,16 @@ typedef struct gpdm_crowd_settings {
     int foot_lock;               /* 1 (default): feet in ground contact kept in place by
                                   * moving the root (footlock.h), before placement; 0: off */
     gpdm_footlock_opts lock;     /* its contact band and smoothing */
-    gpdm_sample_settings sample; /* seed, tau, warm-up, iterations, leapfrog, backend, ...;
-                                  * chains, frames and placement are set by the crowd */
+    int pool_per;                /* agents per pilot chain when sample.pool is
+                                  * GPDM_CROWD_POOL_AUTO, >= 1 (default GPDM_CROWD_POOL_PER) */
+    gpdm_sample_settings sample; /* seed, tau, warm-up, iterations, leapfrog, backend, preset,
+                                  * time budget, ...; chains, frames, placement and (with
+                                  * tau_auto) tau_of are set by the crowd */
 } gpdm_crowd_settings;
 void gpdm_crowd_settings_init(gpdm_crowd_settings *s /* OUT */);
+/* THE PRESETS: s->sample.warmup, .iters, .pool (GPDM_CROWD_POOL_AUTO), .preset and
+ * s->pool_per to preset p's (BALANCED: the defaults). */
+void gpdm_crowd_preset_apply(gpdm_crowd_settings *s, gpdm_sample_preset p);
 
 typedef struct gpdm_crowd {
     int n, T, len;     /* agents, scene frames, sampled frames (T + max offset) */

@@ -51,6 +51,52 @@ void gpdm_sample_settings_init(gpdm_sample_settings *s)
     s->threads = 0;
 }
 
+int gpdm_sample_preset_parse(const char *s, gpdm_sample_preset *out)
+{
+    static const struct {
+        const char *name;
+        gpdm_sample_preset p;
+    } tab[] = {{"fast", GPDM_SAMPLE_PRESET_FAST},
+               {"balanced", GPDM_SAMPLE_PRESET_BALANCED},
+               {"best", GPDM_SAMPLE_PRESET_BEST}};
+    for (size_t i = 0; s && i < sizeof tab / sizeof tab[0]; i++)
+        if (!strcmp(s, tab[i].name)) {
+            if (out) *out = tab[i].p;
+            return 1;
+        }
+    return 0;
+}
+
+const char *gpdm_sample_preset_name(gpdm_sample_preset p)
+{
+    switch (p) {
+    case GPDM_SAMPLE_PRESET_FAST: return "fast";
+    case GPDM_SAMPLE_PRESET_BEST: return "best";
+    case GPDM_SAMPLE_PRESET_BALANCED: return "balanced";
+    }
+    return "?";
+}
+
+void gpdm_sample_preset_apply(gpdm_sample_settings *s, gpdm_sample_preset p)
+{
+    s->preset = p;
+    s->pool = 0; /* every preset: each chain warms up on its own (chain c independent of C) */
+    switch (p) {
+    case GPDM_SAMPLE_PRESET_FAST:
+        s->warmup = GPDM_SAMPLE_FAST_WARMUP;
+        s->iters = GPDM_SAMPLE_FAST_ITERS;
+        break;
+    case GPDM_SAMPLE_PRESET_BEST:
+        s->warmup = GPDM_SAMPLE_BEST_WARMUP;
+        s->iters = GPDM_SAMPLE_BEST_ITERS;
+        break;
+    case GPDM_SAMPLE_PRESET_BALANCED:
+        s->warmup = GPDM_SAMPLE_WARMUP;
+        s->iters = GPDM_SAMPLE_ITERS;
+        break;
+    }
+}
+
 int gpdm_sample_settings_check(const gpdm_sample_settings *s, gpdm_err *err)
 {
     if (!s) return gpdm_err_set(err, GPDM_ERR_INVALID, "sample: no settings");
@@ -62,7 +108,7 @@ int gpdm_sample_settings_check(const gpdm_sample_settings *s, gpdm_err *err)
                             s->frames);
     if (!isfinite(s->tau) || !(s->tau > 0))
         return gpdm_err_set(err, GPDM_ERR_INVALID, "sample: tau must be finite and > 0");
-    if (s->start_frame < GPDM_SAMPLE_START_RANDOM)
+    if (s->start_frame < GPDM_SAMPLE_START_SEQUENCES)
         return gpdm_err_set(err, GPDM_ERR_INVALID, "sample: bad start frame %d", s->start_frame);
     if (s->warmup < 0 || s->iters < 1 || s->leapfrog < 1)
         return gpdm_err_set(err, GPDM_ERR_INVALID,
@@ -102,6 +148,12 @@ int gpdm_sample_settings_check(const gpdm_sample_settings *s, gpdm_err *err)
         return gpdm_err_set(err, GPDM_ERR_INVALID, "sample: pool must be 0 .. 1000000 chains");
     if (s->threads < 0 || s->threads > MAX_THREADS)
         return gpdm_err_set(err, GPDM_ERR_INVALID, "sample: threads must be 0 .. %d", MAX_THREADS);
+    if (!gpdm_sample_preset_parse(gpdm_sample_preset_name(s->preset), NULL))
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "sample: unknown preset");
+    if (!(s->time_budget >= 0 && s->time_budget <= GPDM_SAMPLE_BUDGET_MAX_S))
+        return gpdm_err_set(err, GPDM_ERR_INVALID,
+                            "sample: time budget must be 0 (off) or seconds in (0, %g]",
+                            GPDM_SAMPLE_BUDGET_MAX_S);
     if ((size_t)s->chains * (size_t)s->draws_out * (size_t)s->frames > (size_t)1 << 28)
         return gpdm_err_set(err, GPDM_ERR_INVALID, "sample: too many output frames (%d x %d x %d)",
                             s->chains, s->draws_out, s->frames);
@@ -115,6 +167,118 @@ static int n_threads(const gpdm_sample_settings *s)
     if (n < 1) n = 1;
     if (n > MAX_THREADS) n = MAX_THREADS;
     return (int)n;
+}
+
+/* ---- TIME BUDGET: cost model and choice (sample.h) -------------------------------------- */
+
+/* The mass-matrix updates of an nw-iteration warm-up: the windows of Stan's schedule as
+ * hmc_adapt.c's gpdm_hmc_window_setup / _end / _next place them (each update is followed by
+ * a step-size search). */
+static int mass_updates(int nw)
+{
+    if (nw < 20) return 0;
+    int init = 75, term = 50, base = 25;
+    if (init + term + base > nw) {
+        init = (int)(0.15 * nw);
+        term = (int)(0.1 * nw);
+        base = nw - (init + term);
+    }
+    const int last = nw - term - 1;
+    int next = init + base - 1, size = base, n = 0;
+    while (next < nw) {
+        n++;
+        if (next == last) break;
+        size *= 2;
+        int nn = next + size;
+        if (nn != last && nn + 2 * size >= nw - term) nn = last;
+        next = nn;
+    }
+    return n;
+}
+
+double gpdm_sample_budget_predict(const gpdm_sample_budget_job *j, int w, int i)
+{
+    const double e = j->evals_per_iter;
+    const int upd = j->adapt_mass && w >= GPDM_SAMPLE_MASS_MIN_WARMUP ? mass_updates(w) : 0;
+    const double S = GPDM_SAMPLE_BUDGET_SEARCH * (1.0 + upd);
+    if (j->pooled && w > 0)
+        return j->spent_s + (1 + S + e * ((double)w + j->pilot_iters)) * j->eval_warm_s +
+               (1 + e * (double)i) * j->eval_all_s;
+    return j->spent_s + (1 + S + e * ((double)w + (double)i)) * j->eval_all_s;
+}
+
+int gpdm_sample_budget_pick(const gpdm_sample_budget_job *j, gpdm_sample_budget *out,
+                            gpdm_err *err)
+{
+    if (!j || !out) return gpdm_err_set(err, GPDM_ERR_INVALID, "sample: budget: no job");
+    const char *bad = NULL;
+    if (!(j->budget_s > 0) || !isfinite(j->budget_s)) bad = "budget_s > 0";
+    else if (!(j->spent_s >= 0) || !isfinite(j->spent_s)) bad = "spent_s >= 0";
+    else if (!(j->eval_warm_s >= 0) || !isfinite(j->eval_warm_s)) bad = "eval_warm_s >= 0";
+    else if (!(j->eval_all_s >= 0) || !isfinite(j->eval_all_s)) bad = "eval_all_s >= 0";
+    else if (j->evals_per_iter < 1) bad = "evals_per_iter >= 1";
+    else if (j->pilot_iters < 0) bad = "pilot_iters >= 0";
+    else if (j->warmup < 0 || j->iters < 1) bad = "warmup >= 0, iters >= 1";
+    else if (j->min_warmup < 0 || j->min_warmup > j->warmup) bad = "0 <= min_warmup <= warmup";
+    else if (j->min_iters < 1 || j->min_iters > j->iters) bad = "1 <= min_iters <= iters";
+    else if (j->pooled && j->min_warmup < 1) bad = "min_warmup >= 1 when pooled (the pilot)";
+    if (bad) return gpdm_err_set(err, GPDM_ERR_INVALID, "sample: budget: need %s", bad);
+    memset(out, 0, sizeof *out);
+    out->budget_s = j->budget_s;
+    out->want_warmup = j->warmup;
+    out->want_iters = j->iters;
+    out->eval_warm_s = j->eval_warm_s;
+    out->eval_all_s = j->eval_all_s;
+    out->evals_per_iter = j->evals_per_iter;
+    out->spent_s = j->spent_s;
+    const double B = j->budget_s;
+    int w = j->warmup, i = j->min_iters;
+    if (gpdm_sample_budget_predict(j, w, i) <= B) { /* the full warm-up fits: most iterations */
+        int hi = j->iters;
+        while (i < hi) {
+            const int mid = i + (hi - i + 1) / 2;
+            if (gpdm_sample_budget_predict(j, w, mid) <= B)
+                i = mid;
+            else
+                hi = mid - 1;
+        }
+    } else { /* the floor's iterations: the longest warm-up that fits, or the floor */
+        w = j->min_warmup;
+        int hi = j->warmup;
+        if (gpdm_sample_budget_predict(j, w, i) <= B)
+            while (w < hi) {
+                const int mid = w + (hi - w + 1) / 2;
+                if (gpdm_sample_budget_predict(j, mid, i) <= B)
+                    w = mid;
+                else
+                    hi = mid - 1;
+            }
+    }
+    out->warmup = w;
+    out->iters = i;
+    out->predicted_s = gpdm_sample_budget_predict(j, w, i);
+    out->fits = out->predicted_s <= B;
+    out->trimmed = w < j->warmup || i < j->iters;
+    return GPDM_OK;
+}
+
+void gpdm_sample_budget_describe(const gpdm_sample_budget *b, char *buf, size_t n)
+{
+    if (!buf || n == 0) return;
+    if (!b || !(b->budget_s > 0)) {
+        snprintf(buf, n, "no time budget");
+        return;
+    }
+    snprintf(buf, n,
+             "budget %g s: warm-up %d, %d sampling iteration(s)%s (probe: %.3g ms per "
+             "evaluation of the warm-up chains, %.3g ms of all chains, %d evaluations per "
+             "iteration; %.2f s spent before HMC; predicted %.2f s to the end of HMC)",
+             b->budget_s, b->warmup, b->iters,
+             !b->fits      ? ", the floor: over the budget"
+             : b->trimmed ? ", lowered from the settings' to fit"
+                          : ", the settings': they fit",
+             1e3 * b->eval_warm_s, 1e3 * b->eval_all_s, b->evals_per_iter, b->spent_s,
+             b->predicted_s);
 }
 
 /* ---- result ---------------------------------------------------------------------------- */
@@ -249,6 +413,63 @@ static int seq_of(const gpdm_model *m, int K)
     for (int s = 0; s < m->S; s++)
         if (K < m->starts[s + 1]) return s;
     return m->S - 1;
+}
+
+int gpdm_sample_sequence_starts(const gpdm_model *m, int C, int slots, int *K, gpdm_err *err)
+{
+    const int S = m->S, U = slots > 0 && slots < C ? slots : C;
+    if (C < 1) return GPDM_OK;
+    long W = 0;
+    int E = 0; /* sequences with a start (K, K + 1) */
+    for (int s = 0; s < S; s++)
+        if (m->starts[s + 1] - m->starts[s] >= 2) {
+            W += m->starts[s + 1] - m->starts[s];
+            E++;
+        }
+    if (!E) return gpdm_err_set(err, GPDM_ERR_INVALID, "sample: no sequence has 2 frames");
+    int *cnt = calloc((size_t)S, sizeof *cnt), *slot = malloc((size_t)U * sizeof *slot);
+    double *rem = calloc((size_t)S, sizeof *rem), *cur = calloc((size_t)S, sizeof *cur);
+    if (!cnt || !slot || !rem || !cur) {
+        free(cnt), free(slot), free(rem), free(cur);
+        return gpdm_err_set(err, GPDM_ERR_NOMEM, "sample: out of memory");
+    }
+    int given = 0; /* largest remainders of the quotas U N_s / W */
+    for (int s = 0; s < S; s++) {
+        const int len = m->starts[s + 1] - m->starts[s];
+        if (len < 2) continue;
+        const double quota = (double)U * len / (double)W;
+        cnt[s] = (int)floor(quota);
+        rem[s] = quota - cnt[s];
+        given += cnt[s];
+    }
+    for (; given < U; given++) {
+        int best = -1;
+        for (int s = 0; s < S; s++)
+            if (m->starts[s + 1] - m->starts[s] >= 2 && (best < 0 || rem[s] > rem[best])) best = s;
+        cnt[best]++;
+        rem[best] = -1;
+    }
+    for (int s = 0; U >= E && s < S; s++) /* every sequence at least once when U allows */
+        if (m->starts[s + 1] - m->starts[s] >= 2 && cnt[s] == 0) {
+            int big = 0;
+            for (int t = 1; t < S; t++)
+                if (cnt[t] > cnt[big]) big = t;
+            cnt[big]--;
+            cnt[s]++;
+        }
+    for (int u = 0; u < U; u++) { /* smooth weighted round robin */
+        int pick = -1;
+        for (int s = 0; s < S; s++) {
+            cur[s] += cnt[s];
+            if (cnt[s] > 0 && (pick < 0 || cur[s] > cur[pick])) pick = s;
+        }
+        cur[pick] -= U;
+        slot[u] = m->starts[pick];
+    }
+    for (int c = 0; c < C; c++)
+        K[c] = slot[c % U];
+    free(cnt), free(slot), free(rem), free(cur);
+    return GPDM_OK;
 }
 
 static int frame_ok(const gpdm_model *m, int K)
@@ -611,11 +832,14 @@ static int run_check(const gpdm_model *m, const gpdm_sample_settings *s, gpdm_er
         return gpdm_err_set(err, GPDM_ERR_INVALID, "sample: latent dimension %d > 64", m->q);
     if (m->N - 2 * m->S < 1)
         return gpdm_err_set(err, GPDM_ERR_INVALID, "sample: the model has no dynamics pairs");
-    if (s->start_frame >= 0 && !frame_ok(m, s->start_frame))
-        return gpdm_err_set(err, GPDM_ERR_INVALID,
-                            "sample: start frame %d: frames %d and %d are not in one training "
-                            "sequence (N = %d)",
-                            s->start_frame, s->start_frame, s->start_frame + 1, m->N);
+    for (int c = 0; c < (s->start_frames ? s->chains : 1); c++) {
+        const int K = s->start_frames ? s->start_frames[c] : s->start_frame;
+        if ((K >= 0 || s->start_frames) && !frame_ok(m, K))
+            return gpdm_err_set(err, GPDM_ERR_INVALID,
+                                "sample: start frame %d: frames %d and %d are not in one "
+                                "training sequence (N = %d)",
+                                K, K, K + 1, m->N);
+    }
     const double Cd = s->chains, Td = s->frames, nd = (Td - 2) * m->q;
     const double MTd = Cd * s->draws_out * Td, Nd = m->N - 2 * m->S;
     double bytes = 8.0 * (MTd * (m->q + m->D + 2) + 12.0 * Cd * nd +
@@ -667,8 +891,19 @@ static int stage_start_states(const gpdm_model *m, const gpdm_sample_settings *s
     const int C = res->C, T = res->T, q = res->q, n = res->n, nvalid = m->N - m->S;
     unsigned char *used = calloc((size_t)m->N, 1);
     if (!used) return nomem(err);
+    int *seqK = NULL; /* START_SEQUENCES: slots per the pool, so chain j P + p shares pilot p's */
+    if (!s->start_frames && s->start_frame == GPDM_SAMPLE_START_SEQUENCES) {
+        const int slots = s->pool > 0 && s->warmup > 0 ? s->pool : C;
+        seqK = malloc((size_t)C * sizeof *seqK);
+        int rc = seqK ? gpdm_sample_sequence_starts(m, C, slots, seqK, err) : nomem(err);
+        if (rc) {
+            free(seqK);
+            free(used);
+            return rc;
+        }
+    }
     for (int c = 0; c < C; c++) {
-        int K = s->start_frame;
+        int K = s->start_frames ? s->start_frames[c] : seqK ? seqK[c] : s->start_frame;
         if (K == GPDM_SAMPLE_START_RANDOM) {
             uint32_t u =
                 gpdm_rng_u32(gpdm_rng_make(s->seed, (uint32_t)c), 0, GPDM_RNG_INIT_FRAME, 0);
@@ -681,6 +916,7 @@ static int stage_start_states(const gpdm_model *m, const gpdm_sample_settings *s
             x12[(size_t)c * 2 * q + q + k] = m->X[K + 1 + (size_t)k * m->N];
         }
     }
+    free(seqK);
     int nopt = 0;
     for (int i = 0; i < m->N; i++)
         nopt += used[i];
@@ -971,6 +1207,122 @@ static int stage_hmc(const gpdm_sample_settings *s, const gpdm_dyn *d, const dou
         ch->eps = res->hmc.eps_chain[c];
         ch->divergences = res->hmc.divergences[c];
         ch->warmup_divergences = res->hmc.warmup_divergences[c];
+    }
+    return GPDM_OK;
+}
+
+/* TIME BUDGET's probe: evaluations of the first C chains' energy and gradient at x0 (rows of
+ * n) with start frames x12, on the settings' backend as the HMC will run them: one untimed
+ * (it pays for first use: workspaces, kernel builds), then timed ones until they add up to
+ * GPDM_SAMPLE_PROBE_MIN_S or GPDM_SAMPLE_PROBE_MAX_EVALS of them; *cost (OUT) = their mean
+ * (what the HMC's evaluations cost on average, other work on the machine included). A chain
+ * whose energy fails numerically is left for the HMC (its start check names it). */
+static int probe_eval(const gpdm_sample_settings *s, const gpdm_dyn *d, const double *x12,
+                      const double *x0, int C, int n, int T, int nth, sample_device *dev,
+                      double *cost /* OUT */, gpdm_err *err)
+{
+    double *E = malloc(sizeof(double) * (size_t)C), *g = malloc(sizeof(double) * (size_t)C * n);
+    int rc = E && g ? GPDM_OK : nomem(err);
+    if (!rc && s->backend == GPDM_SAMPLE_REF) {
+        ref_energy re;
+        memset(&re, 0, sizeof re);
+        rc = ref_energy_init(&re, d, s->mode, C, T, x12, nth, err);
+        double sum = 0;
+        int k = 0;
+        for (double t0 = 0; !rc && k <= GPDM_SAMPLE_PROBE_MAX_EVALS &&
+                            (k < 2 || sum < GPDM_SAMPLE_PROBE_MIN_S);
+             k++) {
+            t0 = gpdm_sample_now_s();
+            rc = ref_energy_cb(&re, C, x0, E, g);
+            if (k > 0) sum += gpdm_sample_now_s() - t0;
+            if (rc && err) *err = re.err;
+        }
+        if (!rc) *cost = sum / (k - 1);
+        ref_energy_free(&re);
+    } else if (!rc) {
+        if (!dev->ctx.context) rc = gpdm_cl_ctx_init(&dev->ctx, s->device[0] ? s->device : NULL, err);
+        gpdm_cl_energy cle;
+        memset(&cle, 0, sizeof cle);
+        if (!rc) rc = gpdm_gen_cl_energy_create(&dev->ctx, d, T, C, s->mode, x12, &cle, err);
+        double sum = 0;
+        int k = 0;
+        for (double t0 = 0; !rc && k <= GPDM_SAMPLE_PROBE_MAX_EVALS &&
+                            (k < 2 || sum < GPDM_SAMPLE_PROBE_MIN_S);
+             k++) {
+            gpdm_err lerr;
+            gpdm_err_clear(&lerr);
+            t0 = gpdm_sample_now_s();
+            rc = gpdm_gen_cl_energy_eval(&cle, x0, E, g, &lerr);
+            if (k > 0) sum += gpdm_sample_now_s() - t0;
+            if (rc == GPDM_ERR_NUMERIC) rc = GPDM_OK;
+            if (rc && err) *err = lerr;
+        }
+        if (!rc) *cost = sum / (k - 1);
+        gpdm_cl_energy_free(&cle);
+    }
+    free(E);
+    free(g);
+    return rc;
+}
+
+/* TIME BUDGET (sample.h): the probe's costs of the HMC's batches (the pilot's P chains when
+ * pooled, all C) at the starts x0, then the counts the budget allows into run->warmup and
+ * run->iters (and run->tau by tau_of), the choice into res->budget and a "budget" progress
+ * report. t_start: when gpdm_sample_run began. */
+static int stage_budget(const gpdm_sample_settings *s, const gpdm_dyn *d, const double *x12,
+                        const double *x0, int nth, sample_device *dev, double t_start,
+                        gpdm_sample_result *res, gpdm_sample_settings *run /* IN/OUT */,
+                        gpdm_err *err)
+{
+    const int C = res->C, pooled = s->pool > 0 && s->warmup > 0;
+    const int P = pooled && s->pool < C ? s->pool : C;
+    double c_all = 0, c_warm = 0;
+    int rc = probe_eval(s, d, x12, x0, C, res->n, res->T, nth, dev, &c_all, err);
+    c_warm = c_all;
+    if (!rc && P < C) rc = probe_eval(s, d, x12, x0, P, res->n, res->T, nth, dev, &c_warm, err);
+    if (rc) return rc;
+    gpdm_hmc_opts ho;
+    hmc_options(s, d, &ho);
+    const int Lmin = (int)fmax(1, lround(ho.L * (1 - ho.L_jitter)));
+    const int Lmax = (int)fmax(Lmin, lround(ho.L * (1 + ho.L_jitter)));
+    gpdm_sample_budget_job j;
+    memset(&j, 0, sizeof j);
+    j.budget_s = s->time_budget;
+    j.eval_warm_s = c_warm;
+    j.eval_all_s = c_all;
+    j.evals_per_iter = Lmax;
+    j.pooled = pooled;
+    j.pilot_iters = pooled ? GPDM_SAMPLE_POOL_THIN * ((C + P - 1) / P) : 0;
+    j.adapt_mass = s->adapt_mass;
+    j.warmup = s->warmup;
+    j.iters = s->iters;
+    j.min_warmup = s->warmup < GPDM_SAMPLE_BUDGET_MIN_WARMUP ? s->warmup
+                                                             : GPDM_SAMPLE_BUDGET_MIN_WARMUP;
+    j.min_iters = s->draws_out > GPDM_SAMPLE_BUDGET_MIN_ITERS ? s->draws_out
+                                                              : GPDM_SAMPLE_BUDGET_MIN_ITERS;
+    if (j.min_iters > s->iters) j.min_iters = s->iters;
+    j.spent_s = gpdm_sample_now_s() - t_start;
+    rc = gpdm_sample_budget_pick(&j, &res->budget, err);
+    if (rc) return rc;
+    run->warmup = res->budget.warmup;
+    run->iters = res->budget.iters;
+    if (s->tau_of) {
+        const double t = s->tau_of(s->tau_inst, run->warmup, run->iters);
+        if (!isfinite(t) || !(t > 0))
+            return gpdm_err_set(err, GPDM_ERR_INVALID,
+                                "sample: the temperature for warm-up %d, %d iterations is not "
+                                "finite and > 0",
+                                run->warmup, run->iters);
+        run->tau = t;
+    }
+    if (s->progress) {
+        gpdm_sample_report r;
+        memset(&r, 0, sizeof r);
+        r.stage = "budget";
+        r.iteration = r.total = 1;
+        r.budget = &res->budget;
+        if (s->progress(s->progress_inst, &r))
+            return gpdm_err_set(err, GPDM_ERR_CANCELLED, "sample: cancelled");
     }
     return GPDM_OK;
 }
@@ -1280,21 +1632,32 @@ int gpdm_sample_run(const gpdm_model *m, const gpdm_sample_settings *s, gpdm_sam
     rc = stage_hmc_starts(s, res, chain_opt, sd, x0, err);
     if (rc) goto done;
 
+    /* from here on the run's own counts and temperature: the settings', or the TIME
+     * BUDGET's (its probe is part of the HMC stage's time) */
+    gpdm_sample_settings run = *s;
     t0 = gpdm_sample_now_s();
-    rc = stage_hmc(s, &d, x12, chain_opt, x0, nth, &dev, res, xfinal, Efinal, err);
+    if (s->time_budget > 0)
+        rc = stage_budget(s, &d, x12, x0, nth, &dev, t_start, res, &run, err);
+    if (rc) goto done;
+    res->warmup = run.warmup;
+    res->iters = run.iters;
+    res->tau = run.tau;
+    res->K = run.keep_draws ? run.iters : 0;
+    rc = stage_hmc(&run, &d, x12, chain_opt, x0, nth, &dev, res, xfinal, Efinal, err);
     if (rc) goto done;
     res->t_hmc = gpdm_sample_now_s() - t0;
+    if (s->time_budget > 0) res->budget.actual_s = gpdm_sample_now_s() - t_start;
 
     t0 = gpdm_sample_now_s();
-    rc = stage_diagnostics(s, nth, res, err);
+    rc = stage_diagnostics(&run, nth, res, err);
     if (rc) goto done;
     res->t_diag = gpdm_sample_now_s() - t0;
 
-    stage_select_states(s, x12, xfinal, Efinal, chain_opt, res);
-    rc = stage_smooth_states(s->smooth, chain_opt, res, err);
+    stage_select_states(&run, x12, xfinal, Efinal, chain_opt, res);
+    rc = stage_smooth_states(run.smooth, chain_opt, res, err);
     if (rc) goto done;
     t0 = gpdm_sample_now_s();
-    rc = stage_reconstruct(m, s, x12, xfinal, chain_opt, &dev, res, err);
+    rc = stage_reconstruct(m, &run, x12, xfinal, chain_opt, &dev, res, err);
     if (rc) goto done;
     res->t_recon = gpdm_sample_now_s() - t0;
     res->t_total = gpdm_sample_now_s() - t_start;

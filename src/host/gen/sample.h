@@ -7,7 +7,11 @@
  *   2. Start frames x1, x2 per chain: training frames K, K+1 (start_frame = K, default 0;
  *      K and K+1 must lie in one training sequence), or GPDM_SAMPLE_START_RANDOM: chain c
  *      draws K uniformly among the N - S valid frames from u32 0 of (seed, c, iteration 0,
- *      INIT_FRAME): K = the floor(u * (N - S) / 2^32)-th valid frame in frame order.
+ *      INIT_FRAME): K = the floor(u * (N - S) / 2^32)-th valid frame in frame order, or
+ *      GPDM_SAMPLE_START_SEQUENCES: chain c starts at the first frame of a sequence, the
+ *      chains spread over the sequences in proportion to their lengths
+ *      (gpdm_sample_sequence_starts; one sequence: frame 0 for all), or per chain as given
+ *      in start_frames (which overrides start_frame).
  *   3. For every distinct start frame: mean prediction (or, init = TRAINING, the training
  *      trajectory from K on) and trajectory optimisation from it (SCG on E,
  *      gpdm_dyn_optimise_from, at most opt_iters iterations); distinct starts run in threads.
@@ -62,6 +66,40 @@
  * optimised start trajectory is written. Either case is counted in chain[c].fallback and
  * sample.json, with a warning on stderr from the CLI. Nothing non-finite is ever written.
  *
+ * PRESETS (gpdm_sample_preset_apply; `gpdm sample --preset`, and for crowds crowd.h
+ *   gpdm_crowd_preset_apply): named warm-up, iteration and pool counts, chosen by measurement
+ *   (docs/variety.md "Presets"): BALANCED is the defaults exactly; FAST fewer iterations,
+ *   BEST more, with a warm-up of at least GPDM_SAMPLE_MASS_MIN_WARMUP so the mass matrix is
+ *   adapted. settings.preset only records which was applied (sample.json); the counts are
+ *   the settings' own fields, so explicit values set after the preset override it.
+ *
+ * TIME BUDGET (settings.time_budget = B > 0 seconds; 0 = off, the default). The run counts
+ *   from the start of gpdm_sample_run to the end of the HMC stage (set-up, trajectory
+ *   optimisation, warm-up and sampling; the reconstruction after it is not counted). After
+ *   the HMC starts are made, a PROBE evaluates the energy and gradient at the starts of
+ *   every batch the HMC will run (the pilot's P chains when pooled, and all C): one
+ *   evaluation untimed (first use), then timed ones until they add up to
+ *   GPDM_SAMPLE_PROBE_MIN_S or GPDM_SAMPLE_PROBE_MAX_EVALS of them, their mean the
+ *   per-evaluation cost (at least 2 and at most 9 evaluations per batch) - the warm-up
+ *   length has to be fixed before the warm-up begins (dual averaging's final step and the
+ *   mass-matrix windows depend on it), so the pooled warm-up's own first iterations come
+ *   too late to choose it. gpdm_sample_budget_pick then predicts the HMC's cost from the
+ *   evaluations it will make (gpdm_sample_budget_predict: per iteration the longest
+ *   jittered trajectory, round(L (1 + 0.2)) evaluations, as the batch steps until its
+ *   longest chain is done; one evaluation at each run's start; GPDM_SAMPLE_BUDGET_SEARCH
+ *   per step-size search) and keeps settings.warmup and settings.iters (the most it runs)
+ *   when they fit, else lowers the sampling iterations first, then the warm-up, to the
+ *   largest counts that fit; never below the floor of GPDM_SAMPLE_BUDGET_MIN_WARMUP
+ *   warm-up and GPDM_SAMPLE_BUDGET_MIN_ITERS (or draws_out) sampling iterations (each
+ *   capped by the settings' own). When even the floor does not fit it runs the floor and
+ *   says so (result.budget.fits = 0; the CLI warns on stderr). With settings.tau_of the
+ *   temperature is then tau_of(tau_inst, warmup, iters) (the crowd's THE TEMPERATURE holds
+ *   tau K fixed). The chosen counts, the probe's costs and the predicted and actual seconds
+ *   are in result.budget and sample.json / crowd.json. Everything but the chosen counts is
+ *   as without a budget (the probe draws no random numbers); the counts depend on the
+ *   machine's speed and load, so a budget run is not reproducible across machines:
+ *   --seed with fixed --warmup / --iters (no budget) is the reproducible route.
+ *
  * DETERMINISM. Every random draw is keyed by (seed, chain) (gpdm_rng.h), the energy of a
  * chain is computed in a block of fixed size at a fixed position (so BLAS sees the same
  * shapes whatever C is), threads only split blocks, and the step size and mass matrix are
@@ -91,6 +129,7 @@
 #ifndef GPDM_SAMPLE_H
 #define GPDM_SAMPLE_H
 
+#include <stddef.h>
 #include <stdint.h>
 
 #include "gen/gen_dyn.h"
@@ -100,10 +139,17 @@
 #include "mocap/mocap_skel.h"
 
 #define GPDM_SAMPLE_START_RANDOM (-1)
+#define GPDM_SAMPLE_START_SEQUENCES (-2) /* PIPELINE 2: the sequences' first frames, spread */
 #define GPDM_SAMPLE_BLOCK        8 /* chains per energy block (ref backend) */
 #define GPDM_SAMPLE_POOL_SALT    0x706f6f6c5f776d75ull /* the pilot's seed: seed ^ this */
 #define GPDM_SAMPLE_POOL_THIN    2 /* pilot sampling iterations between the draws handed on */
 #define GPDM_SAMPLE_MASS_MIN_WARMUP 40 /* fewer warm-up iterations: no mass-matrix adaptation */
+#define GPDM_SAMPLE_PROBE_MIN_S  0.01 /* TIME BUDGET's probe: timed evaluations until they */
+#define GPDM_SAMPLE_PROBE_MAX_EVALS 8 /* add up to this many seconds, or this many of them */
+#define GPDM_SAMPLE_BUDGET_SEARCH 4 /* TIME BUDGET: evaluations allowed per step-size search */
+#define GPDM_SAMPLE_BUDGET_MIN_WARMUP 10 /* TIME BUDGET floors (capped by the settings') */
+#define GPDM_SAMPLE_BUDGET_MIN_ITERS  1
+#define GPDM_SAMPLE_BUDGET_MAX_S 1e6     /* largest budget, seconds */
 #define GPDM_SAMPLE_FMT_BVH      1u
 #define GPDM_SAMPLE_FMT_AMC      2u
 
@@ -115,9 +161,24 @@
 #define GPDM_SAMPLE_LEAPFROG  10
 #define GPDM_SAMPLE_PERTURB   0.5
 #define GPDM_SAMPLE_OPT_ITERS 200
+/* PRESETS of `gpdm sample` (BALANCED: the defaults above; docs/variety.md "Presets") */
+#define GPDM_SAMPLE_FAST_WARMUP 40
+#define GPDM_SAMPLE_FAST_ITERS  20
+#define GPDM_SAMPLE_BEST_WARMUP 200
+#define GPDM_SAMPLE_BEST_ITERS  200
 /* gpdm_sample_run refuses (GPDM_ERR_INVALID, naming the sizes) a run whose estimated memory
  * (host arrays, kept draws, energy workspaces; device buffers for cl) exceeds this. */
 #define GPDM_SAMPLE_MAX_BYTES (16.0 * 1073741824.0)
+
+/* PRESETS; BALANCED is 0, so a zeroed or default settings struct records it. */
+typedef enum gpdm_sample_preset {
+    GPDM_SAMPLE_PRESET_BALANCED = 0,
+    GPDM_SAMPLE_PRESET_FAST,
+    GPDM_SAMPLE_PRESET_BEST
+} gpdm_sample_preset;
+/* "fast", "balanced", "best": returns 1 if known. */
+int gpdm_sample_preset_parse(const char *s, gpdm_sample_preset *out /* OUT */);
+const char *gpdm_sample_preset_name(gpdm_sample_preset p);
 
 typedef enum gpdm_sample_backend { GPDM_SAMPLE_REF = 0, GPDM_SAMPLE_CL } gpdm_sample_backend;
 /* Where the trajectory optimisation (PIPELINE 3) starts: the mean prediction from the two
@@ -134,8 +195,9 @@ typedef enum gpdm_sample_place {
 } gpdm_sample_place;
 
 /* Progress: stage "optimise" (once per distinct start when it finishes: iteration = starts
- * done, total = distinct starts), "warmup" / "sample" (after every HMC iteration), "pool"
- * (POOLED WARM-UP: after every iteration of the pilot, warm-up and sampling). */
+ * done, total = distinct starts), "budget" (TIME BUDGET: once, the counts chosen),
+ * "warmup" / "sample" (after every HMC iteration), "pool" (POOLED WARM-UP: after every
+ * iteration of the pilot, warm-up and sampling). */
 typedef struct gpdm_sample_report {
     const char *stage;
     int iteration, total;   /* 1-based count in the stage, and the stage's total */
@@ -147,6 +209,8 @@ typedef struct gpdm_sample_report {
      * NULL in the "optimise" stage): acceptance statistic and the step size used */
     int chains;
     const double *chain_accept, *chain_eps;
+    /* stage "budget" (TIME BUDGET, once, before the HMC): the choice (borrowed; else NULL) */
+    const struct gpdm_sample_budget *budget;
 } gpdm_sample_report;
 typedef int (*gpdm_sample_progress)(void *inst, const gpdm_sample_report *r);
 
@@ -155,7 +219,9 @@ typedef struct gpdm_sample_settings {
     int frames;           /* T >= 3 (default GPDM_SAMPLE_FRAMES) */
     double tau;           /* temperature > 0 (default 1) */
     uint64_t seed;        /* default 1 */
-    int start_frame;      /* K >= 0 or GPDM_SAMPLE_START_RANDOM (default 0) */
+    int start_frame;      /* K >= 0, GPDM_SAMPLE_START_RANDOM or _SEQUENCES (default 0) */
+    const int *start_frames; /* NULL, or C start frames K (K, K + 1 in one sequence), chain
+                                c's at [c]; overrides start_frame (borrowed) */
     int warmup;           /* warm-up iterations >= 0 (default GPDM_SAMPLE_WARMUP) */
     int iters;            /* sampling iterations >= 1 (default GPDM_SAMPLE_ITERS) */
     int leapfrog;         /* L >= 1 (default GPDM_SAMPLE_LEAPFROG) */
@@ -178,6 +244,13 @@ typedef struct gpdm_sample_settings {
                              frames, 0 .. 1000 (default 0: none; PIPELINE 6) */
     int pool;             /* POOLED WARM-UP: 0 (default: every chain warms up on its own)
                              or P > 0 pilot chains (PIPELINE 5) */
+    gpdm_sample_preset preset; /* PRESETS: the one applied (recorded only; default BALANCED) */
+    double time_budget;   /* TIME BUDGET in seconds, 0 (default: off) or
+                             0 < B <= GPDM_SAMPLE_BUDGET_MAX_S */
+    /* TIME BUDGET: the temperature for the counts it chose (NULL: tau as set); called once,
+     * from gpdm_sample_run, with tau_inst (borrowed) */
+    double (*tau_of)(void *tau_inst, int warmup, int iters);
+    void *tau_inst;
     gpdm_sample_progress progress; /* NULL: none */
     void *progress_inst;
 } gpdm_sample_settings;
@@ -189,8 +262,74 @@ int gpdm_sample_smooth_deviation(double *X, const double *Xs, int T, int q, doub
                                  gpdm_err *err);
 
 void gpdm_sample_settings_init(gpdm_sample_settings *s /* OUT */);
+/* PRESETS: sets s's warmup, iters and pool to preset p's for `gpdm sample`, and s->preset. */
+void gpdm_sample_preset_apply(gpdm_sample_settings *s, gpdm_sample_preset p);
 /* Checks the settings that do not need the model (one-line GPDM_ERR_INVALID). */
 int gpdm_sample_settings_check(const gpdm_sample_settings *s, gpdm_err *err);
+/* GPDM_SAMPLE_START_SEQUENCES: the start frame of each of C chains into K (OUT, C entries):
+ * the first frame of its sequence. The U = (0 < slots < C ? slots : C) slots are shared out
+ * over the sequences of >= 2 frames in proportion to their frame counts (largest
+ * remainders, ties to the lower index), every such sequence getting at least one slot when
+ * U allows, and interleaved (smooth weighted round robin: each prefix of the slots stays
+ * close to the proportions); chain c takes slot c mod U. The sampler passes slots = the
+ * POOLED WARM-UP's P when it pools (so chain j P + p shares pilot p's sequence), else C.
+ * GPDM_ERR_INVALID when no sequence has 2 frames, GPDM_ERR_NOMEM. */
+int gpdm_sample_sequence_starts(const gpdm_model *m, int C, int slots, int *K /* OUT */,
+                                gpdm_err *err);
+
+/* ---- TIME BUDGET: the cost model and the choice (pure functions) ------------------------ */
+typedef struct gpdm_sample_budget_job {
+    double budget_s;      /* B > 0: seconds for the run up to the end of HMC */
+    double spent_s;       /* >= 0: already spent (set-up, optimisation, the probe) */
+    double eval_warm_s;   /* >= 0: one evaluation of the chains that warm up (the pilot's P
+                             when pooled, else all C) */
+    double eval_all_s;    /* >= 0: one evaluation of all C chains */
+    int evals_per_iter;   /* >= 1: evaluations per HMC iteration (the longest trajectory) */
+    int pooled;           /* 1: POOLED WARM-UP (then min_warmup >= 1: the pilot warms up) */
+    int pilot_iters;      /* >= 0: the pilot's sampling iterations (THIN ceil(C / P)) */
+    int adapt_mass;       /* 1: with warm-up >= GPDM_SAMPLE_MASS_MIN_WARMUP the mass-matrix
+                             windows each add a step-size search */
+    int warmup, iters;    /* the most to run (the settings'): warmup >= 0, iters >= 1 */
+    int min_warmup, min_iters; /* the floors: 0 <= min_warmup <= warmup,
+                                  1 <= min_iters <= iters */
+} gpdm_sample_budget_job;
+
+typedef struct gpdm_sample_budget {
+    double budget_s;          /* 0: no budget (the rest unset) */
+    int want_warmup, want_iters; /* the settings' counts */
+    int warmup, iters;        /* chosen */
+    int fits;                 /* 1: predicted within the budget; 0: the floor, over it */
+    int trimmed;              /* 1: fewer than wanted */
+    double eval_warm_s, eval_all_s; /* the probe's costs */
+    int evals_per_iter;
+    double spent_s;           /* before the HMC's first iteration (set-up, optimisation, probe) */
+    double predicted_s;       /* spent + the predicted HMC, for the chosen counts */
+    double actual_s;          /* measured: run start to the end of HMC */
+} gpdm_sample_budget;
+
+/* Seconds the job takes with warmup w and sampling iterations i (spent_s included):
+ *   warm-up chains: (1 + S(w) + e (w + pilot_iters)) eval_warm_s when pooled and w > 0,
+ *                   then all: (1 + e i) eval_all_s;
+ *   not pooled:     (1 + S(w) + e (w + i)) eval_all_s,
+ * e = evals_per_iter, S(w) = GPDM_SAMPLE_BUDGET_SEARCH (1 + the mass-matrix updates of a
+ * w-iteration warm-up when adapt_mass and w >= GPDM_SAMPLE_MASS_MIN_WARMUP). */
+double gpdm_sample_budget_predict(const gpdm_sample_budget_job *j, int w, int i);
+/* The TIME BUDGET's choice into out (OUT: warmup, iters, fits, trimmed, predicted_s,
+ * budget_s, want_*, the costs): iters the largest in [min_iters, iters] that fits with the
+ * full warm-up; if even min_iters does not, warmup the largest in [min_warmup, warmup] that
+ * fits with min_iters; if none, the floors with fits = 0. GPDM_ERR_INVALID (one line naming
+ * the field) for a job outside the ranges above. */
+int gpdm_sample_budget_pick(const gpdm_sample_budget_job *j, gpdm_sample_budget *out /* OUT */,
+                            gpdm_err *err);
+
+/* One line (no newline) into buf (n bytes) saying what the budget chose and why: "budget 10
+ * s: warm-up 20, 3 sampling iteration(s) (...; predicted 8.12 s)". */
+void gpdm_sample_budget_describe(const gpdm_sample_budget *b, char *buf, size_t n);
+
+/* The record as the JSON member "time_budget" of an open object (sample.json, crowd.json;
+ * counts: what the seconds cover, a sentence). */
+struct gpdm_json;
+void gpdm_sample_budget_json(struct gpdm_json *j, const gpdm_sample_budget *b, const char *counts);
 
 /* Per written state (output motion o = c * draws_out + j). */
 typedef struct gpdm_sample_motion {
@@ -236,6 +375,9 @@ typedef struct gpdm_sample_result {
     gpdm_sample_stat sigma2_stat, nearest_stat;             /* over all written frames */
     gpdm_sample_stat chain_sigma2_stat, chain_nearest_stat; /* over per-motion means */
     int fallbacks;                                          /* motions with fallback != 0 */
+    int warmup, iters;           /* the counts run: the settings', or the TIME BUDGET's */
+    double tau;                  /* the temperature used (settings.tau, or tau_of's) */
+    gpdm_sample_budget budget;   /* TIME BUDGET (budget.budget_s 0: none) */
     double pool_eps;             /* POOLED WARM-UP: the pilot's step size (0: no pool) */
     long pool_calls;             /* its energy calls (each for the P pilot chains) */
     int pool_chains;             /* P (0: no pool) */

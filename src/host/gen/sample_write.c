@@ -184,23 +184,50 @@ static void json_stat(gpdm_json *j, const char *key, gpdm_sample_stat s)
     gpdm_json_obj_end(j);
 }
 
-static void json_settings(gpdm_json *j, const gpdm_sample_settings *s)
+void gpdm_sample_budget_json(struct gpdm_json *j, const gpdm_sample_budget *b, const char *counts)
+{
+    gpdm_json_obj_begin(j, "time_budget");
+    gpdm_json_num(j, "budget_s", b->budget_s);
+    gpdm_json_int(j, "wanted_warmup", b->want_warmup);
+    gpdm_json_int(j, "wanted_iters", b->want_iters);
+    gpdm_json_int(j, "warmup", b->warmup);
+    gpdm_json_int(j, "iters", b->iters);
+    gpdm_json_bool(j, "trimmed", b->trimmed);
+    gpdm_json_bool(j, "fits", b->fits);
+    gpdm_json_int(j, "floor_warmup", GPDM_SAMPLE_BUDGET_MIN_WARMUP);
+    gpdm_json_int(j, "floor_iters", GPDM_SAMPLE_BUDGET_MIN_ITERS);
+    gpdm_json_num(j, "eval_warmup_chains_s", b->eval_warm_s);
+    gpdm_json_num(j, "eval_all_chains_s", b->eval_all_s);
+    gpdm_json_int(j, "evals_per_iteration", b->evals_per_iter);
+    gpdm_json_num(j, "spent_before_hmc_s", b->spent_s);
+    gpdm_json_num(j, "predicted_s", b->predicted_s);
+    gpdm_json_num(j, "actual_s", b->actual_s);
+    gpdm_json_str(j, "counts", counts ? counts : "");
+    gpdm_json_obj_end(j);
+}
+
+static void json_settings(gpdm_json *j, const gpdm_sample_settings *s,
+                          const gpdm_sample_result *res)
 {
     gpdm_json_obj_begin(j, "settings");
     gpdm_json_int(j, "chains", s->chains);
     gpdm_json_int(j, "frames", s->frames);
-    gpdm_json_num(j, "tau", s->tau);
+    gpdm_json_num(j, "tau", res->tau); /* as run (settings.tau_of may set it) */
     char seed[32];
     snprintf(seed, sizeof seed, "%llu", (unsigned long long)s->seed);
     gpdm_json_str(j, "seed", seed);
     if (s->start_frame == GPDM_SAMPLE_START_RANDOM)
         gpdm_json_str(j, "start_frame", "random");
+    else if (s->start_frames || s->start_frame == GPDM_SAMPLE_START_SEQUENCES)
+        gpdm_json_str(j, "start_frame", s->start_frames ? "per chain" : "sequences");
     else
         gpdm_json_int(j, "start_frame", s->start_frame);
-    gpdm_json_int(j, "warmup", s->warmup);
-    gpdm_json_int(j, "iters", s->iters);
+    gpdm_json_str(j, "preset", gpdm_sample_preset_name(s->preset));
+    gpdm_json_int(j, "warmup", res->warmup); /* as run: the settings', or the time budget's */
+    gpdm_json_int(j, "iters", res->iters);
     gpdm_json_int(j, "leapfrog", s->leapfrog);
     gpdm_json_int(j, "pool", s->pool);
+    gpdm_json_num(j, "time_budget_s", s->time_budget);
     gpdm_json_str(j, "mode", s->mode == GPDM_DYN_MARKOV ? "markov" : "joint");
     gpdm_json_str(j, "backend", s->backend == GPDM_SAMPLE_CL ? "cl" : "ref");
     gpdm_json_str(j, "device", s->device);
@@ -209,7 +236,7 @@ static void json_settings(gpdm_json *j, const gpdm_sample_settings *s)
                       ? "both"
                       : (s->formats == GPDM_SAMPLE_FMT_AMC ? "amc" : "bvh"));
     gpdm_json_bool(j, "per_chain_adaptation", s->per_chain);
-    gpdm_json_bool(j, "adapt_mass", s->adapt_mass && s->warmup >= 20);
+    gpdm_json_bool(j, "adapt_mass", s->adapt_mass && res->warmup >= GPDM_SAMPLE_MASS_MIN_WARMUP);
     gpdm_json_num(j, "perturb", s->perturb);
     gpdm_json_int(j, "opt_iters", s->opt_iters);
     gpdm_json_str(j, "placement",
@@ -270,7 +297,7 @@ static void json_diagnostics(gpdm_json *j, const gpdm_sample_settings *s,
 {
     gpdm_json_obj_begin(j, "diagnostics");
     gpdm_json_int(j, "kept_draws_per_chain", res->K);
-    gpdm_json_bool(j, "same_target", s->start_frame != GPDM_SAMPLE_START_RANDOM);
+    gpdm_json_bool(j, "same_target", s->start_frame >= 0 && !s->start_frames);
     gpdm_json_obj_begin(j, "log_density");
     gpdm_json_num(j, "rhat", res->rhat_logp);
     gpdm_json_num(j, "rhat_basic", res->rhat_basic_logp);
@@ -362,12 +389,17 @@ static int write_json(const char *path, const char *model_path, const char *skel
     gpdm_json_int(&j, "version", 1);
     gpdm_json_str(&j, "model", model_path ? model_path : "");
     gpdm_json_str(&j, "skeleton", skel_path ? skel_path : "");
-    json_settings(&j, s);
+    json_settings(&j, s, res);
     json_runs(&j, m, res);
     json_diagnostics(&j, s, res);
     json_chains(&j, res);
     json_motions(&j, s, res);
     gpdm_json_str(&j, "backend_used", res->backend_desc);
+    /* next to last: its seconds differ between runs, like the timings */
+    if (res->budget.budget_s > 0)
+        gpdm_sample_budget_json(&j, &res->budget,
+                                "from the start to the end of HMC; the reconstruction is not "
+                                "counted");
     /* timings last: the only member that differs between two runs with the same seed */
     gpdm_json_obj_begin(&j, "timings");
     gpdm_json_num(&j, "dynamics_s", res->t_dyn);
