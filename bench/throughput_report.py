@@ -93,7 +93,8 @@ def main():
          "- `before`: the demo's settings before the pooled warm-up (`--mode joint --pool 0 --warmup 40 "
          "--iters 10`); `defaults`: gpdm crowd's defaults (crowd.h THE SAMPLER: markov energy, max(8, "
          "agents / 8) pilot chains warm up 20 iterations, then 3 sampling iterations per agent); `defaults-k10`: the "
-         "same with 10 sampling iterations, so that its split-chain ESS exists (>= 8 draws); GenMM: "
+         "same with 10 sampling iterations, so that its split-chain ESS exists (>= 8 draws); `fast`: "
+         "`--preset fast` (the demo's: pilots warm up 10 iterations, 1 sampling iteration per agent); GenMM: "
          "100 motions, default config, one torch thread, time per motion x 100.",
          "- seconds: `sampling` is crowd.json's sample_s (start paths, HMC, reconstruction, the drift "
          "guard's redraws); `wall` the whole command (quality, files). ESS: bulk ESS of the log "
