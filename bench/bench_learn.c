@@ -130,7 +130,11 @@ static void settings_for(gpdm_learn_settings *s, const char *mode, const char *b
                          const char *device, int iters, int gplvm_iters)
 {
     gpdm_learn_settings_init(s);
-    snprintf(s->backend, sizeof s->backend, "%s", backend);
+    /* "ref-2t": the reference with its dynamics side on a second thread (gpdm learn's
+     * default on two or more CPUs) */
+    const int r2 = !strcmp(backend, "ref-2t");
+    snprintf(s->backend, sizeof s->backend, "%s", r2 ? "ref" : backend);
+    s->threads = r2 ? 2 : 1;
     if (device) snprintf(s->device, sizeof s->device, "%s", device);
     if (!strcmp(mode, "gplvm")) {
         snprintf(s->lambda_spec, sizeof s->lambda_spec, "0");
@@ -461,7 +465,7 @@ static int same_l_main(clip *cl, int nclips, int subsample, int cap, int lbfgs_c
 static void usage(void)
 {
     fprintf(stderr,
-            "usage: bench_learn [--data DIR] [--clips 07_01,10_03] [--backends ref,cl]\n"
+            "usage: bench_learn [--data DIR] [--clips 07_01,10_03] [--backends ref,cl,ref-2t]\n"
             "                   [--device SPEC] [--modes gpdm,gplvm] [--gplvm-clips 07_01]\n"
             "                   [--reps 3] [--warmup-iters 5] [--iters 1000]\n"
             "                   [--gplvm-iters 300] [--csv] [--no-dgemm]\n"
@@ -554,7 +558,8 @@ int main(int argc, char **argv)
         return 2;
     }
     for (int i = 0; i < backends.n; i++)
-        if (strcmp(backends.item[i], "ref") && strcmp(backends.item[i], "cl")) {
+        if (strcmp(backends.item[i], "ref") && strcmp(backends.item[i], "cl") &&
+            strcmp(backends.item[i], "ref-2t")) {
             fprintf(stderr, "bench_learn: unknown backend '%s'\n", backends.item[i]);
             return 2;
         }
