@@ -6,9 +6,10 @@
  * and an OpenCL GPU (any device but a CPU) with fp64 opens, else ref (no device: ref, not an
  * error); the result's backend field says which ran and why. Measured with bench_objective
  * on PoCL's CPU device (2 cores, bench/README.md "Objective evaluation"): the reference on
- * two threads (settings.threads) is faster than cl there at every N (N 316: 6.2 vs 8.9 ms,
- * N 1000: 92 vs 114 ms; cl's own CPU form factors K_Y and K_X on two threads as well, and
- * its kernels do not beat OpenBLAS + scalar C on the rest), so a CPU device gets ref. The
+ * two threads (settings.threads) is faster than cl there at every N (bench/report at
+ * 816fa3a: N 316: 5.8 vs 10.3 ms, N 1000: 60 vs 115 ms; cl's own CPU form factors K_Y and
+ * K_X on two threads as well, and its kernels, which walk every pair where the reference
+ * walks half, do not beat OpenBLAS + scalar C on the rest), so a CPU device gets ref. The
  * GPU threshold is a guess (no GPU was measured): below a few hundred frames the launches
  * and waits of an evaluation cost more than a device saves.
  * Threads: settings.threads 2 runs the ref backend's K_X side on a second thread
