@@ -712,6 +712,27 @@ static void eval_terms(const clb *s, const gpdm_obj_problem *p, const gpdm_obj_l
                t->x_start + t->hyp_a + t->hyp_b + t->constant;
 }
 
+/* The end of an evaluation in either form: the scalar terms and hyperparameter gradients
+ * (eval_terms), the wall time when profiling, the finiteness checks, *f. */
+static int finish_eval(clb *s, const gpdm_obj_problem *p, const gpdm_obj_layout *lay,
+                       const double *theta, const hyp *h, double ldet_y, double ldet_x,
+                       double t_start, double *f, double *grad, gpdm_err *err)
+{
+    gpdm_obj_terms t;
+    eval_terms(s, p, lay, theta, h, ldet_y, ldet_x, grad, &t);
+    if (s->prof) {
+        s->ms[ST_WALL] += now_ms() - t_start;
+        s->cnt[ST_WALL]++;
+        s->evals++;
+    }
+    if (!isfinite(t.total))
+        return gpdm_err_set(err, GPDM_ERR_NUMERIC, "objective (cl): L is not finite");
+    if (grad && !all_finite(grad, lay->n))
+        return gpdm_err_set(err, GPDM_ERR_NUMERIC, "objective (cl): gradient is not finite");
+    if (f) *f = t.total;
+    return GPDM_OK;
+}
+
 /* The evaluation in the order of the header comment: device builds, host factorisations
  * overlapped (or not, s->serialize) with the device's products, one read, host terms. */
 static int cl_eval(gpdm_obj_backend *b, const double *theta, double *f, double *grad, gpdm_err *err)
@@ -766,19 +787,7 @@ static int cl_eval(gpdm_obj_backend *b, const double *theta, double *f, double *
     b->jitter_x = jx;
 
     /* 5. the scalar terms and hyperparameter gradients, in the reference's order */
-    gpdm_obj_terms t;
-    eval_terms(s, p, &lay, theta, &h, ldet_y, ldet_x, grad, &t);
-    if (s->prof) {
-        s->ms[ST_WALL] += now_ms() - t_start;
-        s->cnt[ST_WALL]++;
-        s->evals++;
-    }
-    if (!isfinite(t.total))
-        return gpdm_err_set(err, GPDM_ERR_NUMERIC, "objective (cl): L is not finite");
-    if (grad && !all_finite(grad, lay.n))
-        return gpdm_err_set(err, GPDM_ERR_NUMERIC, "objective (cl): gradient is not finite");
-    if (f) *f = t.total;
-    return GPDM_OK;
+    return finish_eval(s, p, &lay, theta, &h, ldet_y, ldet_x, t_start, f, grad, err);
 fail:
     /* let every queued command finish before the caller reuses theta or frees anything */
     if (Q) clFinish(Q);
@@ -1129,19 +1138,7 @@ static int cl_eval_cpu(gpdm_obj_backend *b, const double *theta, double *f, doub
     if (s->prof) collect_events(s);
     b->jitter_y = jy;
     b->jitter_x = jx;
-    gpdm_obj_terms t;
-    eval_terms(s, p, &lay, theta, &h, ldet_y, ldet_x, grad, &t);
-    if (s->prof) {
-        s->ms[ST_WALL] += now_ms() - t_start;
-        s->cnt[ST_WALL]++;
-        s->evals++;
-    }
-    if (!isfinite(t.total))
-        return gpdm_err_set(err, GPDM_ERR_NUMERIC, "objective (cl): L is not finite");
-    if (grad && !all_finite(grad, lay.n))
-        return gpdm_err_set(err, GPDM_ERR_NUMERIC, "objective (cl): gradient is not finite");
-    if (f) *f = t.total;
-    return GPDM_OK;
+    return finish_eval(s, p, &lay, theta, &h, ldet_y, ldet_x, t_start, f, grad, err);
 fail:
     clFinish(s->ctx.queue);
     release_events(s);
