@@ -146,60 +146,8 @@ static void release_events(clb *s) { gpdm_cl_events_release(s->ev, &s->nev); }
 
 static void collect_events(clb *s) { gpdm_cl_events_collect(s->ev, s->evst, &s->nev, s->ms, s->cnt); }
 
-/* ---- hyperparameters, exactly as the reference resolves them ----------------------------- */
-static double hyp_from_log(double l, double *active)
-{
-    double h = exp(l);
-    if (h < GPDM_OBJ_HYP_MIN) {
-        *active = 0.0;
-        return GPDM_OBJ_HYP_MIN;
-    }
-    if (h > GPDM_OBJ_HYP_MAX) {
-        *active = 0.0;
-        return GPDM_OBJ_HYP_MAX;
-    }
-    *active = 1.0;
-    return h;
-}
-
-static double hyp_clamp(double h)
-{
-    return h < GPDM_OBJ_HYP_MIN ? GPDM_OBJ_HYP_MIN : h > GPDM_OBJ_HYP_MAX ? GPDM_OBJ_HYP_MAX : h;
-}
-
-typedef struct hyp {
-    double a[4], b[3];
-    double act_a[4], act_b[3];
-} hyp;
-
-static void resolve(const gpdm_obj_problem *p, const gpdm_obj_layout *lay, const double *theta,
-                    hyp *h, double *wv, double *wact)
-{
-    for (int j = 0; j < 4; j++) {
-        if (lay->ia[j] >= 0) {
-            h->a[j] = hyp_from_log(theta[lay->ia[j]], &h->act_a[j]);
-        } else {
-            h->a[j] = hyp_clamp(p->a[j]);
-            h->act_a[j] = 0.0;
-        }
-    }
-    for (int j = 0; j < 3; j++) {
-        if (lay->ib[j] >= 0) {
-            h->b[j] = hyp_from_log(theta[lay->ib[j]], &h->act_b[j]);
-        } else {
-            h->b[j] = hyp_clamp(p->b[j]);
-            h->act_b[j] = 0.0;
-        }
-    }
-    for (int k = 0; k < p->D; k++) {
-        if (p->w_mode == GPDM_OBJ_W_LEARN) {
-            wv[k] = hyp_from_log(theta[lay->iw + k], &wact[k]);
-        } else {
-            wv[k] = (p->w_mode == GPDM_OBJ_W_FIXED && p->w) ? hyp_clamp(p->w[k]) : 1.0;
-            wact[k] = 0.0;
-        }
-    }
-}
+/* ---- hyperparameters, exactly as the reference resolves them (gpdm_obj_resolve) --------- */
+typedef gpdm_obj_hyp hyp;
 
 static int all_finite(const double *v, size_t n)
 {
@@ -750,7 +698,7 @@ static int cl_eval(gpdm_obj_backend *b, const double *theta, double *f, double *
     cl_command_queue Q = s->ctx.queue;
     cl_event ev_ky = NULL, ev_kx = NULL;
     hyp h;
-    resolve(p, &lay, theta, &h, s->hwv, s->hwact);
+    gpdm_obj_resolve(p, &lay, theta, &h, s->hwv, s->hwact);
     for (int k = 0; k < D; k++)
         s->hw2[k] = s->hwv[k] * s->hwv[k];
     b->jitter_y = b->jitter_x = 0.0;
@@ -1119,7 +1067,7 @@ static int cl_eval_cpu(gpdm_obj_backend *b, const double *theta, double *f, doub
     const double lambda = p->lambda;
     const int dyn = lambda > 0.0, xk = dyn && Nd > 0;
     hyp h;
-    resolve(p, &lay, theta, &h, s->hwv, s->hwact);
+    gpdm_obj_resolve(p, &lay, theta, &h, s->hwv, s->hwact);
     for (int k = 0; k < D; k++) {
         const double wk = s->hwv[k];
         const double *y = s->hY + (size_t)k * (size_t)N;

@@ -184,12 +184,7 @@ static double hyp_clamp(double h)
     return h < GPDM_OBJ_HYP_MIN ? GPDM_OBJ_HYP_MIN : h > GPDM_OBJ_HYP_MAX ? GPDM_OBJ_HYP_MAX : h;
 }
 
-/* Resolved hyperparameters: values in use, and whether d/d ln h is live (in theta and not
- * clamped). */
-typedef struct hyp {
-    double a[4], b[3];
-    double act_a[4], act_b[3];
-} hyp;
+typedef gpdm_obj_hyp hyp; /* resolved hyperparameters (gpdm_objective.h) */
 
 static void resolve_ab(const gpdm_obj_problem *p, const gpdm_obj_layout *lay,
                        const double *theta, hyp *h)
@@ -223,6 +218,13 @@ static void resolve_w(const gpdm_obj_problem *p, const gpdm_obj_layout *lay,
             wact[k] = 0.0;
         }
     }
+}
+
+void gpdm_obj_resolve(const gpdm_obj_problem *p, const gpdm_obj_layout *lay, const double *theta,
+                      gpdm_obj_hyp *h, double *wv, double *wact)
+{
+    resolve_ab(p, lay, theta, h);
+    resolve_w(p, lay, theta, wv, wact);
 }
 
 void gpdm_obj_unpack(const gpdm_obj_problem *p, const double *theta, double *X, double a[4],

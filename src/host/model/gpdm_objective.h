@@ -138,6 +138,17 @@ int gpdm_obj_pack(const gpdm_obj_problem *p, const double *X, int ldx, const dou
 void gpdm_obj_unpack(const gpdm_obj_problem *p, const double *theta, double *X /* OUT */,
                      double a[4] /* OUT */, double b[3] /* OUT */, double *w /* OUT */);
 
+/* The hyperparameters as every form of L uses them (the reference, the sparse objective,
+ * the OpenCL backend): a_j, b_j and w_k from theta (exp, clamped as CLAMPING says) or, where
+ * held, from the problem (clamped); act_* / wact = 1 where d/d ln h is live (in theta and
+ * not clamped), else 0. wv, wact: D values each (OUT; w = 1 in W_OFF). */
+typedef struct gpdm_obj_hyp {
+    double a[4], b[3];
+    double act_a[4], act_b[3];
+} gpdm_obj_hyp;
+void gpdm_obj_resolve(const gpdm_obj_problem *p, const gpdm_obj_layout *lay, const double *theta,
+                      gpdm_obj_hyp *h /* OUT */, double *wv /* OUT */, double *wact /* OUT */);
+
 /* Workspace. Fields after the buffers are diagnostics of the last evaluation. */
 typedef struct gpdm_obj_work {
     int N, D, q, S, Nd;     /* sizes it was built for */

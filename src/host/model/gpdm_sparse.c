@@ -165,59 +165,7 @@ static double eff_kappa2(const gpdm_obj_problem *p)
     return p->kappa2 > 0.0 ? p->kappa2 : GPDM_OBJ_KAPPA2_DEFAULT;
 }
 
-static double hyp_from_log(double l, double *active)
-{
-    double h = exp(l);
-    if (h < GPDM_OBJ_HYP_MIN) {
-        *active = 0.0;
-        return GPDM_OBJ_HYP_MIN;
-    }
-    if (h > GPDM_OBJ_HYP_MAX) {
-        *active = 0.0;
-        return GPDM_OBJ_HYP_MAX;
-    }
-    *active = 1.0;
-    return h;
-}
-
-static double hyp_clamp(double h)
-{
-    return h < GPDM_OBJ_HYP_MIN ? GPDM_OBJ_HYP_MIN : h > GPDM_OBJ_HYP_MAX ? GPDM_OBJ_HYP_MAX : h;
-}
-
-typedef struct hyp {
-    double a[4], b[3];
-    double act_a[4], act_b[3];
-} hyp;
-
-static void resolve(const gpdm_obj_problem *p, const gpdm_obj_layout *lay, const double *theta,
-                    hyp *h, double *wv, double *wact)
-{
-    for (int j = 0; j < 4; j++) {
-        if (lay->ia[j] >= 0) {
-            h->a[j] = hyp_from_log(theta[lay->ia[j]], &h->act_a[j]);
-        } else {
-            h->a[j] = hyp_clamp(p->a[j]);
-            h->act_a[j] = 0.0;
-        }
-    }
-    for (int j = 0; j < 3; j++) {
-        if (lay->ib[j] >= 0) {
-            h->b[j] = hyp_from_log(theta[lay->ib[j]], &h->act_b[j]);
-        } else {
-            h->b[j] = hyp_clamp(p->b[j]);
-            h->act_b[j] = 0.0;
-        }
-    }
-    for (int k = 0; k < p->D; k++) {
-        if (p->w_mode == GPDM_OBJ_W_LEARN) {
-            wv[k] = hyp_from_log(theta[lay->iw + k], &wact[k]);
-        } else {
-            wv[k] = (p->w_mode == GPDM_OBJ_W_FIXED && p->w) ? hyp_clamp(p->w[k]) : 1.0;
-            wact[k] = 0.0;
-        }
-    }
-}
+typedef gpdm_obj_hyp hyp; /* the hyperparameters as the exact objective resolves them */
 
 static int all_finite(const double *v, size_t n)
 {
@@ -947,7 +895,7 @@ static int compute(const gpdm_obj_problem *p, const double *theta, double *grad,
     const int N = p->N, D = p->D, q = p->q, S = p->S, Nd = w->Nd;
     const double lambda = p->lambda, *X = theta;
     hyp h;
-    resolve(p, &lay, theta, &h, w->wv, w->wact);
+    gpdm_obj_resolve(p, &lay, theta, &h, w->wv, w->wact);
     memset(t, 0, sizeof *t);
     t->Nd = Nd;
     w->jitter_y = w->jitter_x = 0.0;
