@@ -581,9 +581,8 @@ static void terms_x(const clb *s, const gpdm_obj_problem *p, const gpdm_obj_layo
                     const double *theta, const hyp *h, double ldet_x, double *grad,
                     gpdm_obj_terms *t)
 {
-    const int q = s->q, S = s->S, xk = s->Nd > 0;
+    const int q = s->q, xk = s->Nd > 0;
     const double lambda = p->lambda;
-    const size_t szN = (size_t)s->N;
     const double *sx = s->hres + s->r_sx;
     double trx = 0.0;
     if (xk)
@@ -601,36 +600,7 @@ static void terms_x(const clb *s, const gpdm_obj_problem *p, const gpdm_obj_layo
     if (grad)
         for (int j = 0; j < 4; j++)
             if (lay->ia[j] >= 0) grad[lay->ia[j]] = h->act_a[j] * ga[j];
-    double sp = 0.0;
-    for (int sq = 0; sq < S; sq++) {
-        const int t0f = p->starts[sq];
-        for (int d = 0; d < q; d++) {
-            const double x1 = theta[(size_t)t0f + (size_t)d * szN];
-            const double x2 = theta[(size_t)t0f + 1 + (size_t)d * szN], dx = x2 - x1;
-            sp += 0.5 * (x1 * x1 + dx * dx);
-        }
-    }
-    t->x_start = lambda * sp;
-}
-
-/* The W terms of L (w_mode != OFF) and their constant's part; with the gradient the w
- * entries (W_LEARN). */
-static void terms_w(const clb *s, const gpdm_obj_problem *p, const gpdm_obj_layout *lay,
-                    double *grad, gpdm_obj_terms *t)
-{
-    const int N = s->N, D = s->D;
-    const double kappa2 = p->kappa2 > 0.0 ? p->kappa2 : GPDM_OBJ_KAPPA2_DEFAULT;
-    double sl = 0.0, s2 = 0.0;
-    for (int k = 0; k < D; k++) {
-        const double wk = s->hwv[k];
-        sl += log(wk);
-        s2 += wk * wk;
-        if (grad && lay->iw >= 0)
-            grad[lay->iw + k] = s->hwact[k] * (wcy(s, k) - (double)N + wk * wk / kappa2);
-    }
-    t->w_logdet = -(double)N * sl;
-    t->w_prior = s2 / (2.0 * kappa2);
-    t->constant += -D * log(2.0) + 0.5 * D * (LN_2PI + log(kappa2));
+    t->x_start = lambda * gpdm_obj_start_prior(p, theta, NULL); /* its gradient: on the device */
 }
 
 /* Stage 5, host: the terms of L (t, OUT) from the read-back results and the log-dets, and
@@ -651,7 +621,8 @@ static void eval_terms(const clb *s, const gpdm_obj_problem *p, const gpdm_obj_l
             if (lay->ia[j] >= 0) grad[lay->ia[j]] = h->act_a[j];
     }
     t->constant = (0.5 * N * D + lambda * (0.5 * Nd * q + (double)S * q)) * LN_2PI;
-    if (p->w_mode != GPDM_OBJ_W_OFF) terms_w(s, p, lay, grad, t);
+    if (p->w_mode != GPDM_OBJ_W_OFF)
+        gpdm_obj_w_terms(p, lay, s->hwv, s->hwact, s->hres + s->r_cy, s->cy_weighted, grad, t);
     for (int j = 0; j < 4; j++)
         t->hyp_a += log(h->a[j]);
     for (int j = 0; j < 3; j++)

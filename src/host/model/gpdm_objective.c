@@ -591,7 +591,7 @@ static void x_scatter(const gpdm_obj_problem *p, const gpdm_obj_work *w, double 
 
 /* The start priors 1/2 |x_1|^2 + 1/2 |x_2 - x_1|^2 summed over the sequences (before the
  * lambda factor); with gX, adds their lambda-weighted gradient into it. */
-static double start_prior(const gpdm_obj_problem *p, const double *X, double *gX)
+double gpdm_obj_start_prior(const gpdm_obj_problem *p, const double *X, double *gX)
 {
     const int N = p->N, q = p->q;
     const double lambda = p->lambda;
@@ -771,7 +771,7 @@ static void dyn_finish(const dyn_job *j, const gpdm_obj_layout *lay, double *gra
     if (grad)
         for (int k = 0; k < 4; k++)
             if (lay->ia[k] >= 0) grad[lay->ia[k]] = j->h->act_a[k] * j->ga[k];
-    t->x_start = p->lambda * start_prior(p, j->X, grad);
+    t->x_start = p->lambda * gpdm_obj_start_prior(p, j->X, grad);
 }
 
 /* The reconstruction side, then the dynamics side (lambda > 0), both into t and grad: on one
@@ -824,18 +824,20 @@ static int both_sides(const gpdm_obj_problem *p, const gpdm_obj_layout *lay, con
 
 /* The W terms w_logdet, w_prior and their constants (added to t->constant) into t; with
  * grad, dL/d ln w_k at grad[lay->iw + k]. */
-static void w_terms(const gpdm_obj_problem *p, const gpdm_obj_layout *lay,
-                    const gpdm_obj_work *w, double *grad, gpdm_obj_terms *t)
+void gpdm_obj_w_terms(const gpdm_obj_problem *p, const gpdm_obj_layout *lay, const double *wv,
+                      const double *wact, const double *cy, int cy_weighted, double *grad,
+                      gpdm_obj_terms *t)
 {
     const int N = p->N, D = p->D;
     const double kappa2 = eff_kappa2(p);
     double sl = 0.0, s2 = 0.0;
     for (int k = 0; k < D; k++) {
-        double wk = w->wv[k];
+        double wk = wv[k];
         sl += log(wk);
         s2 += wk * wk;
+        const double wc = cy_weighted ? cy[k] : wk * wk * cy[k];
         if (grad && lay->iw >= 0)
-            grad[lay->iw + k] = w->wact[k] * (wk * wk * w->cy[k] - (double)N + wk * wk / kappa2);
+            grad[lay->iw + k] = wact[k] * (wc - (double)N + wk * wk / kappa2);
     }
     t->w_logdet = -(double)N * sl;
     t->w_prior = s2 / (2.0 * kappa2);
@@ -870,7 +872,8 @@ static int compute(const gpdm_obj_problem *p, const double *theta, double *grad,
 
     /* W terms, hyperpriors, constants */
     t->constant = (0.5 * N * D + lambda * (0.5 * Nd * q + (double)S * q)) * LN_2PI;
-    if (p->w_mode != GPDM_OBJ_W_OFF) w_terms(p, &lay, w, grad, t);
+    if (p->w_mode != GPDM_OBJ_W_OFF)
+        gpdm_obj_w_terms(p, &lay, w->wv, w->wact, w->cy, 0, grad, t);
     for (int j = 0; j < 4; j++) t->hyp_a += log(h.a[j]);
     for (int j = 0; j < 3; j++) t->hyp_b += log(h.b[j]);
     t->jitter_y = w->jitter_y;

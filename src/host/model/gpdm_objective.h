@@ -205,6 +205,17 @@ typedef struct gpdm_obj_terms {
 int gpdm_obj_terms_eval(const gpdm_obj_problem *p, const double *theta,
                         gpdm_obj_terms *t /* OUT */, gpdm_obj_work *work, gpdm_err *err);
 
+/* The W terms of L (call only when w_mode != W_OFF): w_logdet, w_prior into t and their
+ * constants added to t->constant; with grad, dL/d ln w_k at grad[lay->iw + k]. wv, wact as
+ * gpdm_obj_resolve gives them; cy: D values, (Y^T Sigma^-1 Y)_kk, or w_k^2 times that when
+ * cy_weighted (the OpenCL CPU form reads it so). Shared by every form of L. */
+void gpdm_obj_w_terms(const gpdm_obj_problem *p, const gpdm_obj_layout *lay, const double *wv,
+                      const double *wact, const double *cy, int cy_weighted, double *grad,
+                      gpdm_obj_terms *t);
+/* The start priors sum_seq (1/2 |x_1|^2 + 1/2 |x_2 - x_1|^2) at X (N x q, ld N), before the
+ * lambda factor; with gX (N x q), adds their lambda-weighted gradient into it. */
+double gpdm_obj_start_prior(const gpdm_obj_problem *p, const double *X, double *gX);
+
 /* Closed-form W for the X and b in theta: w_k^2 = N / ((Y^T K_Y^-1 Y)_kk + 1/kappa^2), the
  * minimiser of L over W with everything else held. w_out: D values (OUT). Works in any W mode
  * (W itself does not enter K_Y). */

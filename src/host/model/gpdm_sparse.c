@@ -842,43 +842,6 @@ static int x_grad(const gpdm_obj_problem *p, const hyp *h, gpdm_sparse_work *w, 
 
 /* ---- the rest of L, exactly as gpdm_objective.c ------------------------------------------ */
 
-static double start_prior(const gpdm_obj_problem *p, const double *X, double *gX)
-{
-    const int N = p->N, q = p->q;
-    const double lambda = p->lambda;
-    double sp = 0.0;
-    for (int s = 0; s < p->S; s++) {
-        int t0 = p->starts[s];
-        for (int d = 0; d < q; d++) {
-            double x1 = X[IDX(t0, d, N)], x2 = X[IDX(t0 + 1, d, N)], dx = x2 - x1;
-            sp += 0.5 * (x1 * x1 + dx * dx);
-            if (gX) {
-                gX[IDX(t0, d, N)] += lambda * (x1 - dx);
-                gX[IDX(t0 + 1, d, N)] += lambda * dx;
-            }
-        }
-    }
-    return sp;
-}
-
-static void w_terms(const gpdm_obj_problem *p, const gpdm_obj_layout *lay,
-                    const gpdm_sparse_work *w, double *grad, gpdm_obj_terms *t)
-{
-    const int N = p->N, D = p->D;
-    const double kappa2 = eff_kappa2(p);
-    double sl = 0.0, s2 = 0.0;
-    for (int k = 0; k < D; k++) {
-        double wk = w->wv[k];
-        sl += log(wk);
-        s2 += wk * wk;
-        if (grad && lay->iw >= 0)
-            grad[lay->iw + k] = w->wact[k] * (wk * wk * w->cy[k] - (double)N + wk * wk / kappa2);
-    }
-    t->w_logdet = -(double)N * sl;
-    t->w_prior = s2 / (2.0 * kappa2);
-    t->constant += -D * log(2.0) + 0.5 * D * (LN_2PI + log(kappa2));
-}
-
 /* L's terms into t (with grad, the gradient); y_only: only the pose GP's terms (y_logdet,
  * y_trace, Sigma_Y^-1 Y and c_k in w; total not set), for the RMS and the W update. */
 static int compute(const gpdm_obj_problem *p, const double *theta, double *grad, gpdm_obj_terms *t,
@@ -915,14 +878,15 @@ static int compute(const gpdm_obj_problem *p, const double *theta, double *grad,
         if (grad)
             for (int j = 0; j < 4; j++)
                 if (lay.ia[j] >= 0) grad[lay.ia[j]] = h.act_a[j] * ga[j];
-        t->x_start = lambda * start_prior(p, X, grad);
+        t->x_start = lambda * gpdm_obj_start_prior(p, X, grad);
     } else if (grad) {
         for (int j = 0; j < 4; j++)
             if (lay.ia[j] >= 0) grad[lay.ia[j]] = h.act_a[j];
     }
 
     t->constant = (0.5 * N * D + lambda * (0.5 * Nd * q + (double)S * q)) * LN_2PI;
-    if (p->w_mode != GPDM_OBJ_W_OFF) w_terms(p, &lay, w, grad, t);
+    if (p->w_mode != GPDM_OBJ_W_OFF)
+        gpdm_obj_w_terms(p, &lay, w->wv, w->wact, w->cy, 0, grad, t);
     for (int j = 0; j < 4; j++)
         t->hyp_a += log(h.a[j]);
     for (int j = 0; j < 3; j++)
