@@ -10,6 +10,7 @@
 #include <stdio.h>
 
 #include "core/gpdm_status.h"
+#include "gen/sample.h"
 
 typedef struct gpdm_cli_cmd {
     const char *name;
@@ -49,5 +50,10 @@ extern int gpdm_cli_verbosity;
  * stderr; otherwise kernels build silently (gpdm_cl_program_set_log, cl/cl_program.h). A
  * failed build's log comes with its error either way. */
 void gpdm_cli_kernel_logs(int verbosity);
+
+/* sample.h TIME BUDGET, for `gpdm crowd` and `gpdm sample` (cmd names it): the choice on
+ * stderr (unless -q, verbosity 0), and a warning when even the floor does not fit (also with
+ * -q: what was asked cannot be met). b may be NULL (nothing). */
+void gpdm_cli_budget_report(const char *cmd, const gpdm_sample_budget *b, int verbosity);
 
 #endif

@@ -61,3 +61,16 @@ int gpdm_cli_parse_seed(const char *s, uint64_t *out)
     *out = v;
     return 1;
 }
+
+void gpdm_cli_budget_report(const char *cmd, const gpdm_sample_budget *b, int verbosity)
+{
+    if (!b) return;
+    char line[512];
+    gpdm_sample_budget_describe(b, line, sizeof line);
+    if (verbosity > 0) fprintf(stderr, "%s\n", line);
+    if (!b->fits)
+        fprintf(stderr,
+                "gpdm: %s: warning: --time-budget %g s is too short: even the floor (warm-up "
+                "%d, %d iteration(s)) is predicted to take %.2f s; running the floor\n",
+                cmd, b->budget_s, b->warmup, b->iters, b->predicted_s);
+}

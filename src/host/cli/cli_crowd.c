@@ -163,26 +163,11 @@ static void usage(FILE *f)
             GPDM_FOOTLOCK_CONTACT_M, GPDM_FOOTLOCK_SMOOTH);
 }
 
-/* TIME BUDGET: the choice on stderr (unless -q), and a warning when even the floor does not
- * fit (also with -q: what was asked cannot be met). */
-static void budget_report(const gpdm_sample_budget *b, int verbosity)
-{
-    if (!b) return;
-    char line[512];
-    gpdm_sample_budget_describe(b, line, sizeof line);
-    if (verbosity > 0) fprintf(stderr, "%s\n", line);
-    if (!b->fits)
-        fprintf(stderr,
-                "gpdm: crowd: warning: --time-budget %g s is too short: even the floor (warm-up "
-                "%d, %d iteration(s)) is predicted to take %.2f s; running the floor\n",
-                b->budget_s, b->warmup, b->iters, b->predicted_s);
-}
-
 static int on_progress(void *inst, const gpdm_sample_report *r)
 {
     int verbosity = *(const int *)inst;
     if (!strcmp(r->stage, "budget")) {
-        budget_report(r->budget, verbosity);
+        gpdm_cli_budget_report("crowd", r->budget, verbosity);
         return 0;
     }
     if (verbosity < 1) return 0;
