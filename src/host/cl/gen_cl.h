@@ -57,6 +57,8 @@
  * 2 N_d^2 (L^-1 and its transpose); the CPU forms add V^T packed (joint, about N_d C(T-2))
  * and the packed copies of L^-1, L^-T, U and A (about 2 N_d^2).
  *
+ * Predictor: dyn may be the exact or the sparse one (gen_pred.h; the provider reads only its
+ * U, L, A and a): N_d above is then its m inducing pairs.
  * Ownership: the provider keeps copies of what it needs from dyn and starts (neither is
  * borrowed); the ctx is borrowed and must outlive the provider. Free with
  * gpdm_cl_energy_free (cl_energy.h). Not thread-safe (one ctx queue). */

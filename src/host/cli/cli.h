@@ -51,6 +51,31 @@ extern int gpdm_cli_verbosity;
  * failed build's log comes with its error either way. */
 void gpdm_cli_kernel_logs(int verbosity);
 
+/* The predictor flags of `gpdm sample` and `gpdm crowd` (gen_pred.h SELECTION): their getopt
+ * codes (above both commands' own), long-option entries and parser. c one of the codes:
+ * arg into p, returning 0, or 2 after a usage error (cmd names the command); any other c:
+ * -1 (not a predictor flag). GPDM_CLI_PREDICTOR_HELP: their --help lines, the same in both
+ * commands (PAD: "" for sample, "  " for crowd). */
+enum { GPDM_CLI_O_PREDICTOR = 0x1000, GPDM_CLI_O_INDUCING, GPDM_CLI_O_SPARSE };
+#define GPDM_CLI_PREDICTOR_LONGOPTS                                                              \
+    {"predictor", required_argument, 0, GPDM_CLI_O_PREDICTOR},                                   \
+        {"inducing", required_argument, 0, GPDM_CLI_O_INDUCING},                                 \
+        {"sparse", required_argument, 0, GPDM_CLI_O_SPARSE}
+int gpdm_cli_parse_predictor(const char *cmd, int c, const char *arg, gpdm_gen_pred_opts *p);
+#define GPDM_CLI_PREDICTOR_HELP(PAD) /* PAD: spaces that align it with the command's help */ \
+    "      --predictor P     " PAD "predictors of the dynamics and the poses: auto (default: the\n" \
+    "                        " PAD "model's own - a model learned with --inducing M samples with its\n" \
+    "                        " PAD "sparse predictor, same M and kind; otherwise exact), exact\n" \
+    "                        " PAD "(over every training frame, the paper's form: N x N matrices)\n" \
+    "                        " PAD "or sparse (over inducing points: docs/sparse.md, \"Sampling\n" \
+    "                        " PAD "from a sparse model\")\n" \
+    "      --inducing M      " PAD "inducing points of the sparse predictor, >= 2q + 1 (default:\n" \
+    "                        " PAD "the model's learn.inducing); selects the sparse predictor, also\n" \
+    "                        " PAD "for an exact model: each energy evaluation then costs O(M) per\n" \
+    "                        " PAD "frame instead of O(N)\n" \
+    "      --sparse K        " PAD "the sparse predictor's kind, dtc or fitc (default: the\n" \
+    "                        " PAD "model's; dtc for an exact model); selects the sparse predictor\n"
+
 /* sample.h TIME BUDGET, for `gpdm crowd` and `gpdm sample` (cmd names it): the choice on
  * stderr (unless -q, verbosity 0), and a warning when even the floor does not fit (also with
  * -q: what was asked cannot be met). b may be NULL (nothing). */

@@ -6,6 +6,7 @@
 #include "cl/cl_program.h"
 #include "cli/cli.h"
 #include "core/gpdm_io.h"
+#include "model/gpdm_sparse.h"
 
 int gpdm_cli_verbosity = 1;
 
@@ -73,4 +74,26 @@ void gpdm_cli_budget_report(const char *cmd, const gpdm_sample_budget *b, int ve
                 "gpdm: %s: warning: --time-budget %g s is too short: even the floor (warm-up "
                 "%d, %d iteration(s)) is predicted to take %.2f s; running the floor\n",
                 cmd, b->budget_s, b->warmup, b->iters, b->predicted_s);
+}
+
+int gpdm_cli_parse_predictor(const char *cmd, int c, const char *arg, gpdm_gen_pred_opts *p)
+{
+    gpdm_sparse_kind k;
+    switch (c) {
+    case GPDM_CLI_O_PREDICTOR:
+        if (!gpdm_gen_pred_form_parse(arg, &p->form))
+            return gpdm_cli_usage_error(cmd, "--predictor must be auto, exact or sparse, got '%s'",
+                                        arg);
+        return 0;
+    case GPDM_CLI_O_INDUCING:
+        if (!gpdm_cli_parse_int(arg, 1, 100000000, &p->inducing))
+            return gpdm_cli_usage_error(cmd, "--inducing needs an integer >= 1, got '%s'", arg);
+        return 0;
+    case GPDM_CLI_O_SPARSE:
+        if (!gpdm_sparse_kind_parse(arg, &k))
+            return gpdm_cli_usage_error(cmd, "--sparse must be dtc or fitc, got '%s'", arg);
+        p->kind = (int)k;
+        return 0;
+    default: return -1;
+    }
 }

@@ -114,6 +114,7 @@ static void usage(FILE *f)
             "      --mode M            energy: markov (default: the paper's step-by-step form,\n"
             "                          cheaper per step; tau x 0.13, crowd.h THE TEMPERATURE)\n"
             "                          or joint (the GPDM's joint density)\n"
+            GPDM_CLI_PREDICTOR_HELP("  ")
             "      --backend B         ref (default) or cl\n"
             "      --device SPEC       OpenCL device for --backend cl\n"
             "      --threads N         threads of the ref energy (default 0 = all cores)\n"
@@ -419,7 +420,10 @@ static int parse_sample_option(int c, const char *arg, gpdm_sample_settings *s)
         else
             return gpdm_cli_usage_error("crowd", "--init must be mean or training, got '%s'", arg);
         return GO_ON;
-    default: return NOT_MINE;
+    default: {
+        const int st = gpdm_cli_parse_predictor("crowd", c, arg, &s->predictor);
+        return st < 0 ? NOT_MINE : st ? st : GO_ON;
+    }
     }
 }
 
@@ -464,6 +468,7 @@ static int parse_args(int argc, char **argv, crowd_cli *o)
                                          {"variety", required_argument, 0, O_VARIETY},
                                          {"preset", required_argument, 0, O_PRESET},
                                          {"time-budget", required_argument, 0, O_BUDGET},
+                                         GPDM_CLI_PREDICTOR_LONGOPTS,
                                          {"quiet", no_argument, 0, 'q'},
                                          {"verbose", no_argument, 0, 'v'},
                                          {"help", no_argument, 0, 'h'},
@@ -562,19 +567,25 @@ static int build_crowd(crowd_cli *o, const gpdm_model *m, const gpdm_skel *skel,
                        gpdm_crowd *cr /* OUT */, gpdm_err *err)
 {
     const gpdm_sample_settings *ss = &o->set.sample;
+    gpdm_gen_pred_choice pc;
+    char pred[128];
+    int rc = gpdm_gen_pred_resolve(m, &ss->predictor, &pc, err);
+    if (rc) return rc;
+    gpdm_gen_pred_describe(&pc, pred, sizeof pred);
     if (o->verbosity > 0)
         fprintf(stderr,
                 "gpdm: crowd of %d agents from %s (N %d, q %d): sampling (preset %s: warm-up %d, "
-                "%d iterations x %d leapfrog steps%s, pool %d, %s energy, %s backend) ...\n",
+                "%d iterations x %d leapfrog steps%s, pool %d, %s energy, predictor %s, %s "
+                "backend) ...\n",
                 o->set.agents, o->model_path, m->N, m->q, gpdm_sample_preset_name(o->preset),
                 ss->warmup, ss->iters, ss->leapfrog,
                 ss->time_budget > 0 ? " at most, the time budget picks" : "",
                 gpdm_crowd_pool_rule(ss->pool, o->set.agents, o->set.pool_per),
-                ss->mode == GPDM_DYN_MARKOV ? "markov" : "joint",
+                ss->mode == GPDM_DYN_MARKOV ? "markov" : "joint", pred,
                 ss->backend == GPDM_SAMPLE_CL ? "cl" : "ref");
     o->set.sample.progress = on_progress;
     o->set.sample.progress_inst = &o->verbosity;
-    int rc = gpdm_crowd_build(m, skel, &o->set, cr, err);
+    rc = gpdm_crowd_build(m, skel, &o->set, cr, err);
     if (rc) return rc;
     if (cr->drifted > 0) warn_drifted(cr, o->set.max_drift);
     return GPDM_OK;

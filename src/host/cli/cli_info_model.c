@@ -1,5 +1,6 @@
 /* cli_info_model: the model part of `gpdm info` - summary of a .gpdm file and the value of
- * every term of L (gpdm_obj_terms_eval at the saved state), as text or JSON. */
+ * every term of L (gpdm_obj_terms_eval at the saved state; for a model learned with
+ * --inducing the sparse L's, gpdm_sparse_model_terms: no N x N matrix), as text or JSON. */
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
@@ -8,6 +9,7 @@
 #include "gen/cycle.h"
 #include "core/gpdm_json.h"
 #include "model/gpdm_model.h"
+#include "model/gpdm_sparse.h"
 #include "model/model_io.h"
 
 typedef struct term_row {
@@ -15,15 +17,21 @@ typedef struct term_row {
     double v;
 } term_row;
 
-static int fill_terms(const gpdm_obj_terms *t, term_row *r)
+/* sparse: the terms of the sparse L (Sigma_Y, Sigma_X in place of K_Y, K_X). */
+static int fill_terms(const gpdm_obj_terms *t, int sparse, term_row *r)
 {
     int n = 0;
-    r[n++] = (term_row){"y_logdet", "D/2 ln|K_Y|", t->y_logdet};
-    r[n++] = (term_row){"y_trace", "1/2 tr(K_Y^-1 Y W^2 Y^T)", t->y_trace};
+    r[n++] = (term_row){"y_logdet", sparse ? "D/2 ln|Sigma_Y|" : "D/2 ln|K_Y|", t->y_logdet};
+    r[n++] = (term_row){"y_trace", sparse ? "1/2 tr(Sigma_Y^-1 Y W^2 Y^T)" : "1/2 tr(K_Y^-1 Y W^2 Y^T)",
+                        t->y_trace};
     r[n++] = (term_row){"w_logdet", "-N ln|W|", t->w_logdet};
     r[n++] = (term_row){"w_prior", "sum w_k^2 / (2 kappa^2)", t->w_prior};
-    r[n++] = (term_row){"x_logdet", "lambda q/2 ln|K_X|", t->x_logdet};
-    r[n++] = (term_row){"x_trace", "lambda/2 tr(K_X^-1 X_out X_out^T)", t->x_trace};
+    r[n++] = (term_row){"x_logdet", sparse ? "lambda q/2 ln|Sigma_X|" : "lambda q/2 ln|K_X|",
+                        t->x_logdet};
+    r[n++] = (term_row){"x_trace",
+                        sparse ? "lambda/2 tr(Sigma_X^-1 X_out X_out^T)"
+                               : "lambda/2 tr(K_X^-1 X_out X_out^T)",
+                        t->x_trace};
     r[n++] = (term_row){"x_start", "lambda sum_seq start priors", t->x_start};
     r[n++] = (term_row){"hyp_a", "sum ln a_j", t->hyp_a};
     r[n++] = (term_row){"hyp_b", "sum ln b_j", t->hyp_b};
@@ -86,13 +94,17 @@ int gpdm_cli_info_model(const char *path, int json)
     int rc = gpdm_model_io_load(path, &m, &err);
     if (rc) return gpdm_cli_fail(&err);
     gpdm_obj_terms t;
-    rc = gpdm_model_terms(&m, &t, &err);
+    const int sparse = m.settings.inducing > 0;
+    gpdm_sparse_opts so;
+    gpdm_sparse_opts_init(&so, m.settings.inducing);
+    gpdm_sparse_kind_parse(m.settings.sparse, &so.kind);
+    rc = sparse ? gpdm_sparse_model_terms(&m, &so, &t, &err) : gpdm_model_terms(&m, &t, &err);
     if (rc) {
         gpdm_model_free(&m);
         return gpdm_cli_fail(&err);
     }
     term_row rows[16];
-    int nr = fill_terms(&t, rows);
+    int nr = fill_terms(&t, sparse, rows);
     double wlo, whi;
     wrange(&m, &wlo, &whi);
     const gpdm_learn_settings *s = &m.settings;
@@ -124,6 +136,10 @@ int gpdm_cli_info_model(const char *path, int json)
         if (m.jitter_y > 0 || m.jitter_x > 0)
             printf("jitter      %.3g on K_Y, %.3g on K_X during learning\n", m.jitter_y,
                    m.jitter_x);
+        if (sparse)
+            printf("objective   sparse (%s, M = %d inducing points per GP): the terms below are "
+                   "the sparse L's, as learned (docs/sparse.md)\n",
+                   gpdm_sparse_kind_name(so.kind), so.M);
         printf("terms of L (now%s):\n", t.jitter_y > 0 || t.jitter_x > 0 ? ", with jitter" : "");
         for (int i = 0; i < nr; i++)
             printf("  %-9s %22.12f   %s\n", rows[i].name, rows[i].v, rows[i].what);
@@ -173,6 +189,9 @@ int gpdm_cli_info_model(const char *path, int json)
         gpdm_json_str(&j, "backend", s->backend);
         gpdm_json_num(&j, "jitter_y", m.jitter_y);
         gpdm_json_num(&j, "jitter_x", m.jitter_x);
+        gpdm_json_str(&j, "terms_form", sparse ? "sparse" : "exact");
+        gpdm_json_int(&j, "inducing", m.settings.inducing);
+        gpdm_json_str(&j, "sparse", sparse ? gpdm_sparse_kind_name(so.kind) : "");
         gpdm_json_obj_begin(&j, "terms");
         for (int i = 0; i < nr; i++)
             gpdm_json_num(&j, rows[i].name, rows[i].v);

@@ -64,6 +64,7 @@ static void usage(FILE *f)
             "      --mode M          energy: joint (the GPDM's joint density, default) or markov\n"
             "                        (the paper's step-by-step form)\n"
             "      --format F        bvh, amc (needs an ASF skeleton) or both (default bvh)\n"
+            GPDM_CLI_PREDICTOR_HELP("")
             "      --backend B       ref (scalar C, threads) or cl (energy and reconstruction on\n"
             "                        an OpenCL device) (default ref)\n"
             "      --device SPEC     OpenCL device for --backend cl (default: GPDM_DEVICE or the\n"
@@ -256,7 +257,10 @@ static int parse_chain_option(int c, const char *arg, gpdm_sample_settings *s)
     case O_NOMASS: s->adapt_mass = 0; return GO_ON;
     case O_SHARED: s->per_chain = 0; return GO_ON;
     case O_NODRAWS: s->keep_draws = 0; return GO_ON;
-    default: return NOT_MINE;
+    default: {
+        const int st = gpdm_cli_parse_predictor("sample", c, arg, &s->predictor);
+        return st < 0 ? NOT_MINE : st ? st : GO_ON;
+    }
     }
 }
 
@@ -348,6 +352,7 @@ static int parse_args(int argc, char **argv, sample_cli *o)
                                          {"init", required_argument, 0, O_INIT},
                                          {"preset", required_argument, 0, O_PRESET},
                                          {"time-budget", required_argument, 0, O_BUDGET},
+                                         GPDM_CLI_PREDICTOR_LONGOPTS,
                                          {"quiet", no_argument, 0, 'q'},
                                          {"verbose", no_argument, 0, 'v'},
                                          {"help", no_argument, 0, 'h'},
@@ -442,12 +447,14 @@ static void report_result(const sample_cli *o, const gpdm_sample_result *res)
                     stderr, "gpdm: warning: chain %d: its state did not reconstruct; wrote %s\n",
                     res->motion[k].chain,
                     res->motion[k].fallback == 1 ? "its last good draw" : "its optimised start");
+    char pred[128];
+    gpdm_gen_pred_describe(&res->predictor, pred, sizeof pred);
     if (o->verbosity > 0)
         fprintf(stderr,
-                "gpdm: wrote %d motion(s) to %s (%s; accept mean %.3f, harmonic %.3f; %ld "
-                "divergences; eps %.4g; R-hat(log p) %.4g; sigma_Y^2 mean %.4g; nearest training "
-                "pose %.3f deg; %.2f s)\n",
-                res->M, o->out, res->backend_desc, res->hmc.mean_accept, res->hmc.hmean_accept,
+                "gpdm: wrote %d motion(s) to %s (%s; predictor %s; accept mean %.3f, harmonic "
+                "%.3f; %ld divergences; eps %.4g; R-hat(log p) %.4g; sigma_Y^2 mean %.4g; nearest "
+                "training pose %.3f deg; %.2f s)\n",
+                res->M, o->out, res->backend_desc, pred, res->hmc.mean_accept, res->hmc.hmean_accept,
                 res->hmc.total_divergences, res->hmc.eps, res->rhat_logp, res->sigma2_stat.mean,
                 res->nearest_stat.mean, res->t_total + res->t_write);
     if (o->verbosity > 0 && res->budget.budget_s > 0)

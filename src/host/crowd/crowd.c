@@ -1281,6 +1281,7 @@ static void manifest_sampling(gpdm_json *j, const gpdm_model *m, const gpdm_crow
         }
     }
     gpdm_json_str(j, "mode", s->sample.mode == GPDM_DYN_MARKOV ? "markov" : "joint");
+    gpdm_gen_pred_json(j, &c->res.predictor);
     gpdm_json_str(j, "backend", c->res.backend_desc);
     gpdm_json_num(j, "mean_accept", c->res.hmc.mean_accept);
     gpdm_json_int(j, "divergences", c->res.hmc.total_divergences);

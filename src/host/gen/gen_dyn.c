@@ -40,6 +40,46 @@ void gpdm_dyn_free(gpdm_dyn *d)
     memset(d, 0, sizeof *d);
 }
 
+/* GPDM_ERR_INVALID unless every a_j is finite and > 0. */
+static int hyp_check(const double a[4], gpdm_err *err)
+{
+    for (int j = 0; j < 4; j++)
+        if (!isfinite(a[j]) || !(a[j] > 0.0))
+            return gpdm_err_set(err, GPDM_ERR_INVALID, "gen_dyn: a%d = %g is not > 0", j + 1,
+                                a[j]);
+    return GPDM_OK;
+}
+
+/* Doubles of a predictor over n points (outputs: the exact form's X_out kept too). */
+static size_t dyn_doubles(size_t n, size_t q, int outputs)
+{
+    return n * 2 * q + (outputs ? n * q : 0) + n * q + n * n + 2 * n;
+}
+
+/* Points the buffers of d into its one block m (sizes in d; Xo only when outputs). */
+static void dyn_carve(gpdm_dyn *d, double *m, int outputs)
+{
+    const size_t n = (size_t)d->Nd, q = (size_t)d->q;
+    d->mem = m;
+    d->U = m; m += n * 2 * q;
+    d->Xo = outputs ? m : NULL; m += outputs ? n * q : 0;
+    d->A = m; m += n * q;
+    d->L = m; m += n * n;
+    d->scratch = m;
+}
+
+/* Sizes, clamped a and the buffers of a predictor over n points. */
+static int dyn_alloc(gpdm_dyn *d, int n, int q, int outputs, const double a[4], gpdm_err *err)
+{
+    double *m = malloc(dyn_doubles((size_t)n, (size_t)q, outputs) * sizeof(double));
+    if (!m) return gpdm_err_set(err, GPDM_ERR_NOMEM, "gen_dyn: out of memory (%d points)", n);
+    d->Nd = n;
+    d->q = q;
+    dyn_carve(d, m, outputs);
+    for (int j = 0; j < 4; j++) d->a[j] = hyp_clamp(a[j]);
+    return GPDM_OK;
+}
+
 int gpdm_dyn_init(gpdm_dyn *d, const double *X, int N, int q, int ldx, const int *starts,
                   int S, const double a[4], gpdm_err *err)
 {
@@ -64,10 +104,8 @@ int gpdm_dyn_init(gpdm_dyn *d, const double *X, int N, int q, int ldx, const int
     if ((long)N - 2L * S < 1)
         return gpdm_err_set(err, GPDM_ERR_INVALID,
                             "gen_dyn: no dynamics pairs (N = %d frames in %d sequences)", N, S);
-    for (int j = 0; j < 4; j++)
-        if (!isfinite(a[j]) || !(a[j] > 0.0))
-            return gpdm_err_set(err, GPDM_ERR_INVALID, "gen_dyn: a%d = %g is not > 0", j + 1,
-                                a[j]);
+    int st = hyp_check(a, err);
+    if (st) return st;
     for (int k = 0; k < q; k++)
         for (int i = 0; i < N; i++)
             if (!isfinite(X[IDX(i, k, ldx)]))
@@ -76,19 +114,9 @@ int gpdm_dyn_init(gpdm_dyn *d, const double *X, int N, int q, int ldx, const int
 
     const int Nd = N - 2 * S, q2 = 2 * q;
     const size_t nd = (size_t)Nd;
-    d->mem = malloc((nd * (size_t)q2 + 2 * nd * (size_t)q + nd * nd + 2 * nd) * sizeof(double));
-    if (!d->mem) return gpdm_err_set(err, GPDM_ERR_NOMEM, "gen_dyn: out of memory (N_d=%d)", Nd);
-    double *m = d->mem;
-    d->U = m; m += nd * (size_t)q2;
-    d->Xo = m; m += nd * (size_t)q;
-    d->A = m; m += nd * (size_t)q;
-    d->L = m; m += nd * nd;
-    d->scratch = m;
+    if ((st = dyn_alloc(d, Nd, q, 1, a, err))) return st;
     d->N = N;
-    d->q = q;
     d->S = S;
-    d->Nd = Nd;
-    for (int j = 0; j < 4; j++) d->a[j] = hyp_clamp(a[j]);
 
     /* pairs by frame, per sequence, exactly as gpdm_objective.c */
     int pi = 0;
@@ -116,8 +144,7 @@ int gpdm_dyn_init(gpdm_dyn *d, const double *X, int N, int q, int ldx, const int
             double kr = a1 * exp(-0.5 * a2 * r2);
             K[IDX(i, j, Nd)] = K[IDX(j, i, Nd)] = kr + a3 * dot + (i == j ? 1.0 / a4 : 0.0);
         }
-    int st = gpdm_linalg_chol(Nd, K, Nd, GPDM_LINALG_JITTER_MAX_REL, d->scratch, &d->jitter,
-                              err);
+    st = gpdm_linalg_chol(Nd, K, Nd, GPDM_LINALG_JITTER_MAX_REL, d->scratch, &d->jitter, err);
     if (st) {
         gpdm_dyn_free(d);
         return st;
@@ -131,6 +158,50 @@ int gpdm_dyn_init(gpdm_dyn *d, const double *X, int N, int q, int ldx, const int
         gpdm_dyn_free(d);
         return gpdm_err_set(err, GPDM_ERR_NUMERIC, "gen_dyn: K_X^-1 X_out is not finite");
     }
+    return GPDM_OK;
+}
+
+int gpdm_dyn_init_predictor(gpdm_dyn *d, const double *U, int n, int q, const double *L,
+                            const double *A, const double a[4], double jitter, gpdm_err *err)
+{
+    if (!d) return gpdm_err_set(err, GPDM_ERR_INVALID, "gen_dyn: no predictor struct");
+    memset(d, 0, sizeof *d);
+    if (!U || !L || !A || !a) return gpdm_err_set(err, GPDM_ERR_INVALID, "gen_dyn: NULL argument");
+    if (n < 1 || n > 1000000 || q < 1 || q > 1000)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "gen_dyn: bad predictor sizes n=%d q=%d", n, q);
+    int st = hyp_check(a, err);
+    if (st) return st;
+    const size_t nn = (size_t)n, qq = (size_t)q;
+    if ((st = dyn_alloc(d, n, q, 0, a, err))) return st;
+    d->inducing = n;
+    d->jitter = jitter;
+    memcpy(d->U, U, nn * 2 * qq * sizeof *U);
+    memcpy(d->A, A, nn * qq * sizeof *A);
+    int ok = all_finite(U, nn * 2 * qq) && all_finite(A, nn * qq);
+    for (int j = 0; j < n; j++) {
+        for (int i = 0; i < n; i++) d->L[IDX(i, j, n)] = i >= j ? L[IDX(i, j, n)] : 0.0;
+        ok &= d->L[IDX(j, j, n)] > 0.0;
+    }
+    if (ok && all_finite(d->L, nn * nn)) return GPDM_OK;
+    gpdm_dyn_free(d);
+    return gpdm_err_set(err, GPDM_ERR_NUMERIC,
+                        "gen_dyn: predictor inputs, factor or weights not finite (or the "
+                        "factor's diagonal not > 0)");
+}
+
+int gpdm_dyn_copy(gpdm_dyn *dst, const gpdm_dyn *src, gpdm_err *err)
+{
+    if (!dst) return gpdm_err_set(err, GPDM_ERR_INVALID, "gen_dyn: no predictor struct");
+    memset(dst, 0, sizeof *dst);
+    if (!src || !src->mem)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "gen_dyn: predictor not initialised");
+    const int outputs = src->Xo != NULL;
+    const size_t n = dyn_doubles((size_t)src->Nd, (size_t)src->q, outputs);
+    double *m = malloc(n * sizeof(double));
+    if (!m) return gpdm_err_set(err, GPDM_ERR_NOMEM, "gen_dyn: out of memory (copy)");
+    memcpy(m, src->mem, n * sizeof(double));
+    *dst = *src;
+    dyn_carve(dst, m, outputs);
     return GPDM_OK;
 }
 

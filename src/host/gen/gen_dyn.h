@@ -1,7 +1,9 @@
 /* gen_dyn: the REFERENCE (scalar double, CBLAS/LAPACKE) dynamics predictor of a learned GPDM
  * and the energy E of new latent trajectories with its gradient, exactly as
  * docs/gpdm-spec.md section 3 defines them; mean prediction and trajectory optimisation.
- * The HMC reference and the OpenCL kernels are tested against this module.
+ * The HMC reference and the OpenCL kernels are tested against this module. The formulas
+ * below are the exact form; the sparse form (gen_pred.h) runs them over inducing pairs
+ * (PREDICTOR FORMS).
  *
  *   k_X(u, u') = a1 exp(-a2/2 |u - u'|^2) + a3 u.u' + delta/a4,  u_t = [x_{t-1}; x_{t-2}]
  *   mu(u)      = A^T k_X(u),  A = K_X^-1 X_out                         (spec eqs. 10-11)
@@ -70,15 +72,21 @@ typedef enum gpdm_dyn_mode {
     GPDM_DYN_MARKOV     /* diagonal of S only: the paper's step-by-step eqs. 10-12 */
 } gpdm_dyn_mode;
 
-/* The precomputed predictor. Fields are read-only for users. */
+/* The precomputed predictor. Fields are read-only for users. Every energy and prediction
+ * reads only (U, L, A, a): the PREDICTOR FORMS below differ in how those are made. */
 typedef struct gpdm_dyn {
-    int N, q, S, Nd;     /* training frames, latent dim, sequences, dynamics pairs */
+    int N, q, S, Nd;     /* training frames, latent dim, sequences (0, 0 for a predictor
+                            from gpdm_dyn_init_predictor), predictor points: the N_d
+                            dynamics pairs, or the inducing pairs of the sparse form */
+    int inducing;        /* 0: the exact form; m > 0: made by gpdm_dyn_init_predictor, Nd = m */
     double a[4];         /* hyperparameters in use (clamped to [1e-6, 1e6]) */
-    double jitter;       /* absolute jitter added to K_X's diagonal (0 if none) */
+    double jitter;       /* absolute jitter added to K_X's diagonal (0 if none); sparse form:
+                            what its builder passed (gen_pred.h: K_mm's floor + escalation) */
     double *mem;         /* one allocation holding every buffer below */
     double *U;           /* N_d x 2q inputs */
-    double *Xo;          /* N_d x q outputs */
-    double *L;           /* N_d x N_d lower factor of K_X + jitter I */
+    double *Xo;          /* N_d x q outputs (exact form; NULL otherwise) */
+    double *L;           /* N_d x N_d lower factor of K_X + jitter I (exact form: the strict
+                            upper triangle holds K_X; otherwise zeros) */
     double *A;           /* N_d x q, (K_X + jitter I)^-1 X_out */
     double *scratch;     /* 2 N_d, used by predict / mean when the caller passes none */
 } gpdm_dyn;
@@ -92,6 +100,23 @@ typedef struct gpdm_dyn {
 int gpdm_dyn_init(gpdm_dyn *d, const double *X, int N, int q, int ldx, const int *starts,
                   int S, const double a[4], gpdm_err *err);
 void gpdm_dyn_free(gpdm_dyn *d);
+
+/* PREDICTOR FORMS. The energy, its gradient and the predictions only use n predictor inputs
+ * U, a lower factor L and weights A:  mu(u) = A^T k(u),  sigma^2(u) = k(u, u) -
+ * |L^-1 k(u)|^2, S = K_** - (L^-1 K_*)^T (L^-1 K_*), with k(u) the kernel column of u
+ * against U. gpdm_dyn_init makes the paper's exact form (U the N_d training pairs,
+ * L L^T = K_X + jitter I, A = K_X^-1 X_out); gen_pred.h's sparse form passes the m
+ * inducing pairs, L L^T = (K_mm^-1 - Sigma_m)^-1 and A = Sigma_m K_mn Lambda^-1 X_out
+ * (docs/sparse.md, "Sampling from a sparse model") here. U: n x 2q, L: n x n (only its
+ * lower triangle is read; positive diagonal), A: n x q, all column-major with ld n and
+ * copied; a[4] as for gpdm_dyn_init; jitter is recorded in d->jitter. Sets d->inducing = n.
+ * GPDM_ERR_INVALID (bad sizes, NULL), GPDM_ERR_NUMERIC (a non-finite value, a factor
+ * diagonal <= 0), GPDM_ERR_NOMEM; on failure *d is left freed. */
+int gpdm_dyn_init_predictor(gpdm_dyn *d, const double *U, int n, int q, const double *L,
+                            const double *A, const double a[4], double jitter, gpdm_err *err);
+/* dst (OUT) = an independent copy of src (its own buffers: for threads that call
+ * gpdm_dyn_predict / _mean without scratch). On failure *dst is left zeroed. */
+int gpdm_dyn_copy(gpdm_dyn *dst, const gpdm_dyn *src, gpdm_err *err);
 
 /* One step: mu (OUT, q values) and sigma2 (OUT, may be NULL) for the input u (2q values,
  * [x_{t-1}; x_{t-2}]). scratch: 2 N_d doubles or NULL (the dyn's own). GPDM_ERR_NUMERIC for a

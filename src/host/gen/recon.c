@@ -16,12 +16,14 @@ void gpdm_recon_free(gpdm_recon *r)
     memset(r, 0, sizeof *r);
 }
 
-int gpdm_recon_init_data(gpdm_recon *r, const double *X, int N, int q, const double *Y, int D,
-                         const double b_in[3], const double *mean, const double *w, gpdm_err *err)
+/* Checks, clamped b, kxx and the buffers of a predictor over N points, with X, mean and w
+ * copied (mean, w NULL: 0 and 1); B and L are the caller's to fill. */
+static int recon_setup(gpdm_recon *r, const double *X, int N, int q, int D, const double b_in[3],
+                       const double *mean, const double *w, gpdm_err *err)
 {
     if (!r) return gpdm_err_set(err, GPDM_ERR_INVALID, "recon: no output");
     memset(r, 0, sizeof *r);
-    if (!X || !Y || !b_in || N < 1 || q < 1 || D < 1)
+    if (!X || !b_in || N < 1 || q < 1 || D < 1)
         return gpdm_err_set(err, GPDM_ERR_INVALID, "recon: bad arguments (N %d, q %d, D %d)", N, q,
                             D);
     for (int i = 0; i < 3; i++)
@@ -50,25 +52,67 @@ int gpdm_recon_init_data(gpdm_recon *r, const double *X, int N, int q, const dou
     r->B = r->L + n * n;
     r->mean = r->B + n * d;
     r->w = r->mean + d;
-    double *scr = r->w + d;
     memcpy(r->X, X, n * qq * sizeof *r->X);
-    memcpy(r->B, Y, n * d * sizeof *r->B);
     for (size_t j = 0; j < d; j++) {
         r->mean[j] = mean ? mean[j] : 0.0;
         r->w[j] = w ? w[j] : 1.0;
     }
-    int rc = GPDM_OK;
-    for (size_t i = 0; i < n * qq && !rc; i++)
-        if (!isfinite(r->X[i])) rc = gpdm_err_set(err, GPDM_ERR_NUMERIC, "recon: X not finite");
-    if (!rc) rc = gpdm_kern_rbf_compute(r->X, N, q, r->b, r->L, N, err);
-    if (!rc) rc = gpdm_linalg_chol(N, r->L, N, GPDM_LINALG_JITTER_MAX_REL, scr, &r->jitter, err);
-    if (!rc) rc = gpdm_linalg_chol_solve(N, D, r->L, N, r->B, N, err);
-    for (size_t i = 0; i < n * d && !rc; i++)
-        if (!isfinite(r->B[i]))
-            rc = gpdm_err_set(err, GPDM_ERR_NUMERIC, "recon: K_Y^-1 Y is not finite");
-    for (size_t j = 0; j < d && !rc; j++)
+    for (size_t i = 0; i < n * qq; i++)
+        if (!isfinite(r->X[i])) return gpdm_err_set(err, GPDM_ERR_NUMERIC, "recon: X not finite");
+    for (size_t j = 0; j < d; j++)
         if (!isfinite(r->mean[j]))
-            rc = gpdm_err_set(err, GPDM_ERR_NUMERIC, "recon: pose mean not finite");
+            return gpdm_err_set(err, GPDM_ERR_NUMERIC, "recon: pose mean not finite");
+    return GPDM_OK;
+}
+
+/* GPDM_ERR_NUMERIC (naming what) unless the n x D weights B are finite. */
+static int weights_check(const gpdm_recon *r, const char *what, gpdm_err *err)
+{
+    for (size_t i = 0; i < (size_t)r->N * (size_t)r->D; i++)
+        if (!isfinite(r->B[i])) return gpdm_err_set(err, GPDM_ERR_NUMERIC, "recon: %s", what);
+    return GPDM_OK;
+}
+
+int gpdm_recon_init_data(gpdm_recon *r, const double *X, int N, int q, const double *Y, int D,
+                         const double b_in[3], const double *mean, const double *w, gpdm_err *err)
+{
+    if (!Y) return gpdm_err_set(err, GPDM_ERR_INVALID, "recon: bad arguments (no Y)");
+    int rc = recon_setup(r, X, N, q, D, b_in, mean, w, err);
+    if (!rc) {
+        double *scr = r->w + D;
+        memcpy(r->B, Y, (size_t)N * (size_t)D * sizeof *r->B);
+        rc = gpdm_kern_rbf_compute(r->X, N, q, r->b, r->L, N, err);
+        if (!rc) rc = gpdm_linalg_chol(N, r->L, N, GPDM_LINALG_JITTER_MAX_REL, scr, &r->jitter, err);
+        if (!rc) rc = gpdm_linalg_chol_solve(N, D, r->L, N, r->B, N, err);
+        if (!rc) rc = weights_check(r, "K_Y^-1 Y is not finite", err);
+    }
+    if (rc) gpdm_recon_free(r);
+    return rc;
+}
+
+int gpdm_recon_init_predictor(gpdm_recon *r, const double *X, int n, int q, const double *L,
+                              const double *B, int D, const double b[3], const double *mean,
+                              const double *w, double jitter, gpdm_err *err)
+{
+    if (!L || !B) return gpdm_err_set(err, GPDM_ERR_INVALID, "recon: bad arguments (no L or B)");
+    int rc = recon_setup(r, X, n, q, D, b, mean, w, err);
+    if (!rc) {
+        r->inducing = n;
+        r->jitter = jitter;
+        memcpy(r->B, B, (size_t)n * (size_t)D * sizeof *r->B);
+        int ok = 1;
+        for (int j = 0; j < n; j++) {
+            for (int i = 0; i < n; i++) {
+                const double v = i >= j ? L[i + (size_t)j * n] : 0.0;
+                r->L[i + (size_t)j * n] = v;
+                ok &= isfinite(v);
+            }
+            ok &= r->L[j + (size_t)j * n] > 0.0;
+        }
+        rc = ok ? weights_check(r, "predictor weights not finite", err)
+                : gpdm_err_set(err, GPDM_ERR_NUMERIC,
+                               "recon: predictor factor not finite or its diagonal not > 0");
+    }
     if (rc) gpdm_recon_free(r);
     return rc;
 }

@@ -1,7 +1,8 @@
 /* recon: reconstruction of poses from latent points (spec section 3, step 5; paper eqs.
  * 13-15), the scalar REFERENCE (double, CBLAS/LAPACKE) and its OpenCL version
  * (recon_cl.c, src/cl/recon.cl), which is tested against it (tests/test_recon_cl.c).
- * Owner: sample.
+ * Owner: sample. The formulas below are the exact form; the sparse form (gen_pred.h) runs
+ * them over inducing frames (PREDICTOR FORMS).
  *
  *   y^(x)       = mean + B^T k_Y(x),    B = K_Y^-1 Y          (D values)
  *   sigma_Y^2(x) = k_Y(x, x) - k_Y(x)^T K_Y^-1 k_Y(x)        (one value per point)
@@ -54,10 +55,12 @@
 #define GPDM_RECON_CHUNK 4096
 
 typedef struct gpdm_recon {
-    int N, D, q;
+    int N, D, q;   /* predictor points (the training frames, or the inducing frames), sizes */
+    int inducing;  /* 0: the exact form; m > 0: made by gpdm_recon_init_predictor (N = m) */
     double b[3];   /* clamped hyperparameters */
     double kxx;    /* k_Y(x, x) = b1 + 1/b3 */
-    double jitter; /* absolute jitter added to K_Y's diagonal (0 if none) */
+    double jitter; /* absolute jitter added to K_Y's diagonal (0 if none); sparse form:
+                      what its builder passed */
     double *mem;   /* one allocation holding the arrays below */
     double *X;     /* N x q training latents */
     double *L;     /* N x N lower factor of K_Y + jitter I */
@@ -73,6 +76,17 @@ int gpdm_recon_init(gpdm_recon *r, const gpdm_model *m, gpdm_err *err);
  * b[3] finite and > 0, mean and w D values each (NULL: 0 and 1). For tests and tools. */
 int gpdm_recon_init_data(gpdm_recon *r, const double *X, int N, int q, const double *Y, int D,
                          const double b[3], const double *mean, const double *w, gpdm_err *err);
+/* PREDICTOR FORMS (as gen_dyn.h's): evaluation reads only (X, L, B) - y^(x) = mean +
+ * B^T k_Y(x), sigma^2 = kxx - |L^-1 k_Y(x)|^2 - over the N predictor points. The inits
+ * above make the exact form; this one takes them precomputed: n points X (n x q), the lower
+ * factor L (n x n, only the lower triangle read, positive diagonal) and weights B (n x D),
+ * column-major with ld n, copied; b, mean, w as gpdm_recon_init_data; jitter recorded.
+ * gen_pred.h's sparse form passes the m inducing frames, L L^T = (K_mm^-1 - Sigma_m)^-1 and
+ * B = Sigma_m K_mn Lambda^-1 Y (docs/sparse.md, "Sampling from a sparse model"). Sets
+ * r->inducing = n. On failure r is left freed. */
+int gpdm_recon_init_predictor(gpdm_recon *r, const double *X, int n, int q, const double *L,
+                              const double *B, int D, const double b[3], const double *mean,
+                              const double *w, double jitter, gpdm_err *err);
 void gpdm_recon_free(gpdm_recon *r);
 
 /* Poses Y (OUT, P x D, ld ldy >= P, mean added) and sigma2 (OUT, P, may be NULL) of the P

@@ -49,6 +49,7 @@ void gpdm_sample_settings_init(gpdm_sample_settings *s)
     s->keep_draws = 1;
     s->draws_out = 1;
     s->threads = 0;
+    gpdm_gen_pred_opts_init(&s->predictor);
 }
 
 int gpdm_sample_preset_parse(const char *s, gpdm_sample_preset *out)
@@ -154,6 +155,7 @@ int gpdm_sample_settings_check(const gpdm_sample_settings *s, gpdm_err *err)
         return gpdm_err_set(err, GPDM_ERR_INVALID,
                             "sample: time budget must be 0 (off) or seconds in (0, %g]",
                             GPDM_SAMPLE_BUDGET_MAX_S);
+    if (gpdm_gen_pred_opts_check(&s->predictor, err)) return GPDM_ERR_INVALID;
     if ((size_t)s->chains * (size_t)s->draws_out * (size_t)s->frames > (size_t)1 << 28)
         return gpdm_err_set(err, GPDM_ERR_INVALID, "sample: too many output frames (%d x %d x %d)",
                             s->chains, s->draws_out, s->frames);
@@ -820,9 +822,11 @@ static void state_latent(const gpdm_sample_result *res, const double *x12, const
 }
 
 
-/* The model and settings can run: latent size, dynamics pairs, the start frame, and a memory
- * estimate (refuse runs that cannot fit rather than let the allocator overcommit). */
-static int run_check(const gpdm_model *m, const gpdm_sample_settings *s, gpdm_err *err)
+/* The model and settings can run: latent size, dynamics pairs, the start frame, the
+ * predictors' form (pc, OUT) and a memory estimate (refuse runs that cannot fit rather than
+ * let the allocator overcommit). */
+static int run_check(const gpdm_model *m, const gpdm_sample_settings *s, gpdm_gen_pred_choice *pc,
+                     gpdm_err *err)
 {
     int rc = gpdm_sample_settings_check(s, err);
     if (rc) return rc;
@@ -840,12 +844,14 @@ static int run_check(const gpdm_model *m, const gpdm_sample_settings *s, gpdm_er
                                 "training sequence (N = %d)",
                                 K, K, K + 1, m->N);
     }
+    if ((rc = gpdm_gen_pred_resolve(m, &s->predictor, pc, err))) return rc;
+    /* Nd, Ny: the predictors' points (all pairs and frames, or the inducing ones) */
     const double Cd = s->chains, Td = s->frames, nd = (Td - 2) * m->q;
-    const double MTd = Cd * s->draws_out * Td, Nd = m->N - 2 * m->S;
+    const double MTd = Cd * s->draws_out * Td, Nd = pc->m_x, Ny = pc->m_y;
     double bytes = 8.0 * (MTd * (m->q + m->D + 2) + 12.0 * Cd * nd +
                           (s->keep_draws ? Cd * s->iters * (nd + 1) : 0) +
                           (double)GPDM_SAMPLE_BLOCK * Td * (2.0 * Nd + Td) * n_threads(s) +
-                          (double)GPDM_RECON_CHUNK * m->N);
+                          (double)GPDM_RECON_CHUNK * Ny + Nd * Nd + Ny * Ny);
     if (s->backend == GPDM_SAMPLE_CL) bytes += 8.0 * Cd * Td * (3.0 * Nd + 2.0 * Td);
     if (bytes > GPDM_SAMPLE_MAX_BYTES)
         return gpdm_err_set(err, GPDM_ERR_INVALID,
@@ -955,7 +961,7 @@ static int stage_optimise(const gpdm_model *m, const gpdm_sample_settings *s, co
     const int nd = nth < res->nopt ? nth : res->nopt;
     oj.d[0] = d;
     for (int t = 1; t < nd && !rc; t++) {
-        rc = gpdm_dyn_init(&dcopy[t], m->X, m->N, m->q, m->N, m->starts, m->S, m->a, err);
+        rc = gpdm_dyn_copy(&dcopy[t], d, err);
         oj.d[t] = &dcopy[t];
     }
     if (rc) return rc;
@@ -1581,7 +1587,7 @@ static int stage_reconstruct(const gpdm_model *m, const gpdm_sample_settings *s,
     gpdm_recon rec;
     memset(&rec, 0, sizeof rec);
     gpdm_recon_cl *rcl = NULL;
-    int rc = gpdm_recon_init(&rec, m, err);
+    int rc = gpdm_gen_pred_build(m, &res->predictor, NULL, &rec, err);
     if (!rc) rc = reconstruct_states(s, &rec, dev, &rcl, res, err);
     if (!rc) rc = reconstruct_fallbacks(&rec, x12, xfinal, chain_opt, res, err);
     if (!rc) rc = pose_summaries(m, res, err);
@@ -1599,7 +1605,8 @@ int gpdm_sample_run(const gpdm_model *m, const gpdm_sample_settings *s, gpdm_sam
 {
     if (!res) return gpdm_err_set(err, GPDM_ERR_INVALID, "sample: no result");
     gpdm_sample_result_free(res);
-    int rc = run_check(m, s, err);
+    gpdm_gen_pred_choice pc;
+    int rc = run_check(m, s, &pc, err);
     if (rc) return rc;
     const double t_start = gpdm_sample_now_s();
     const int C = s->chains, n = (s->frames - 2) * m->q, nth = n_threads(s);
@@ -1617,9 +1624,10 @@ int gpdm_sample_run(const gpdm_model *m, const gpdm_sample_settings *s, gpdm_sam
     rc = result_alloc(m, s, res, err);
     if (!rc && (!x12 || !x0 || !xfinal || !Efinal || !chain_opt)) rc = nomem(err);
     if (rc) goto done;
+    res->predictor = pc;
 
     double t0 = gpdm_sample_now_s();
-    rc = gpdm_dyn_init(&d, m->X, m->N, m->q, m->N, m->starts, m->S, m->a, err);
+    rc = gpdm_gen_pred_build(m, &pc, &d, NULL, err);
     if (rc) goto done;
     res->t_dyn = gpdm_sample_now_s() - t0;
 

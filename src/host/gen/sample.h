@@ -3,7 +3,10 @@
  * Owner: sample.
  *
  * PIPELINE (gpdm_sample_run, then gpdm_sample_write):
- *   1. gpdm_dyn from the model's X, starts and a (gen_dyn.h).
+ *   1. gpdm_dyn from the model's X, starts and a (gen_dyn.h) - the exact predictor, or the
+ *      sparse one over inducing points (settings.predictor, gen_pred.h SELECTION: by default
+ *      a model learned with --inducing M samples with its sparse predictor, same M and
+ *      kind); step 7's reconstruction uses the pose predictor of the same form.
  *   2. Start frames x1, x2 per chain: training frames K, K+1 (start_frame = K, default 0;
  *      K and K+1 must lie in one training sequence), or GPDM_SAMPLE_START_RANDOM: chain c
  *      draws K uniformly among the N - S valid frames from u32 0 of (seed, c, iteration 0,
@@ -133,6 +136,7 @@
 #include <stdint.h>
 
 #include "gen/gen_dyn.h"
+#include "gen/gen_pred.h"
 #include "model/gpdm_model.h"
 #include "core/gpdm_status.h"
 #include "gen/hmc.h"
@@ -226,6 +230,8 @@ typedef struct gpdm_sample_settings {
     int iters;            /* sampling iterations >= 1 (default GPDM_SAMPLE_ITERS) */
     int leapfrog;         /* L >= 1 (default GPDM_SAMPLE_LEAPFROG) */
     gpdm_dyn_mode mode;   /* default GPDM_DYN_JOINT */
+    gpdm_gen_pred_opts predictor; /* exact or sparse predictors (gen_pred.h; default AUTO:
+                                     the model's own) */
     gpdm_sample_backend backend; /* default GPDM_SAMPLE_REF */
     char device[256];     /* OpenCL device spec ("" = GPDM_DEVICE or the default rule) */
     unsigned formats;     /* GPDM_SAMPLE_FMT_* bits (default BVH) */
@@ -356,6 +362,7 @@ typedef struct gpdm_sample_result {
     int C, T, q, D, n, K;        /* n = (T-2) q variables per chain; K kept draws per chain */
     int M;                       /* written states: C * draws_out */
     char backend_desc[320];      /* "ref (2 threads)" or the device */
+    gpdm_gen_pred_choice predictor; /* the predictors' form and sizes (gen_pred.h) */
     gpdm_sample_chain *chain;    /* C */
     gpdm_sample_motion *motion;  /* M */
     double *latent;              /* M x T x q frame-major, the written trajectories */

@@ -229,6 +229,7 @@ static void json_settings(gpdm_json *j, const gpdm_sample_settings *s,
     gpdm_json_int(j, "pool", s->pool);
     gpdm_json_num(j, "time_budget_s", s->time_budget);
     gpdm_json_str(j, "mode", s->mode == GPDM_DYN_MARKOV ? "markov" : "joint");
+    gpdm_gen_pred_json(j, &res->predictor);
     gpdm_json_str(j, "backend", s->backend == GPDM_SAMPLE_CL ? "cl" : "ref");
     gpdm_json_str(j, "device", s->device);
     gpdm_json_str(j, "format",

@@ -122,7 +122,10 @@ void gpdm_sparse_work_free(gpdm_sparse_work *w);
 int gpdm_sparse_eval(const gpdm_obj_problem *p, const double *theta, double *f /* OUT */,
                      double *grad /* OUT, may be NULL */, gpdm_sparse_work *w, gpdm_err *err);
 /* Every term of the sparse L (y_logdet, y_trace, x_logdet, x_trace with Sigma in place of
- * K; the others as the exact objective). total = gpdm_sparse_eval's f. */
+ * K; the others as the exact objective). total = gpdm_sparse_eval's f. Afterwards w->y and
+ * (lambda > 0) w->x hold each GP's factor state of gpdm_sparse.c's table - Lm, Ap (the factor
+ * of A'), Z, lam - and w->U the pairs: what gen/gen_pred.c builds the sampling predictors of
+ * (docs/sparse.md section 10). */
 int gpdm_sparse_terms_eval(const gpdm_obj_problem *p, const double *theta,
                            gpdm_obj_terms *t /* OUT */, gpdm_sparse_work *w, gpdm_err *err);
 /* Closed-form W with Sigma_Y in place of K_Y: w_k^2 = N / (y_k^T Sigma_Y^-1 y_k + 1/kappa^2). */
