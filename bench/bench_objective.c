@@ -31,7 +31,9 @@
  * With --csv, stdout carries CSV only (the table goes to stderr).
  * --inducing M1,M2,...: after the exact rows, one row per M of the sparse DTC objective
  * (backend "sparse", model/gpdm_sparse.h; rows "dtcM"), its nominal FLOP count
- * flops_sparse below, its speed-up over ref and |L_sparse - L_ref| / |L_ref| when ref ran.
+ * flops_sparse below, its speed-up over ref and |L_sparse - L_ref| / |L_ref| when ref ran;
+ * unless --no-cl, beside it its OpenCL form (backend "sparse-cl", cl/backend_sparse_cl.c;
+ * rows "dtcM-cl") with the ratio of the two and |L_cl - L_dtc| / |L_dtc|.
  * --exact-max N: no ref / cl rows for sizes above N (their N x N matrices: 10 000 frames
  * need 6 N^2 doubles = 4.8 GB and minutes per evaluation). --no-cl: no cl rows. */
 #include <math.h>
@@ -206,7 +208,7 @@ static int run_backend(const char *name, bdata *d, const char *device, int warm,
             fprintf(out, "  cl stages, N=%d (mean over %ld profiled evaluations; events on):\n",
                     d->N, pr.evals);
             for (int i = 0; i < pr.nstages; i++)
-                fprintf(out, "    %-26s %-6s %9.3f ms  %5.1f%%  (%ld per eval)\n", pr.stage[i],
+                fprintf(out, "    %-26s %-8s %9.3f ms  %5.1f%%  (%ld per eval)\n", pr.stage[i],
                         pr.on_device[i] ? "device" : "host", pr.ms[i] / pr.evals,
                         100.0 * pr.ms[i] / pr.evals / wall, pr.count[i] / pr.evals);
         }
@@ -224,7 +226,8 @@ static void usage(void)
             "                       [--no-dgemm] [--seed 1] [--inducing M1,M2,...]\n"
             "                       [--exact-max N] [--no-cl]\n"
             "  defaults: --sizes 316 (CMU 07_01: N 316, D 50, q 3), 1 sequence, 20 repeats\n"
-            "  --inducing: sparse DTC rows for each M; --exact-max: no ref/cl rows above N\n");
+            "  --inducing: sparse DTC rows for each M (and their OpenCL form unless --no-cl);\n"
+            "  --exact-max: no ref/cl rows above N\n");
 }
 
 int main(int argc, char **argv)
@@ -324,7 +327,7 @@ int main(int argc, char **argv)
         if (!grad || !gref) return 1;
         if (!banner_dev && no_cl) {
             banner_dev = 1;
-            fprintf(out, "\n%5s %3s %2s %-6s %10s %10s %10s %9s %9s %9s %8s %s\n", "N", "D", "q",
+            fprintf(out, "\n%5s %3s %2s %-8s %10s %10s %10s %9s %9s %9s %8s %s\n", "N", "D", "q",
                     "be", "create ms", "median ms", "min ms", "IQR ms", "MFLOP", "GFLOP/s",
                     "of peak", "note");
         }
@@ -337,7 +340,7 @@ int main(int argc, char **argv)
             }
             gpdm_obj_backend_free(&b);
             banner_dev = 1;
-            fprintf(out, "\n%5s %3s %2s %-6s %10s %10s %10s %9s %9s %9s %8s %s\n", "N", "D", "q",
+            fprintf(out, "\n%5s %3s %2s %-8s %10s %10s %10s %9s %9s %9s %8s %s\n", "N", "D", "q",
                     "be", "create ms", "median ms", "min ms", "IQR ms", "MFLOP", "GFLOP/s",
                     "of peak", "note");
         }
@@ -372,7 +375,7 @@ int main(int argc, char **argv)
             if (r[bi].jy > 0 || r[bi].jx > 0)
                 snprintf(note + strlen(note), sizeof note - strlen(note), " jitter %g/%g",
                          r[bi].jy, r[bi].jx);
-            fprintf(out, "%5d %3d %2d %-6s %10.1f %10.3f %10.3f %9.3f %9.2f %9.2f %7.1f%% %s\n",
+            fprintf(out, "%5d %3d %2d %-8s %10.1f %10.3f %10.3f %9.3f %9.2f %9.2f %7.1f%% %s\n",
                     N, D, q, names[bi], r[bi].create_ms, 1e3 * r[bi].st.median,
                     1e3 * r[bi].st.min, 1e3 * r[bi].st.iqr, F * 1e-6, g, 100.0 * g / peak, note);
             if (csv)
@@ -383,24 +386,33 @@ int main(int argc, char **argv)
                                    1e3 * r[bi].st.q3, 1e3 * r[bi].st.iqr, F * 1e-6, g, peak,
                                    g / peak, r[bi].f);
         }
-        for (int k = 0; k < nind; k++) { /* the sparse rows */
+        result rs0; /* the reference row of this M, for the cl row's note */
+        memset(&rs0, 0, sizeof rs0);
+        for (int k = 0; k < 2 * nind; k++) { /* the sparse rows: per M the reference, cl */
+            const int on_cl = k % 2, M = ind[k / 2];
             result rs;
             char nm[16];
-            snprintf(nm, sizeof nm, "dtc%d", ind[k]);
-            bench_inducing = ind[k];
-            int src = run_backend("sparse", &d, device, warm, reps, 0, grad, &rs, out);
+            if (on_cl && (no_cl || !rs0.ok)) continue;
+            snprintf(nm, sizeof nm, on_cl ? "dtc%d-cl" : "dtc%d", M);
+            bench_inducing = M;
+            int src = run_backend(on_cl ? "sparse-cl" : "sparse", &d, device, warm, reps, 0, grad,
+                                  &rs, out);
             bench_inducing = 0;
+            if (!on_cl) rs0 = rs;
             if (src) {
                 rc = 1;
                 continue;
             }
-            const double Fs = flops_sparse(N, D, q, S, ind[k]);
+            const double Fs = flops_sparse(N, D, q, S, M);
             const double g = Fs / rs.st.median * 1e-9;
             char note[128] = "";
-            if (r[0].ok)
+            if (on_cl)
+                snprintf(note, sizeof note, "dtc/cl %.2fx; |L-L_dtc|/|L_dtc| %.1e",
+                         rs0.st.median / rs.st.median, fabs(rs.f - rs0.f) / fabs(rs0.f));
+            else if (r[0].ok)
                 snprintf(note, sizeof note, "ref/dtc %.1fx; |L-L_ref|/|L_ref| %.1e",
                          r[0].st.median / rs.st.median, fabs(rs.f - r[0].f) / fabs(r[0].f));
-            fprintf(out, "%5d %3d %2d %-6s %10.1f %10.3f %10.3f %9.3f %9.2f %9.2f %7.1f%% %s\n", N,
+            fprintf(out, "%5d %3d %2d %-8s %10.1f %10.3f %10.3f %9.3f %9.2f %9.2f %7.1f%% %s\n", N,
                     D, q, nm, rs.create_ms, 1e3 * rs.st.median, 1e3 * rs.st.min,
                     1e3 * rs.st.iqr, Fs * 1e-6, g, 100.0 * g / peak, note);
             if (csv)

@@ -74,7 +74,8 @@ static void usage(FILE *f)
             "                        auto (default): cl from 200 frames on when an OpenCL\n"
             "                        GPU with fp64 opens, else ref (on a CPU device the\n"
             "                        two-thread ref is faster); the last line says which\n"
-            "                        ran\n"
+            "                        ran; with --inducing the sparse objective's reference\n"
+            "                        or OpenCL form, by the same rule\n"
             "      --device SPEC     OpenCL device for --backend cl (default: GPDM_DEVICE or\n"
             "                        the first GPU)\n"
             "      --threads N       host threads per evaluation of the ref backend: 1, or 2\n"
@@ -385,11 +386,8 @@ static int report_finished(const learn_job *job, const gpdm_model *m, const gpdm
         if (m->settings.inducing > 0)
             fprintf(stderr,
                     "gpdm: note: sparse objective (%s, M = %d inducing points per GP, N %d): L is "
-                    "the sparse L%s\n",
-                    m->settings.sparse, m->settings.inducing, m->N,
-                    job->backend_given && strcmp(job->set->backend, "ref")
-                        ? "; it runs on the host, --backend was not used"
-                        : "");
+                    "the sparse L\n",
+                    m->settings.sparse, m->settings.inducing, m->N);
         else if (!job->resume && job->set->inducing > 0)
             fprintf(stderr,
                     "gpdm: note: --inducing %d >= N = %d frames: learned with the exact "

@@ -19,9 +19,13 @@ int gpdm_obj_backend_create(const char *name, const gpdm_obj_problem *p,
         rc = gpdm_obj_backend_cl_create(b, opts, err);
     else if (!strcmp(name, "sparse") || !strcmp(name, "sparse-fitc"))
         rc = gpdm_obj_backend_sparse_create(b, opts, name[6] == '-', err);
+    else if (!strcmp(name, "sparse-cl") || !strcmp(name, "sparse-fitc-cl"))
+        rc = gpdm_obj_backend_sparse_cl_create(b, opts, !strcmp(name, "sparse-fitc-cl"), err);
     else
         rc = gpdm_err_set(err, GPDM_ERR_INVALID,
-                          "unknown backend '%s' (ref, cl, sparse or sparse-fitc)", name);
+                          "unknown backend '%s' (ref, cl, sparse, sparse-fitc, sparse-cl or "
+                          "sparse-fitc-cl)",
+                          name);
     if (rc) {
         gpdm_obj_backend_free(&b);
         return rc;

@@ -17,12 +17,14 @@ typedef struct gpdm_obj_backend gpdm_obj_backend;
 typedef struct gpdm_backend_opts {
     const char *device;  /* OpenCL device spec (cl_util syntax) or NULL: GPDM_DEVICE / default */
     int verbose;         /* 1: the backend may log set-up facts (device, build) to stderr */
-    int inducing;        /* "sparse", "sparse-fitc": inducing points per GP, M >= 1
+    int inducing;        /* the sparse backends: inducing points per GP, M >= 1
                             (model/gpdm_sparse.h); ignored by the others */
 } gpdm_backend_opts;
 
 /* name: "ref", "cl", or "sparse" / "sparse-fitc" (the DTC / FITC inducing-point
- * approximation of L, model/gpdm_sparse.h, with opts->inducing points). Everything the
+ * approximation of L, model/gpdm_sparse.h, with opts->inducing points), or "sparse-cl" /
+ * "sparse-fitc-cl" (the same sparse L and gradient on the OpenCL device,
+ * cl/backend_sparse_cl.c; opts->device as for "cl"). Everything the
  * evaluation needs (workspaces, device buffers, compiled kernels) is set up here, once; eval
  * allocates nothing. */
 int gpdm_obj_backend_create(const char *name, const gpdm_obj_problem *p,
@@ -32,7 +34,8 @@ int gpdm_obj_backend_create(const char *name, const gpdm_obj_problem *p,
  * says. Same statuses as gpdm_obj_eval. */
 int gpdm_obj_backend_eval(gpdm_obj_backend *b, const double *theta, double *f /* OUT */,
                           double *grad /* OUT, may be NULL */, gpdm_err *err);
-/* "ref", "cl", "sparse" or "sparse-fitc"; and a one-line description (the device for cl). */
+/* "ref", "cl", "sparse", "sparse-fitc", "sparse-cl" or "sparse-fitc-cl"; and a one-line
+ * description (the device for the OpenCL ones). */
 const char *gpdm_obj_backend_name(const gpdm_obj_backend *b);
 const char *gpdm_obj_backend_describe(const gpdm_obj_backend *b);
 /* Jitter added to K_Y and K_X in the last evaluation (0 when none was needed). */
@@ -42,8 +45,8 @@ void gpdm_obj_backend_jitter(const gpdm_obj_backend *b, double *jy, double *jx);
  * every other backend, one. Returns the count in effect (1 or 2). Any time between
  * evaluations. */
 int gpdm_obj_backend_set_threads(gpdm_obj_backend *b, int n);
-/* 1 when b is "cl" on a CPU OpenCL device (PoCL), else 0: what the "auto" choice of learn.h
- * needs to know. */
+/* 1 when b is "cl" or a sparse OpenCL backend on a CPU OpenCL device (PoCL), else 0: what
+ * the "auto" choice of learn.h needs to know. */
 int gpdm_obj_backend_cpu_device(const gpdm_obj_backend *b);
 void gpdm_obj_backend_free(gpdm_obj_backend **b);
 

@@ -29,5 +29,8 @@ int gpdm_obj_backend_ref_set_threads(gpdm_obj_backend *b, int n);
 /* backend_sparse.c: fitc 0 = "sparse" (DTC), 1 = "sparse-fitc". */
 int gpdm_obj_backend_sparse_create(gpdm_obj_backend *b, const gpdm_backend_opts *opts, int fitc,
                                    gpdm_err *err);
+/* cl/backend_sparse_cl.c: fitc 0 = "sparse-cl" (DTC), 1 = "sparse-fitc-cl". */
+int gpdm_obj_backend_sparse_cl_create(gpdm_obj_backend *b, const gpdm_backend_opts *opts, int fitc,
+                                      gpdm_err *err);
 
 #endif

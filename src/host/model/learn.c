@@ -383,35 +383,38 @@ typedef struct run_ctx {
     char backend_note[96];  /* the backend that runs, and why when chosen by "auto" */
 } run_ctx;
 
-/* The "auto" backend (learn.h BACKEND): cl when the problem is large enough for the OpenCL
- * path to pay and a GPU (any device but a CPU) with fp64 opens, else ref; why into note. Only
- * a missing or unusable OpenCL falls back (any other failure of cl is an error, as with
- * --backend cl). */
+/* The "auto" backend (learn.h BACKEND): the OpenCL one (cl_name: "cl", or "sparse-cl" /
+ * "sparse-fitc-cl" for the sparse objective) when the problem is large enough for the OpenCL
+ * path to pay and a GPU (any device but a CPU) with fp64 opens, else its reference (ref_name:
+ * "ref", "sparse", "sparse-fitc"); why into note. Only a missing or unusable OpenCL falls back
+ * (any other failure of the OpenCL backend is an error, as with --backend cl). */
 static int create_auto(const gpdm_obj_problem *p, const gpdm_backend_opts *bo,
-                       gpdm_obj_backend **be, char *note, size_t cap, gpdm_err *err)
+                       const char *ref_name, const char *cl_name, gpdm_obj_backend **be,
+                       char *note, size_t cap, gpdm_err *err)
 {
     if (p->N < GPDM_LEARN_AUTO_CL_MIN_N) {
-        snprintf(note, cap, "ref (auto: N %d < %d)", p->N, GPDM_LEARN_AUTO_CL_MIN_N);
-        return gpdm_obj_backend_create("ref", p, bo, be, err);
+        snprintf(note, cap, "%s (auto: N %d < %d)", ref_name, p->N, GPDM_LEARN_AUTO_CL_MIN_N);
+        return gpdm_obj_backend_create(ref_name, p, bo, be, err);
     }
     gpdm_err e = {0};
-    int rc = gpdm_obj_backend_create("cl", p, bo, be, &e);
+    int rc = gpdm_obj_backend_create(cl_name, p, bo, be, &e);
     if (rc == GPDM_OK && !gpdm_obj_backend_cpu_device(*be)) {
-        snprintf(note, cap, "cl (auto: N %d >= %d, OpenCL GPU)", p->N, GPDM_LEARN_AUTO_CL_MIN_N);
+        snprintf(note, cap, "%s (auto: N %d >= %d, OpenCL GPU)", cl_name, p->N,
+                 GPDM_LEARN_AUTO_CL_MIN_N);
         return GPDM_OK;
     }
     if (rc == GPDM_OK) { /* a CPU device: the reference on the same cores is faster */
         gpdm_obj_backend_free(be);
-        snprintf(note, cap, "ref (auto: the OpenCL device is a CPU)");
-        return gpdm_obj_backend_create("ref", p, bo, be, err);
+        snprintf(note, cap, "%s (auto: the OpenCL device is a CPU)", ref_name);
+        return gpdm_obj_backend_create(ref_name, p, bo, be, err);
     }
     if (rc != GPDM_ERR_NO_OPENCL && rc != GPDM_ERR_UNSUPPORTED) {
         if (err) *err = e;
         return rc;
     }
     gpdm_obj_backend_free(be);
-    snprintf(note, cap, "ref (auto: no usable OpenCL device)");
-    return gpdm_obj_backend_create("ref", p, bo, be, err);
+    snprintf(note, cap, "%s (auto: no usable OpenCL device)", ref_name);
+    return gpdm_obj_backend_create(ref_name, p, bo, be, err);
 }
 
 /* Reconstruction RMS at theta (the optimiser's best point), recomputed only when the best f
@@ -629,20 +632,21 @@ static int run_setup(run_ctx *c, run_bufs *b, int n, int use_lbfgs, gpdm_err *er
         !(sparse ? (void *)c->sw : (void *)c->rms_work))
         return gpdm_err_set(err, GPDM_ERR_NOMEM, "learn: out of memory (%d parameters)", n);
     gpdm_backend_opts bo = {set->device[0] ? set->device : NULL, 0, set->inducing};
-    int rc;
+    int rc = GPDM_OK;
+    const char *ref_name = "ref", *cl_name = "cl"; /* the exact objective's two backends */
     if (sparse) {
         gpdm_sparse_opts so;
         learn_sparse_opts(set, &so);
         rc = gpdm_sparse_work_init(c->sw, c->p, &so, err);
-        if (!rc)
-            rc = gpdm_obj_backend_create(so.kind == GPDM_SPARSE_FITC ? "sparse-fitc" : "sparse",
-                                         c->p, &bo, &c->be, err);
-    } else {
-        if (!strcmp(set->backend, "auto"))
-            rc = create_auto(c->p, &bo, &c->be, c->backend_note, sizeof c->backend_note, err);
-        else
-            rc = gpdm_obj_backend_create(set->backend, c->p, &bo, &c->be, err);
+        ref_name = so.kind == GPDM_SPARSE_FITC ? "sparse-fitc" : "sparse";
+        cl_name = so.kind == GPDM_SPARSE_FITC ? "sparse-fitc-cl" : "sparse-cl";
     }
+    if (!rc && !strcmp(set->backend, "auto"))
+        rc = create_auto(c->p, &bo, ref_name, cl_name, &c->be, c->backend_note,
+                         sizeof c->backend_note, err);
+    else if (!rc)
+        rc = gpdm_obj_backend_create(strcmp(set->backend, "cl") ? ref_name : cl_name, c->p, &bo,
+                                     &c->be, err);
     if (rc) return rc;
     if (!c->backend_note[0])
         snprintf(c->backend_note, sizeof c->backend_note, "%s", gpdm_obj_backend_name(c->be));

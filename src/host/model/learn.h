@@ -31,9 +31,11 @@
  * drift. lambda = 0 holds all of a (its gradient is only the 1/a prior's, which has no minimum).
  *   Sparse objective. settings.inducing = M > 0 (gpdm_learn_init records M >= N as 0: the
  *   exact objective): the run evaluates the sparse L of gpdm_sparse.h - DTC, FITC with
- *   settings.sparse "fitc" - through the backend "sparse" / "sparse-fitc" whatever
- *   settings.backend says, and objective_init, the curve's RMS (the sparse predictive mean's)
- *   and the closed-form W update use it too, so no step of the run forms an N x N matrix.
+ *   settings.sparse "fitc" - through the backend "sparse" / "sparse-fitc" (settings.backend
+ *   "ref"), its OpenCL form "sparse-cl" / "sparse-fitc-cl" ("cl"), or, with "auto", the one of
+ *   the two that the rule above picks for the exact objective's ref and cl; objective_init,
+ *   the curve's RMS (the sparse predictive mean's) and the closed-form W update use the
+ *   reference workspace, so no step of the run forms an N x N matrix.
  *   Settings with 0 < M < 2q + 1 are GPDM_ERR_INVALID.
  *   Optimiser. settings.optimizer "scg" (opt.h gpdm_opt_scg, at most 2 evaluations an
  *   iteration) or "lbfgs" (gpdm_opt_lbfgs: one line search an iteration, usually 1 evaluation;
