@@ -5,14 +5,14 @@
  *   bench_sample --model FILE [--chains 8] [--T 120] [--warmup 10] [--iters 10]
  *                [--leapfrog 10] [--reps 2] [--backends ref,cl] [--device SPEC]
  *                [--no-write] [--csv] [--no-dgemm] [--mode joint|markov] [--pool P]
- *                [--tau T]
+ *                [--tau T] [--precond off|laplace]
  *
  * One untimed warm-up run per backend (1 warm-up + 1 sampling iteration: kernel builds,
  * page faults), then --reps timed runs: gpdm_sample_run + gpdm_sample_write into a fresh
  * temporary folder (removed afterwards; --no-write leaves the writing out). The rest of the
  * settings are gpdm sample's defaults (start frame 0, joint energy, per-chain adaptation,
- * ref energy threads = online CPUs; --mode, --pool and --tau change the energy, the POOLED
- * WARM-UP of sample.h and the temperature). Stage times (optimise, HMC, diagnostics,
+ * ref energy threads = online CPUs; --mode, --pool, --tau and --precond change the energy,
+ * the POOLED WARM-UP of sample.h, the temperature and the LAPLACE PRECONDITIONER). Stage times (optimise, HMC, diagnostics,
  * reconstruction, write) are the driver's own, from the last timed run.
  * FLOPs: energy calls x gpdm_gen_cl_flops (one evaluation of E and its gradient for all C
  * chains; gen_cl.h has the formula) - the HMC part only, which dominates; the same nominal
@@ -39,7 +39,7 @@ static void usage(void)
             "usage: bench_sample --model FILE [--chains 8] [--T 120] [--warmup 10] [--iters 10]\n"
             "                    [--leapfrog 10] [--reps 2] [--backends ref,cl] [--device SPEC]\n"
             "                    [--no-write] [--csv] [--no-dgemm] [--mode joint|markov]\n"
-            "                    [--pool P] [--tau T]\n");
+            "                    [--pool P] [--tau T] [--precond off|laplace]\n");
 }
 
 /* Removes what gpdm_sample_write put into dir, then dir. */
@@ -65,7 +65,7 @@ int main(int argc, char **argv)
 {
     const char *model = NULL, *device = NULL;
     int C = 8, T = 120, warmup = 10, iters = 10, L = 10, reps = 2, csv = 0, dgemm = 1, write = 1;
-    int use[2] = {1, 1}, pool = 0;
+    int use[2] = {1, 1}, pool = 0, precond = GPDM_SAMPLE_PRECOND_OFF;
     gpdm_dyn_mode mode = GPDM_DYN_JOINT;
     double tau = 1;
     for (int i = 1; i < argc; i++) {
@@ -98,6 +98,9 @@ int main(int argc, char **argv)
         } else if (!strcmp(a, "--pool") && v && gpdm_parse_int(v, &lv) && lv >= 0 && lv <= 1000000) {
             pool = (int)lv, i++;
         } else if (!strcmp(a, "--tau") && v && gpdm_parse_double(v, &tau) && tau > 0) {
+            i++;
+        } else if (!strcmp(a, "--precond") && v && (!strcmp(v, "off") || !strcmp(v, "laplace"))) {
+            precond = !strcmp(v, "laplace") ? GPDM_SAMPLE_PRECOND_LAPLACE : GPDM_SAMPLE_PRECOND_OFF;
             i++;
         } else if (!strcmp(a, "--no-write")) {
             write = 0;
@@ -156,7 +159,7 @@ int main(int argc, char **argv)
         gpdm_sample_settings s;
         gpdm_sample_settings_init(&s);
         s.chains = C, s.frames = T, s.warmup = warmup, s.iters = iters, s.leapfrog = L;
-        s.mode = mode, s.pool = pool, s.tau = tau;
+        s.mode = mode, s.pool = pool, s.tau = tau, s.precond = precond;
         s.backend = be ? GPDM_SAMPLE_CL : GPDM_SAMPLE_REF;
         if (device) snprintf(s.device, sizeof s.device, "%s", device);
         gpdm_sample_result res;

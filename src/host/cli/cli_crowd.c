@@ -104,6 +104,9 @@ static void usage(FILE *f)
             "                          then depend on the machine's speed and load: for a crowd\n"
             "                          that repeats, use --seed with fixed --warmup/--iters\n"
             "      --warmup W          HMC warm-up iterations (default %d, of the pool's pilot)\n"
+            "      --precond P         off (default) or laplace: HMC in coordinates whitened by\n"
+            "                          the banded Hessian of E at each agent's start path\n"
+            "                          (docs/variety.md \"The Laplace preconditioner\")\n"
             "      --pool P            pooled warm-up: P pilot chains warm up (one step size and\n"
             "                          mass matrix from all of them) and hand their draws on as\n"
             "                          the agents' starts; every agent then samples with those,\n"
@@ -204,6 +207,7 @@ enum {
     O_START,
     O_WARMUP,
     O_POOL,
+    O_PRECOND,
     O_ITERS,
     O_LEAP,
     O_MODE,
@@ -370,6 +374,10 @@ static int parse_sample_option(int c, const char *arg, gpdm_sample_settings *s)
         if (!gpdm_cli_parse_int(arg, 0, 1000000, &s->pool))
             return gpdm_cli_usage_error("crowd", "--pool needs chains 0 .. 1000000, got '%s'", arg);
         return GO_ON;
+    case O_PRECOND:
+        if (!gpdm_sample_precond_parse(arg, &s->precond))
+            return gpdm_cli_usage_error("crowd", "--precond must be off or laplace, got '%s'", arg);
+        return GO_ON;
     case O_ITERS:
         if (!gpdm_cli_parse_int(arg, 1, 100000000, &s->iters))
             return gpdm_cli_usage_error("crowd", "--iters needs an integer >= 1, got '%s'", arg);
@@ -446,6 +454,7 @@ static int parse_args(int argc, char **argv, crowd_cli *o)
                                          {"start-frame", required_argument, 0, O_START},
                                          {"warmup", required_argument, 0, O_WARMUP},
                                          {"pool", required_argument, 0, O_POOL},
+                                         {"precond", required_argument, 0, O_PRECOND},
                                          {"iters", required_argument, 0, O_ITERS},
                                          {"leapfrog", required_argument, 0, O_LEAP},
                                          {"mode", required_argument, 0, O_MODE},

@@ -63,6 +63,11 @@ static void usage(FILE *f)
             "      --leapfrog L      leapfrog steps per iteration (default %d, jittered +-20%%)\n"
             "      --mode M          energy: joint (the GPDM's joint density, default) or markov\n"
             "                        (the paper's step-by-step form)\n"
+            "      --precond P       off (the paper's HMC on the latents, default) or laplace:\n"
+            "                        HMC in coordinates whitened by the banded Hessian of E at\n"
+            "                        each optimised trajectory (docs/variety.md \"The Laplace\n"
+            "                        preconditioner\"; mixes along the directions the dynamics\n"
+            "                        leave free, which plain HMC barely moves in)\n"
             "      --format F        bvh, amc (needs an ASF skeleton) or both (default bvh)\n"
             GPDM_CLI_PREDICTOR_HELP("")
             "      --backend B       ref (scalar C, threads) or cl (energy and reconstruction on\n"
@@ -137,6 +142,7 @@ enum {
     O_START,
     O_WARMUP,
     O_POOL,
+    O_PRECOND,
     O_ITERS,
     O_LEAP,
     O_MODE,
@@ -207,6 +213,10 @@ static int parse_chain_option(int c, const char *arg, gpdm_sample_settings *s)
     case O_POOL:
         if (!gpdm_cli_parse_int(arg, 0, 1000000, &s->pool))
             return gpdm_cli_usage_error("sample", "--pool needs chains 0 .. 1000000, got '%s'", arg);
+        return GO_ON;
+    case O_PRECOND:
+        if (!gpdm_sample_precond_parse(arg, &s->precond))
+            return gpdm_cli_usage_error("sample", "--precond must be off or laplace, got '%s'", arg);
         return GO_ON;
     case O_ITERS:
         if (!gpdm_cli_parse_int(arg, 1, 100000000, &s->iters))
@@ -332,6 +342,7 @@ static int parse_args(int argc, char **argv, sample_cli *o)
                                          {"start-frame", required_argument, 0, O_START},
                                          {"warmup", required_argument, 0, O_WARMUP},
                                          {"pool", required_argument, 0, O_POOL},
+                                         {"precond", required_argument, 0, O_PRECOND},
                                          {"iters", required_argument, 0, O_ITERS},
                                          {"leapfrog", required_argument, 0, O_LEAP},
                                          {"mode", required_argument, 0, O_MODE},

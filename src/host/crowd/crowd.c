@@ -740,11 +740,14 @@ static int crowd_length(const gpdm_model *m, const gpdm_crowd_settings *s, gpdm_
 }
 
 /* THE TEMPERATURE of K iterations (the markov energy's factor included); *step (OUT, may be
- * NULL): s. */
-static double crowd_tau(const gpdm_model *m, double variety, gpdm_dyn_mode mode, int K,
-                        double *step)
+ * NULL): s. With the Laplace preconditioner the agents are posterior draws, not a diffusion
+ * from one path: tau = (variety / GPDM_CROWD_VARIETY)^2, 1 at the default (and at 0). */
+static double crowd_tau(const gpdm_model *m, double variety, gpdm_dyn_mode mode,
+                        gpdm_sample_precond pc, int K, double *step)
 {
     const double tau = gpdm_crowd_auto_tau(m, variety, K, step);
+    if (pc == GPDM_SAMPLE_PRECOND_LAPLACE)
+        return variety > 0 ? (variety / GPDM_CROWD_VARIETY) * (variety / GPDM_CROWD_VARIETY) : 1;
     return mode == GPDM_DYN_MARKOV ? fmax(1, tau * GPDM_CROWD_MARKOV_TAU) : tau;
 }
 
@@ -753,12 +756,13 @@ typedef struct crowd_tau_rule {
     const gpdm_model *m;
     double variety;
     gpdm_dyn_mode mode;
+    gpdm_sample_precond precond;
 } crowd_tau_rule;
 
 static double crowd_tau_of(void *inst, int warmup, int iters)
 {
     const crowd_tau_rule *r = inst;
-    return crowd_tau(r->m, r->variety, r->mode, warmup + iters, NULL);
+    return crowd_tau(r->m, r->variety, r->mode, r->precond, warmup + iters, NULL);
 }
 
 /* The scene's sizes (agents, frames, unit, frame time, phase offsets) into c, and the
@@ -789,8 +793,8 @@ static int crowd_setup(const gpdm_model *m, const gpdm_skel *skel, const gpdm_cr
     c->step = 0;
     ss->tau_of = NULL;
     if (s->tau_auto) {
-        ss->tau = crowd_tau(m, s->variety, ss->mode, ss->warmup + ss->iters, &c->step);
-        *tr = (crowd_tau_rule){m, s->variety, ss->mode};
+        ss->tau = crowd_tau(m, s->variety, ss->mode, ss->precond, ss->warmup + ss->iters, &c->step);
+        *tr = (crowd_tau_rule){m, s->variety, ss->mode, ss->precond};
         ss->tau_of = crowd_tau_of;
         ss->tau_inst = tr;
     }
@@ -1224,7 +1228,12 @@ static void manifest_sampling(gpdm_json *j, const gpdm_model *m, const gpdm_crow
     gpdm_json_num(j, "tau", c->tau);
     if (s->tau_auto) {
         char rule[160];
-        if (s->sample.mode == GPDM_DYN_MARKOV)
+        if (s->sample.precond == GPDM_SAMPLE_PRECOND_LAPLACE)
+            snprintf(rule, sizeof rule,
+                     "(variety / %g)^2, 1 at variety 0 (Laplace preconditioner: posterior draws; "
+                     "crowd.h THE TEMPERATURE)",
+                     GPDM_CROWD_VARIETY);
+        else if (s->sample.mode == GPDM_DYN_MARKOV)
             snprintf(rule, sizeof rule,
                      "max(1, %g max(1, a4 (variety * step)^2 * %d / (warmup + iters))) (markov "
                      "energy; crowd.h THE TEMPERATURE)",
@@ -1252,6 +1261,7 @@ static void manifest_sampling(gpdm_json *j, const gpdm_model *m, const gpdm_crow
     gpdm_json_int(j, "iters", c->res.iters);
     gpdm_json_int(j, "leapfrog", s->sample.leapfrog);
     gpdm_json_int(j, "pool", c->res.pool_chains);
+    gpdm_json_str(j, "precond", gpdm_sample_precond_name(s->sample.precond));
     if (s->sample.pool == GPDM_CROWD_POOL_AUTO) {
         char rule[96];
         snprintf(rule, sizeof rule, "max(%d, ceil(agents / %d)) (crowd.h THE SAMPLER)",
@@ -1501,6 +1511,7 @@ static int write_manifest(const char *path, const char *model_path, const char *
     /* the first sampling run's stages (the drift guard's redraws are in sample_s only) */
     gpdm_json_num(&j, "sample_optimise_s", c->res.t_opt);
     gpdm_json_num(&j, "sample_pool_s", c->res.t_pool);
+    gpdm_json_num(&j, "sample_precond_s", c->res.t_precond);
     gpdm_json_num(&j, "sample_hmc_s", c->res.t_hmc);
     gpdm_json_num(&j, "sample_reconstruct_s", c->res.t_recon);
     gpdm_json_num(&j, "place_s", c->t_place);

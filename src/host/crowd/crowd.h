@@ -111,6 +111,12 @@
  * joint energy's per-agent warm-up), and not 0.10 because the slow walk 07_05's 8 agents
  * then came 4.38 cm apart, below its own cycle-to-cycle 4.89 cm (0.13: 4.95 cm; every
  * other measure of scripts/quality-bench the same at both).
+ * With the Laplace preconditioner (settings.sample.precond, sample.h; off by default) the
+ * agents are posterior draws along the directions the dynamics leave free, not a diffusion
+ * from one path, so tau does not follow K: tau = (R / GPDM_CROWD_VARIETY)^2 (1 at the default
+ * R and at R 0). Measured on 07_01, 24 agents: tau 1 gave nearest 1.31 cm, pairwise 7.46 cm,
+ * jitter x1.03, skate x0.52 (the defaults without it: 1.28 cm, 7.40 cm, x0.99, x0.48); tau 2
+ * nearest 3.00 cm and tau 4 4.94 cm, coverage 43 %: warmer than the posterior drifts.
  * THE SAMPLER (the defaults of gpdm_crowd_settings_init; bench/report/THROUGHPUT.md):
  * the markov energy, the pooled warm-up (sample.h) of P = max(GPDM_CROWD_POOL,
  * ceil(n / GPDM_CROWD_POOL_PER)) pilot chains for GPDM_CROWD_WARMUP iterations (a shared

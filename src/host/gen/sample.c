@@ -13,10 +13,12 @@
 #include "cl/cl_util.h"
 #include "cl/gen_cl.h"
 #include "cl/hmc_cl.h"
+#include "cl/precond_cl.h"
 #include "core/gpdm_rng.h"
 #include "gen/cycle.h"
 #include "gen/hmc_adapt.h"
 #include "gen/mcmc_diag.h"
+#include "gen/precond.h"
 #include "gen/recon.h"
 #include "gen/sample_impl.h"
 #include "model/opt.h"
@@ -50,6 +52,21 @@ void gpdm_sample_settings_init(gpdm_sample_settings *s)
     s->draws_out = 1;
     s->threads = 0;
     gpdm_gen_pred_opts_init(&s->predictor);
+}
+
+int gpdm_sample_precond_parse(const char *s, gpdm_sample_precond *out)
+{
+    gpdm_sample_precond p;
+    if (s && !strcmp(s, "off")) p = GPDM_SAMPLE_PRECOND_OFF;
+    else if (s && !strcmp(s, "laplace")) p = GPDM_SAMPLE_PRECOND_LAPLACE;
+    else return 0;
+    if (out) *out = p;
+    return 1;
+}
+
+const char *gpdm_sample_precond_name(gpdm_sample_precond p)
+{
+    return p == GPDM_SAMPLE_PRECOND_LAPLACE ? "laplace" : "off";
 }
 
 int gpdm_sample_preset_parse(const char *s, gpdm_sample_preset *out)
@@ -1026,6 +1043,8 @@ static void hmc_options(const gpdm_sample_settings *s, const gpdm_dyn *d, gpdm_h
     ho->L = s->leapfrog;
     ho->tau = s->tau;
     ho->eps0 = sqrt(1.0 / d->a[3]); /* the dynamics noise sd: a model constant */
+    if (s->precond == GPDM_SAMPLE_PRECOND_LAPLACE)
+        ho->eps0 = 1.0; /* z: unit Hessian at the mode (precond.h) */
     ho->eps_search = 1;
     ho->adapt_eps = s->warmup > 0;
     /* the mass matrix from a short warm-up: Stan's windows then hold a few iterations of
@@ -1082,17 +1101,161 @@ static int hmc_run_host(gpdm_hmc_energy efn, void *einst, const gpdm_err *cb_err
     return rc;
 }
 
+/* Backend cl: dev's context (opened on first use) and its energy provider dev->cle made anew
+ * for this run's res->C chains; res->backend_desc names the device. */
+static int open_device_energy(const gpdm_sample_settings *s, const gpdm_dyn *d, const double *x12,
+                              sample_device *dev, gpdm_sample_result *res, gpdm_err *err)
+{
+    int rc;
+    if (!dev->ctx.context) {
+        rc = gpdm_cl_ctx_init(&dev->ctx, s->device[0] ? s->device : NULL, err);
+        if (rc) return rc;
+    }
+    gpdm_cl_energy_free(&dev->cle);
+    rc = gpdm_gen_cl_energy_create(&dev->ctx, d, res->T, res->C, s->mode, x12, &dev->cle, err);
+    if (rc) return rc;
+    snprintf(res->backend_desc, sizeof res->backend_desc, "cl (%.180s, %.80s; %s)",
+             dev->ctx.info.name, dev->ctx.platform_name, "energy and HMC on the device");
+    return GPDM_OK;
+}
+
+/* ---- LAPLACE PRECONDITIONER (precond.h): its factors per distinct start ------------------ */
+
+typedef struct sample_precond {
+    gpdm_precond p;         /* J = 0: off */
+    const int *chain_opt;   /* C: chain c's centre (its distinct start); a run of the first
+                               C' chains uses the first C' entries */
+} sample_precond;
+
+/* The finite differences' energy: batches of B centres x 2G difference points through the
+ * reference energy, each point with its centre's start frames (res->opt's first two frames).
+ * Each centre's points fill whole GPDM_SAMPLE_BLOCK-chain blocks of their own (padded with
+ * copies of its first point), so a centre's factor does not depend on which other starts the
+ * run has (DETERMINISM); a short last batch leaves its unused blocks at the first centre's. */
+typedef struct precond_fd {
+    ref_energy re;
+    const gpdm_sample_result *res;
+    int B, G, per, call; /* per: 2G rounded up to whole blocks */
+    double *x12, *x, *E, *g; /* re.C = B per: x 2q, x n, 1, x n */
+} precond_fd;
+
+static int precond_fd_cb(void *inst, int C, const double *x, double *E, double *grad)
+{
+    precond_fd *f = inst;
+    const int q = f->res->q, T = f->res->T, n = f->res->n, two = 2 * f->G;
+    if (C > f->B * two || C % two) return GPDM_ERR_INVALID;
+    for (int c = 0; c < f->re.C; c++) {
+        const int b = c / f->per < C / two ? c / f->per : 0, k = c % f->per;
+        const int src = b * two + (k < two ? k : 0), j = f->call * f->B + b;
+        memcpy(f->x12 + (size_t)c * 2 * q, f->res->opt + (size_t)j * T * q, sizeof(double) * 2 * q);
+        memcpy(f->x + (size_t)c * n, x + (size_t)src * n, sizeof(double) * n);
+    }
+    f->call++;
+    int rc = ref_energy_cb(&f->re, f->re.C, f->x, f->E, f->g);
+    for (int c = 0; c < C; c++) {
+        const size_t at = (size_t)(c / two) * f->per + c % two;
+        E[c] = f->E[at];
+        memcpy(grad + (size_t)c * n, f->g + at * n, sizeof(double) * n);
+    }
+    return rc;
+}
+
+/* Builds pc->p for every distinct start of res (its optimised trajectory the centre), on the
+ * reference energy whatever the backend (so both backends precondition alike). */
+static int stage_precond(const gpdm_sample_settings *s, const gpdm_dyn *d, const int *chain_opt,
+                         int nth, const gpdm_sample_result *res, sample_precond *pc, gpdm_err *err)
+{
+    const int J = res->nopt, T = res->T, q = res->q, n = res->n;
+    precond_fd f;
+    memset(&f, 0, sizeof f);
+    f.res = res;
+    f.G = gpdm_precond_groups(q);
+    f.B = J < 8 ? J : 8;
+    f.per = (2 * f.G + GPDM_SAMPLE_BLOCK - 1) / GPDM_SAMPLE_BLOCK * GPDM_SAMPLE_BLOCK;
+    const int full = f.B * f.per;
+    double *centres = malloc(sizeof(double) * (size_t)J * n);
+    f.x12 = malloc(sizeof(double) * (size_t)full * 2 * q);
+    f.x = malloc(sizeof(double) * (size_t)full * n);
+    f.g = malloc(sizeof(double) * (size_t)full * n);
+    f.E = malloc(sizeof(double) * (size_t)full);
+    int rc = centres && f.x12 && f.x && f.g && f.E ? GPDM_OK : nomem(err);
+    if (!rc) rc = ref_energy_init(&f.re, d, s->mode, full, T, f.x12, nth, err);
+    if (!rc) {
+        for (int j = 0; j < J; j++)
+            memcpy(centres + (size_t)j * n, res->opt + ((size_t)j * T + 2) * q, sizeof(double) * n);
+        rc = gpdm_precond_build(&pc->p, J, n, q, centres, s->tau, precond_fd_cb, &f, f.B, err);
+        if (rc && f.re.err.code && err) gpdm_err_reset(err, rc, "%s", f.re.err.msg);
+    }
+    pc->chain_opt = chain_opt;
+    ref_energy_free(&f.re);
+    free(centres);
+    free(f.x12);
+    free(f.x);
+    free(f.g);
+    free(f.E);
+    return rc;
+}
+
+/* hmc_run_backend on z (precond.h): the starts x0 into z, the energy wrapped, the final states
+ * and kept draws back into x. The step size and inverse mass in res->hmc are z's. */
+static int hmc_run_precond(const gpdm_sample_settings *s, const gpdm_dyn *d, const double *x12,
+                           const gpdm_hmc_opts *ho, const double *x0, int nth, sample_device *dev,
+                           const sample_precond *pc, hmc_prog *hp, gpdm_sample_result *res,
+                           double *xfinal, double *Efinal, gpdm_err *err)
+{
+    const int C = res->C, T = res->T, n = res->n;
+    double *z0 = malloc(sizeof(double) * (size_t)C * n);
+    if (!z0) return nomem(err);
+    memcpy(z0, x0, sizeof(double) * (size_t)C * n);
+    gpdm_precond_rows_to_z(&pc->p, pc->chain_opt, C, z0);
+    int rc;
+    if (s->backend == GPDM_SAMPLE_REF) {
+        ref_energy re;
+        gpdm_precond_energy pw;
+        memset(&re, 0, sizeof re);
+        memset(&pw, 0, sizeof pw);
+        rc = ref_energy_init(&re, d, s->mode, C, T, x12, nth, err);
+        if (!rc) rc = gpdm_precond_energy_init(&pw, &pc->p, C, pc->chain_opt, ref_energy_cb, &re, err);
+        if (!rc) {
+            snprintf(res->backend_desc, sizeof res->backend_desc,
+                     "ref (%d thread%s; Laplace preconditioner)", re.nthreads,
+                     re.nthreads == 1 ? "" : "s");
+            rc = hmc_run_host(gpdm_precond_energy_cb, &pw, &re.err, ho, z0, hp, res, xfinal,
+                              Efinal, err);
+        }
+        gpdm_precond_energy_free(&pw);
+        ref_energy_free(&re);
+    } else {
+        gpdm_cl_energy pw;
+        memset(&pw, 0, sizeof pw);
+        rc = open_device_energy(s, d, x12, dev, res, err);
+        if (!rc) rc = gpdm_precond_cl_create(&dev->cle, &pc->p, pc->chain_opt, &pw, err);
+        if (!rc) {
+            strncat(res->backend_desc, "; Laplace preconditioner",
+                    sizeof res->backend_desc - strlen(res->backend_desc) - 1);
+            rc = hmc_run_device(&pw, ho, z0, hp, res, xfinal, Efinal, err);
+        }
+        gpdm_cl_energy_free(&pw);
+    }
+    free(z0);
+    if (rc) return rc;
+    gpdm_precond_rows_to_x(&pc->p, pc->chain_opt, C, 1, xfinal);
+    if (res->hmc.draws) gpdm_precond_rows_to_x(&pc->p, pc->chain_opt, C, res->hmc.K, res->hmc.draws);
+    return GPDM_OK;
+}
+
 /* One HMC run of res->C chains from x0 on the settings' backend (ref: the energy in
  * 8-chain blocks on nth threads; cl: on dev's device, its context opened on first use, the
  * energy provider made for this run's chain count and freed after). x12: the runs' start
  * frames (res->C x 2q). */
 static int hmc_run_backend(const gpdm_sample_settings *s, const gpdm_dyn *d, const double *x12,
                            const gpdm_hmc_opts *ho, const double *x0, int nth, sample_device *dev,
-                           hmc_prog *hp, gpdm_sample_result *res, double *xfinal, double *Efinal,
-                           gpdm_err *err)
+                           const sample_precond *pc, hmc_prog *hp, gpdm_sample_result *res,
+                           double *xfinal, double *Efinal, gpdm_err *err)
 {
     const int C = res->C, T = res->T;
     int rc;
+    if (pc->p.J) return hmc_run_precond(s, d, x12, ho, x0, nth, dev, pc, hp, res, xfinal, Efinal, err);
     if (s->backend == GPDM_SAMPLE_REF) {
         ref_energy re;
         memset(&re, 0, sizeof re);
@@ -1105,16 +1268,8 @@ static int hmc_run_backend(const gpdm_sample_settings *s, const gpdm_dyn *d, con
         ref_energy_free(&re);
         return rc;
     }
-    if (!dev->ctx.context) {
-        rc = gpdm_cl_ctx_init(&dev->ctx, s->device[0] ? s->device : NULL, err);
-        if (rc) return rc;
-    }
-    gpdm_cl_energy_free(&dev->cle);
-    rc = gpdm_gen_cl_energy_create(&dev->ctx, d, T, C, s->mode, x12, &dev->cle, err);
-    if (rc) return rc;
-    snprintf(res->backend_desc, sizeof res->backend_desc, "cl (%.180s, %.80s; %s)",
-             dev->ctx.info.name, dev->ctx.platform_name, "energy and HMC on the device");
-    return hmc_run_device(&dev->cle, ho, x0, hp, res, xfinal, Efinal, err);
+    rc = open_device_energy(s, d, x12, dev, res, err);
+    return rc ? rc : hmc_run_device(&dev->cle, ho, x0, hp, res, xfinal, Efinal, err);
 }
 
 /* POOLED WARM-UP (sample.h, settings.pool): P = min(pool, C) pilot chains - chains
@@ -1126,7 +1281,8 @@ static int hmc_run_backend(const gpdm_sample_settings *s, const gpdm_dyn *d, con
  * trajectory onto chain c's (the deviation kept). Fills res->pool_*. */
 static int stage_pool(const gpdm_sample_settings *s, const gpdm_dyn *d, const double *x12,
                       const int *chain_opt, double *x0, int nth, sample_device *dev,
-                      gpdm_sample_result *res, double *minv, gpdm_err *err)
+                      const sample_precond *pc, gpdm_sample_result *res, double *minv,
+                      gpdm_err *err)
 {
     gpdm_sample_result pr;
     memset(&pr, 0, sizeof pr);
@@ -1146,7 +1302,7 @@ static int stage_pool(const gpdm_sample_settings *s, const gpdm_dyn *d, const do
         ho.progress_inst = &hp;
     }
     double *xf = malloc(sizeof(double) * (size_t)P * n), *Ef = malloc(sizeof(double) * P);
-    int rc = xf && Ef ? hmc_run_backend(s, d, x12, &ho, x0, nth, dev, &hp, &pr, xf, Ef, err)
+    int rc = xf && Ef ? hmc_run_backend(s, d, x12, &ho, x0, nth, dev, pc, &hp, &pr, xf, Ef, err)
                       : nomem(err);
     if (!rc) {
         res->pool_eps = pr.hmc.eps;
@@ -1172,10 +1328,10 @@ static int stage_pool(const gpdm_sample_settings *s, const gpdm_dyn *d, const do
  * the pilot's warm-up (stage_pool) and then every chain's sampling at its step size and
  * mass, no warm-up of their own. Fills res->hmc, res->backend_desc, the chains' acceptance
  * figures, and the final states xfinal (C x n) and energies Efinal (C). */
-static int stage_hmc(const gpdm_sample_settings *s, const gpdm_dyn *d, const double *x12,
-                     const int *chain_opt, double *x0, int nth, sample_device *dev,
-                     gpdm_sample_result *res, double *xfinal /* OUT */, double *Efinal /* OUT */,
-                     gpdm_err *err)
+static int stage_hmc_run(const gpdm_sample_settings *s, const gpdm_dyn *d, const double *x12,
+                         const int *chain_opt, double *x0, int nth, sample_device *dev,
+                         const sample_precond *pc, gpdm_sample_result *res, double *xfinal,
+                         double *Efinal, gpdm_err *err)
 {
     const int C = res->C;
     gpdm_hmc_opts ho;
@@ -1190,7 +1346,7 @@ static int stage_hmc(const gpdm_sample_settings *s, const gpdm_dyn *d, const dou
     if (s->pool > 0 && s->warmup > 0) {
         const double t0 = gpdm_sample_now_s();
         minv = malloc(sizeof(double) * (size_t)res->n);
-        rc = minv ? stage_pool(s, d, x12, chain_opt, x0, nth, dev, res, minv, err)
+        rc = minv ? stage_pool(s, d, x12, chain_opt, x0, nth, dev, pc, res, minv, err)
                   : nomem(err);
         res->t_pool = gpdm_sample_now_s() - t0;
         if (!rc) {
@@ -1203,7 +1359,7 @@ static int stage_hmc(const gpdm_sample_settings *s, const gpdm_dyn *d, const dou
             hp.nwarm = 0;
         }
     }
-    if (!rc) rc = hmc_run_backend(s, d, x12, &ho, x0, nth, dev, &hp, res, xfinal, Efinal, err);
+    if (!rc) rc = hmc_run_backend(s, d, x12, &ho, x0, nth, dev, pc, &hp, res, xfinal, Efinal, err);
     free(minv);
     if (rc) return rc;
     for (int c = 0; c < C; c++) {
@@ -1215,6 +1371,26 @@ static int stage_hmc(const gpdm_sample_settings *s, const gpdm_dyn *d, const dou
         ch->warmup_divergences = res->hmc.warmup_divergences[c];
     }
     return GPDM_OK;
+}
+
+/* Stage 4 with the LAPLACE PRECONDITIONER built first when the settings ask for it (its time
+ * in res->t_precond, part of the HMC stage's). */
+static int stage_hmc(const gpdm_sample_settings *s, const gpdm_dyn *d, const double *x12,
+                     const int *chain_opt, double *x0, int nth, sample_device *dev,
+                     gpdm_sample_result *res, double *xfinal /* OUT */, double *Efinal /* OUT */,
+                     gpdm_err *err)
+{
+    sample_precond pc;
+    memset(&pc, 0, sizeof pc);
+    if (s->precond == GPDM_SAMPLE_PRECOND_LAPLACE) {
+        const double t0 = gpdm_sample_now_s();
+        int prc = stage_precond(s, d, chain_opt, n_threads(s), res, &pc, err);
+        res->t_precond = gpdm_sample_now_s() - t0;
+        if (prc) return prc;
+    }
+    int rc = stage_hmc_run(s, d, x12, chain_opt, x0, nth, dev, &pc, res, xfinal, Efinal, err);
+    gpdm_precond_free(&pc.p);
+    return rc;
 }
 
 /* TIME BUDGET's probe: evaluations of the first C chains' energy and gradient at x0 (rows of

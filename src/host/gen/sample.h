@@ -182,6 +182,16 @@ typedef enum gpdm_sample_preset {
 } gpdm_sample_preset;
 /* "fast", "balanced", "best": returns 1 if known. */
 int gpdm_sample_preset_parse(const char *s, gpdm_sample_preset *out /* OUT */);
+/* The HMC's coordinates: OFF = the paper's (x, diagonal mass), LAPLACE = gen/precond.h's
+ * banded Laplace preconditioner (HMC on z, x = x*_c + L_c^-T z per distinct start). */
+typedef enum gpdm_sample_precond {
+    GPDM_SAMPLE_PRECOND_OFF = 0,
+    GPDM_SAMPLE_PRECOND_LAPLACE
+} gpdm_sample_precond;
+
+/* "off" / "laplace" (the LAPLACE PRECONDITIONER): 1 and *out set (out may be NULL), else 0. */
+int gpdm_sample_precond_parse(const char *s, gpdm_sample_precond *out /* OUT */);
+const char *gpdm_sample_precond_name(gpdm_sample_precond p);
 const char *gpdm_sample_preset_name(gpdm_sample_preset p);
 
 typedef enum gpdm_sample_backend { GPDM_SAMPLE_REF = 0, GPDM_SAMPLE_CL } gpdm_sample_backend;
@@ -250,6 +260,8 @@ typedef struct gpdm_sample_settings {
                              frames, 0 .. 1000 (default 0: none; PIPELINE 6) */
     int pool;             /* POOLED WARM-UP: 0 (default: every chain warms up on its own)
                              or P > 0 pilot chains (PIPELINE 5) */
+    gpdm_sample_precond precond; /* LAPLACE PRECONDITIONER (precond.h; default OFF: the
+                                    paper's HMC on x) */
     gpdm_sample_preset preset; /* PRESETS: the one applied (recorded only; default BALANCED) */
     double time_budget;   /* TIME BUDGET in seconds, 0 (default: off) or
                              0 < B <= GPDM_SAMPLE_BUDGET_MAX_S */
@@ -390,6 +402,7 @@ typedef struct gpdm_sample_result {
     int pool_chains;             /* P (0: no pool) */
     /* timings, seconds (t_pool: the pilot's warm-up, part of t_hmc) */
     double t_dyn, t_opt, t_hmc, t_pool, t_diag, t_recon, t_write, t_total;
+    double t_precond;            /* the LAPLACE PRECONDITIONER's build (part of t_hmc) */
 } gpdm_sample_result;
 
 void gpdm_sample_result_init(gpdm_sample_result *r);

@@ -227,6 +227,7 @@ static void json_settings(gpdm_json *j, const gpdm_sample_settings *s,
     gpdm_json_int(j, "iters", res->iters);
     gpdm_json_int(j, "leapfrog", s->leapfrog);
     gpdm_json_int(j, "pool", s->pool);
+    gpdm_json_str(j, "precond", gpdm_sample_precond_name(s->precond));
     gpdm_json_num(j, "time_budget_s", s->time_budget);
     gpdm_json_str(j, "mode", s->mode == GPDM_DYN_MARKOV ? "markov" : "joint");
     gpdm_gen_pred_json(j, &res->predictor);
@@ -407,6 +408,7 @@ static int write_json(const char *path, const char *model_path, const char *skel
     gpdm_json_num(&j, "optimise_s", res->t_opt);
     gpdm_json_num(&j, "hmc_s", res->t_hmc);
     if (s->pool > 0) gpdm_json_num(&j, "pool_warmup_s", res->t_pool);
+    if (s->precond) gpdm_json_num(&j, "precond_s", res->t_precond);
     gpdm_json_num(&j, "diagnostics_s", res->t_diag);
     gpdm_json_num(&j, "reconstruct_s", res->t_recon);
     gpdm_json_num(&j, "write_s", t_write);
