@@ -5,6 +5,8 @@
  *   1..3 centres: L L^T = P / tau within 1e-7 relative (central differences of a linear
  *   gradient are exact but for rounding), delta = 0; the factor of a centre equals, bit for
  *   bit, the one built for it alone (batch position does not matter)
+ * - window >= frames - 1 (the joint energy's dense Hessian): L L^T = P on dense P, q 1..3,
+ *   F 1..9, kd = n - 1 and n groups
  * - an indefinite band gets the smallest delta that works (> 0, and L L^T = P + delta I);
  *   a band with no positive diagonal, a non-finite energy at a difference point, a failing
  *   callback and bad arguments give one-line errors
@@ -86,7 +88,7 @@ static void test_band(void)
                 for (int B = 1; B <= 3; B++) {
                     gpdm_precond p, one;
                     gpdm_err err;
-                    int rc = gpdm_precond_build(&p, J, n, q, cen, tau, gpdm_hmc_gauss_energy, &g, B, &err);
+                    int rc = gpdm_precond_build(&p, J, n, q, GPDM_PRECOND_FRAMES, cen, tau, gpdm_hmc_gauss_energy, &g, B, &err);
                     cases++;
                     if (!CHECK(rc == 0, "build q %d F %d B %d: %s", q, F, B, rc ? err.msg : "")) {
                         bad++;
@@ -100,7 +102,7 @@ static void test_band(void)
                             bad++;
                     }
                     /* centre 2 alone: the same factor bit for bit */
-                    rc = gpdm_precond_build(&one, 1, n, q, cen + 2 * n, tau, gpdm_hmc_gauss_energy, &g, 1, &err);
+                    rc = gpdm_precond_build(&one, 1, n, q, GPDM_PRECOND_FRAMES, cen + 2 * n, tau, gpdm_hmc_gauss_energy, &g, 1, &err);
                     CHECK(rc == 0 && !memcmp(one.L, p.L + (size_t)2 * p.ldab * n, sizeof(double) * p.ldab * n),
                           "q %d F %d B %d: centre 2's factor depends on the batch", q, F, B);
                     gpdm_precond_free(&one);
@@ -111,6 +113,39 @@ static void test_band(void)
                 free(cen);
             }
     printf("band: %d builds, %d bad\n", cases, bad);
+}
+
+/* window >= F - 1: the dense Hessian (the joint energy's), each variable its own group */
+static void test_dense(void)
+{
+    int bad = 0, cases = 0;
+    for (int q = 1; q <= 3; q++)
+        for (int F = 1; F <= 9; F++) {
+            const int n = F * q;
+            double *P = calloc((size_t)n * n, sizeof *P), *mu = calloc(n, sizeof(double));
+            uint64_t s = 17 + F;
+            for (int i = 0; i < n; i++)
+                for (int j = 0; j < i; j++) P[i * n + j] = P[j * n + i] = test_urand(&s);
+            for (int i = 0; i < n; i++) {
+                double r = 0;
+                for (int j = 0; j < n; j++) r += fabs(P[i * n + j]);
+                P[i * n + i] = r + 1;
+            }
+            gpdm_hmc_gauss g = {n, mu, P, 1, INFINITY};
+            gpdm_precond p;
+            gpdm_err err;
+            gpdm_err_clear(&err);
+            const int rc = gpdm_precond_build(&p, 1, n, q, 1000, mu, 1, gpdm_hmc_gauss_energy, &g, 1, &err);
+            cases++;
+            if (!CHECK(rc == 0 && p.kd == n - 1 && p.window == F - 1 && gpdm_precond_groups(q, 1000, F) == n,
+                       "dense q %d F %d: rc %d kd %d window %d", q, F, rc, rc ? -1 : p.kd, rc ? -1 : p.window))
+                bad++;
+            else if (!CHECK(factor_err(&p, 0, P, 1) < 1e-7, "dense q %d F %d: err %.3g", q, F, factor_err(&p, 0, P, 1)))
+                bad++;
+            if (!rc) gpdm_precond_free(&p);
+            free(P), free(mu);
+        }
+    printf("dense: %d builds, %d bad\n", cases, bad);
 }
 
 static void test_indefinite_and_errors(void)
@@ -128,7 +163,7 @@ static void test_indefinite_and_errors(void)
     gpdm_precond p;
     gpdm_err err;
     gpdm_err_clear(&err);
-    int rc = gpdm_precond_build(&p, 1, n, q, mu, 1, gpdm_hmc_gauss_energy, &g, 1, &err);
+    int rc = gpdm_precond_build(&p, 1, n, q, GPDM_PRECOND_FRAMES, mu, 1, gpdm_hmc_gauss_energy, &g, 1, &err);
     CHECK(rc == 0 && p.delta[0] > 0, "indefinite: rc %d delta %g", rc, rc ? 0 : p.delta[0]);
     if (!rc) {
         CHECK(factor_err(&p, 0, P, 1) < 1e-7, "indefinite: L L^T = P + delta I (err %.3g)", factor_err(&p, 0, P, 1));
@@ -143,19 +178,20 @@ static void test_indefinite_and_errors(void)
     }
     for (int i = 0; i < n * n; i++) P[i] = -fabs(P[i]);
     gpdm_err_clear(&err);
-    rc = gpdm_precond_build(&p, 1, n, q, mu, 1, gpdm_hmc_gauss_energy, &g, 1, &err);
+    rc = gpdm_precond_build(&p, 1, n, q, GPDM_PRECOND_FRAMES, mu, 1, gpdm_hmc_gauss_energy, &g, 1, &err);
     CHECK(rc == GPDM_ERR_NUMERIC && strstr(err.msg, "no positive diagonal") && !strchr(err.msg, '\n'), "negative: rc %d '%s'", rc, err.msg);
     free(P);
     P = band_matrix(F, q, 0.5, 3);
     g.P = P;
     g.wall = 0.5 * 1e-4; /* E = +inf beyond x_0 > wall: the + step of the first group crosses it */
     gpdm_err_clear(&err);
-    rc = gpdm_precond_build(&p, 1, n, q, mu, 1, gpdm_hmc_gauss_energy, &g, 1, &err);
+    rc = gpdm_precond_build(&p, 1, n, q, GPDM_PRECOND_FRAMES, mu, 1, gpdm_hmc_gauss_energy, &g, 1, &err);
     CHECK(rc == GPDM_ERR_NUMERIC && strstr(err.msg, "non-finite energy") && strstr(err.msg, "centre 0"), "wall: rc %d '%s'", rc, err.msg);
-    CHECK(gpdm_precond_build(&p, 0, n, q, mu, 1, gpdm_hmc_gauss_energy, &g, 1, &err) == GPDM_ERR_INVALID, "J 0");
-    CHECK(gpdm_precond_build(&p, 1, n + 1, q, mu, 1, gpdm_hmc_gauss_energy, &g, 1, &err) == GPDM_ERR_INVALID, "n not a multiple of q");
-    CHECK(gpdm_precond_build(&p, 1, n, q, mu, 0, gpdm_hmc_gauss_energy, &g, 1, &err) == GPDM_ERR_INVALID, "tau 0");
-    CHECK(gpdm_precond_build(&p, 1, n, q, mu, 1, NULL, &g, 1, &err) == GPDM_ERR_INVALID, "no callback");
+    CHECK(gpdm_precond_build(&p, 0, n, q, GPDM_PRECOND_FRAMES, mu, 1, gpdm_hmc_gauss_energy, &g, 1, &err) == GPDM_ERR_INVALID, "J 0");
+    CHECK(gpdm_precond_build(&p, 1, n + 1, q, GPDM_PRECOND_FRAMES, mu, 1, gpdm_hmc_gauss_energy, &g, 1, &err) == GPDM_ERR_INVALID, "n not a multiple of q");
+    CHECK(gpdm_precond_build(&p, 1, n, q, GPDM_PRECOND_FRAMES, mu, 0, gpdm_hmc_gauss_energy, &g, 1, &err) == GPDM_ERR_INVALID, "tau 0");
+    CHECK(gpdm_precond_build(&p, 1, n, q, GPDM_PRECOND_FRAMES, mu, 1, NULL, &g, 1, &err) == GPDM_ERR_INVALID, "no callback");
+    CHECK(gpdm_precond_build(&p, 1, n, q, -1, mu, 1, gpdm_hmc_gauss_energy, &g, 1, &err) == GPDM_ERR_INVALID, "window -1");
     free(P);
     free(mu);
 }
@@ -197,10 +233,10 @@ static void test_transforms(void)
     gpdm_precond p;
     gpdm_err err;
     gpdm_err_clear(&err);
-    CHECK(gpdm_precond_build(&p, J, n, q, cen, 1.5, failing_energy, NULL, 1, &err) == GPDM_ERR_IO &&
+    CHECK(gpdm_precond_build(&p, J, n, q, GPDM_PRECOND_FRAMES, cen, 1.5, failing_energy, NULL, 1, &err) == GPDM_ERR_IO &&
               strstr(err.msg, "energy callback failed"),
           "failing callback: '%s'", err.msg);
-    if (!CHECK(gpdm_precond_build(&p, J, n, q, cen, 1.5, quartic_energy, &qt, 2, &err) == 0, "build: %s", err.msg))
+    if (!CHECK(gpdm_precond_build(&p, J, n, q, GPDM_PRECOND_FRAMES, cen, 1.5, quartic_energy, &qt, 2, &err) == 0, "build: %s", err.msg))
         return;
     const int cc[5] = {1, 0, 1, 1, 0};
     double *z = malloc(sizeof(double) * C * n), *x = malloc(sizeof(double) * C * n);
@@ -332,7 +368,7 @@ static void test_hmc(void)
     gpdm_hmc_gauss g = {n, mu, P, 1, INFINITY};
     gpdm_precond p;
     gpdm_err err;
-    CHECK(gpdm_precond_build(&p, 1, n, q, mu, 1, gpdm_hmc_gauss_energy, &g, 1, &err) == 0, "build");
+    CHECK(gpdm_precond_build(&p, 1, n, q, GPDM_PRECOND_FRAMES, mu, 1, gpdm_hmc_gauss_energy, &g, 1, &err) == 0, "build");
     int *cc = calloc(C, sizeof(int));
     double *ps = malloc(sizeof(double) * C * K), *ph = malloc(sizeof(double) * C * K);
     double *ps0 = malloc(sizeof(double) * C * K);
@@ -367,6 +403,7 @@ static void test_hmc(void)
 int main(void)
 {
     test_band();
+    test_dense();
     test_indefinite_and_errors();
     test_transforms();
     test_hmc();

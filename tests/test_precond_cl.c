@@ -60,7 +60,7 @@ static void test_kernels(void)
                 gpdm_hmc_gauss g = {n, mu, P, 1, INFINITY};
                 gpdm_precond p;
                 gpdm_err err = {0};
-                if (!CHECK(gpdm_precond_build(&p, J, n, q, cen, 1.3, gpdm_hmc_gauss_energy, &g, 2, &err) == 0,
+                if (!CHECK(gpdm_precond_build(&p, J, n, q, GPDM_PRECOND_FRAMES, cen, 1.3, gpdm_hmc_gauss_energy, &g, 2, &err) == 0,
                            "build: %s", err.msg))
                     continue;
                 for (int ci = 0; ci < 4; ci++) {
@@ -104,7 +104,7 @@ static double wrapper_err(int C, double perturb)
     gpdm_precond p;
     gpdm_err err = {0};
     double worst = INFINITY;
-    if (gpdm_precond_build(&p, J, n, q, cen, 1, gpdm_hmc_gauss_energy, &g, 1, &err)) return worst;
+    if (gpdm_precond_build(&p, J, n, q, GPDM_PRECOND_FRAMES, cen, 1, gpdm_hmc_gauss_energy, &g, 1, &err)) return worst;
     int *cc = malloc(sizeof(int) * C);
     for (int c = 0; c < C; c++) cc[c] = c % J;
     double *z = malloc(sizeof(double) * C * n), *E = malloc(sizeof(double) * C);
@@ -160,7 +160,7 @@ static void test_errors(void)
     gpdm_hmc_gauss g = {n, mu, P, 1, INFINITY}, g2 = {n - 1, mu, P, 1, INFINITY};
     gpdm_precond p;
     gpdm_err err = {0};
-    if (gpdm_precond_build(&p, 1, n, q, mu, 1, gpdm_hmc_gauss_energy, &g, 1, &err)) return;
+    if (gpdm_precond_build(&p, 1, n, q, GPDM_PRECOND_FRAMES, mu, 1, gpdm_hmc_gauss_energy, &g, 1, &err)) return;
     gpdm_cl_energy inner, inner2, outer;
     const int cc[3] = {0, 1, 0};
     CHECK(gpdm_hmc_cl_gauss_create(&ctx, 3, &g, &inner, &err) == 0, "gauss provider");

@@ -7,7 +7,14 @@
 #include <stdlib.h>
 #include <string.h>
 
-int gpdm_precond_groups(int q) { return (2 * GPDM_PRECOND_FRAMES + 1) * q; }
+/* the residues of the colouring: frames congruent mod this share a group */
+static int colours(int window, int F) { return 2 * window + 1 < F ? 2 * window + 1 : F; }
+
+int gpdm_precond_groups(int q, int window, int F)
+{
+    if (window > F - 1) window = F - 1;
+    return colours(window, F) * q;
+}
 
 void gpdm_precond_free(gpdm_precond *p)
 {
@@ -29,32 +36,24 @@ static void fd_steps(const double *x, int n, int q, double *h /* OUT q */)
     }
 }
 
-/* Group g = r q + k perturbs every variable (f, k) with f = r (mod 5). */
-static int in_group(int i, int q, int g)
-{
-    const int W = 2 * GPDM_PRECOND_FRAMES + 1;
-    return i % q == g % q && (i / q) % W == g / q;
-}
+/* Group g = r q + k perturbs every variable (f, k) with f = r (mod W), W = colours(). */
+static int in_group(int i, int q, int W, int g) { return i % q == g % q && (i / q) % W == g / q; }
 
-static int group_of(int i, int q)
-{
-    const int W = 2 * GPDM_PRECOND_FRAMES + 1;
-    return ((i / q) % W) * q + i % q;
-}
+static int group_of(int i, int q, int W) { return ((i / q) % W) * q + i % q; }
 
 /* The band of H = d2(E/tau)/dx2 at one centre from the 2G gradients gp (+h) and gm (-h) of
  * its groups, into ab (lower band, ldab x n, zeroed outside the frame window). */
 static void band_from_fd(const double *gp, const double *gm, const double *h, int n, int q, int kd,
-                         double tau, double *ab)
+                         int window, double tau, double *ab)
 {
-    const int ldab = kd + 1;
+    const int ldab = kd + 1, W = colours(window, n / q);
     for (int c = 0; c < n; c++) {
         for (int d = 0; d <= kd; d++) {
             const int i = c + d;
             double v = 0;
-            if (i < n && i / q - c / q <= GPDM_PRECOND_FRAMES) {
+            if (i < n && i / q - c / q <= window) {
                 /* dg_i/dx_c from c's group, dg_c/dx_i from i's group */
-                const int gc = group_of(c, q), gi = group_of(i, q);
+                const int gc = group_of(c, q, W), gi = group_of(i, q, W);
                 const double a = (gp[(size_t)gc * n + i] - gm[(size_t)gc * n + i]) / (2 * h[c % q]);
                 const double b = (gp[(size_t)gi * n + c] - gm[(size_t)gi * n + c]) / (2 * h[i % q]);
                 v = 0.5 * (a + b) / tau;
@@ -106,15 +105,19 @@ static int factor_band(double *ab, double *work, int n, int kd, double *delta, g
                         "preconditioner: the energy's Hessian band could not be factorised");
 }
 
-int gpdm_precond_build(gpdm_precond *p, int J, int n, int q, const double *centres, double tau,
-                       gpdm_hmc_energy efn, void *einst, int batch_centres, gpdm_err *err)
+int gpdm_precond_build(gpdm_precond *p, int J, int n, int q, int window, const double *centres,
+                       double tau, gpdm_hmc_energy efn, void *einst, int batch_centres,
+                       gpdm_err *err)
 {
     memset(p, 0, sizeof *p);
-    if (J < 1 || q < 1 || n < q || n % q || !(tau > 0) || !efn || batch_centres < 1 || !centres)
+    if (J < 1 || q < 1 || n < q || n % q || window < 0 || !(tau > 0) || !efn ||
+        batch_centres < 1 || !centres)
         return gpdm_err_set(err, GPDM_ERR_INVALID, "preconditioner: bad arguments");
-    const int G = gpdm_precond_groups(q);
-    p->J = J, p->n = n, p->q = q, p->tau = tau;
-    p->kd = (GPDM_PRECOND_FRAMES + 1) * q - 1 < n - 1 ? (GPDM_PRECOND_FRAMES + 1) * q - 1 : n - 1;
+    const int F = n / q;
+    if (window > F - 1) window = F - 1;
+    const int G = gpdm_precond_groups(q, window, F), W = colours(window, F);
+    p->J = J, p->n = n, p->q = q, p->tau = tau, p->window = window;
+    p->kd = (window + 1) * q - 1 < n - 1 ? (window + 1) * q - 1 : n - 1;
     p->ldab = p->kd + 1;
     const int B = batch_centres < J ? batch_centres : J;
     const size_t rows = (size_t)B * 2 * G;
@@ -138,7 +141,7 @@ int gpdm_precond_build(gpdm_precond *p, int J, int n, int q, const double *centr
                 const double s = g < G ? 1 : -1;
                 memcpy(r, x, sizeof(double) * n);
                 for (int i = 0; i < n; i++)
-                    if (in_group(i, q, g % G)) r[i] += s * h[(size_t)b * q + i % q];
+                    if (in_group(i, q, W, g % G)) r[i] += s * h[(size_t)b * q + i % q];
             }
         }
         rc = efn(einst, nb * 2 * G, X, E, Gr);
@@ -157,7 +160,7 @@ int gpdm_precond_build(gpdm_precond *p, int J, int n, int q, const double *centr
         for (int b = 0; !rc && b < nb; b++) {
             const double *gp = Gr + (size_t)b * 2 * G * n, *gm = gp + (size_t)G * n;
             double *ab = p->L + (size_t)(j0 + b) * p->ldab * n;
-            band_from_fd(gp, gm, h + (size_t)b * q, n, q, p->kd, tau, ab);
+            band_from_fd(gp, gm, h + (size_t)b * q, n, q, p->kd, window, tau, ab);
             rc = factor_band(ab, work, n, p->kd, &p->delta[j0 + b], err);
         }
     }

@@ -9,7 +9,10 @@
  * wants) need thousands of steps to cross. The energy couples a frame only to its two
  * predecessors, so H is BANDED: entry (i, j) is zero unless the frames of i and j are at most
  * 2 apart (markov: exactly; joint: 0.25 % of its Frobenius norm lies outside, measured on the
- * same model), bandwidth kd = 3q - 1 in the flat variable index.
+ * same model), bandwidth kd = 3q - 1 in the flat variable index. The joint energy's small
+ * long-range part still matters along the soft directions (07_01: posterior draws 0.6 cm
+ * apart with the band, 3.1 cm with the whole Hessian), so the sampler keeps every frame for
+ * it (window = all frames: the same code with kd = n - 1).
  *
  * WHAT. For each centre x*_j (a chain's optimised trajectory, n = (T - 2) q free values) the
  * banded part of H_j = d2(E/tau)/dx2 is taken by central finite differences of the gradient,
@@ -44,27 +47,33 @@
 #include "gen/hmc.h"
 
 #define GPDM_PRECOND_FD_REL 1e-4 /* finite-difference step relative to 1 + rms |x*| per coord */
-#define GPDM_PRECOND_FRAMES 2    /* the energy couples a frame to this many predecessors */
+#define GPDM_PRECOND_FRAMES 2    /* the markov energy couples a frame to this many predecessors */
 
 typedef struct gpdm_precond {
-    int J, n, q, kd, ldab; /* centres, dimension, latent dim, bandwidth 3q - 1 (capped), kd + 1 */
+    int J, n, q, kd, ldab; /* centres, dimension, latent dim, bandwidth (window + 1) q - 1
+                              (capped at n - 1), kd + 1 */
+    int window;            /* frames of coupling kept (capped at frames - 1: dense) */
     double *centre;        /* J x n */
     double *L;             /* J x (ldab x n): lower band Cholesky factors */
     double *delta;         /* J: the diagonal shift each factor needed (0: none) */
     double tau;            /* the temperature H was divided by */
 } gpdm_precond;
 
-/* Colour groups of the finite differences for q (5q: frames mod 5 x coordinate). */
-int gpdm_precond_groups(int q);
+/* Colour groups of the finite differences for q, a coupling window of `window` frames and F
+ * free frames: min(2 window + 1, F) q (frames congruent mod 2 window + 1, per coordinate;
+ * window >= F - 1: every variable its own group, the dense Hessian). */
+int gpdm_precond_groups(int q, int window, int F);
 
-/* Builds the factors for J centres (J x n, n = (T - 2) q, q >= 1) of the target exp(-E/tau).
- * efn is called with batches of chains laid out as: chain c of a call belongs to centre
- * first + c / (2 G) (G = gpdm_precond_groups(q)); the callback must know each chain's start
- * frames from that rule (sample.c's wrapper does). batch_centres: centres per callback call
- * (>= 1). */
-int gpdm_precond_build(gpdm_precond *p /* OUT */, int J, int n, int q, const double *centres,
-                       double tau, gpdm_hmc_energy efn, void *einst, int batch_centres,
-                       gpdm_err *err);
+/* Builds the factors for J centres (J x n, n = (T - 2) q, q >= 1) of the target exp(-E/tau),
+ * keeping the Hessian's entries between frames at most `window` apart (>= 0; the markov
+ * energy: GPDM_PRECOND_FRAMES, exact; the joint energy couples every frame: window >= F - 1
+ * keeps it dense, 2 n evaluations per centre instead of 10 q). efn is called with batches
+ * of chains laid out as: chain c of call k belongs to centre k B + c / (2 G) (B =
+ * batch_centres >= 1, G = gpdm_precond_groups); the callback must know each chain's start
+ * frames from that rule (sample.c's wrapper does). */
+int gpdm_precond_build(gpdm_precond *p /* OUT */, int J, int n, int q, int window,
+                       const double *centres, double tau, gpdm_hmc_energy efn, void *einst,
+                       int batch_centres, gpdm_err *err);
 void gpdm_precond_free(gpdm_precond *p);
 
 /* Centre j's transforms of one chain (n values each; out may not alias in). */

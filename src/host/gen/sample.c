@@ -1169,7 +1169,9 @@ static int stage_precond(const gpdm_sample_settings *s, const gpdm_dyn *d, const
     precond_fd f;
     memset(&f, 0, sizeof f);
     f.res = res;
-    f.G = gpdm_precond_groups(q);
+    /* the markov energy's Hessian is banded (2 frames); the joint one couples all frames */
+    const int window = s->mode == GPDM_DYN_MARKOV ? GPDM_PRECOND_FRAMES : T;
+    f.G = gpdm_precond_groups(q, window, T - 2);
     f.B = J < 8 ? J : 8;
     f.per = (2 * f.G + GPDM_SAMPLE_BLOCK - 1) / GPDM_SAMPLE_BLOCK * GPDM_SAMPLE_BLOCK;
     const int full = f.B * f.per;
@@ -1183,7 +1185,8 @@ static int stage_precond(const gpdm_sample_settings *s, const gpdm_dyn *d, const
     if (!rc) {
         for (int j = 0; j < J; j++)
             memcpy(centres + (size_t)j * n, res->opt + ((size_t)j * T + 2) * q, sizeof(double) * n);
-        rc = gpdm_precond_build(&pc->p, J, n, q, centres, s->tau, precond_fd_cb, &f, f.B, err);
+        rc = gpdm_precond_build(&pc->p, J, n, q, window, centres, s->tau, precond_fd_cb, &f, f.B,
+                                err);
         if (rc && f.re.err.code && err) gpdm_err_reset(err, rc, "%s", f.re.err.msg);
     }
     pc->chain_opt = chain_opt;
