@@ -19,7 +19,9 @@
  * count for both backends. GFLOP/s = that count / the HMC stage time. Ceiling: cblas_dgemm
  * 1024^3 at OpenBLAS's default threads, measured in the same run. ESS/s: the bulk effective
  * sample size of the log density over all chains' kept sampling draws (mcmc_diag.h,
- * rank-normalised split) per second of the whole run; R^ lp its split R-hat.
+ * rank-normalised split) per second of the whole run; R^ lp its split R-hat. The CSV adds
+ * the worst coordinate's R-hat and the smallest coordinate ESS (mixing, not just the log
+ * density: docs/variety.md "The Laplace preconditioner").
  * With --csv, stdout carries CSV only (the table goes to stderr). */
 #include <math.h>
 #include <stdio.h>
@@ -145,7 +147,8 @@ int main(int argc, char **argv)
             "q1_s", "q3_s", "iqr_s", "t_opt_s", "t_hmc_s", "t_diag_s", "t_recon_s", "t_write_s",
             "energy_calls", "ms_per_energy_call", "gflop_hmc", "gflops_hmc", "dgemm_gflops",
             "frac_peak", "mean_accept", "divergences", "frames_per_s", "ess_bulk_logp",
-            "ess_tail_logp", "rhat_logp", "ess_bulk_logp_per_s", "rhat_worst", "desc"};
+            "ess_tail_logp", "rhat_logp", "ess_bulk_logp_per_s", "rhat_worst", "ess_bulk_min",
+            "desc"};
         gpdm_bench_csv_header(stdout, cols, (int)(sizeof cols / sizeof cols[0]));
     }
     fprintf(out, "\n%-4s %10s %9s %8s %8s %8s %8s %8s %10s %8s %8s %6s %8s %6s %8s\n", "be",
@@ -213,13 +216,13 @@ int main(int argc, char **argv)
             gpdm_bench_csv_row(stdout,
                                "%s,%d,%d,%d,%d,%d,%d,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,"
                                "%.5f,%ld,%.4f,%.4f,%.4f,%.3f,%.5f,%.4f,%ld,%.1f,%.2f,%.2f,%.4f,"
-                               "%.4f,%.4f,%s",
+                               "%.4f,%.4f,%.2f,%s",
                                be ? "cl" : "ref", C, T, warmup, iters, L, reps, st.min, st.median,
                                st.q1, st.q3, st.iqr, res.t_opt, res.t_hmc, res.t_diag,
                                res.t_recon, res.t_write, calls, mspc, fl * 1e-9, g, peak,
                                g / peak, res.hmc.mean_accept, res.hmc.total_divergences,
                                (double)C * T / st.median, res.ess_bulk_logp, res.ess_tail_logp,
-                               res.rhat_logp, essps, res.rhat_worst, desc);
+                               res.rhat_logp, essps, res.rhat_worst, res.ess_bulk_min, desc);
         }
         fflush(stdout);
         gpdm_sample_result_free(&res);

@@ -125,7 +125,7 @@ def main():
             L += ["", "ESS per second, defaults (10 iterations) / before: %.1fx (%.2f vs %.2f)." % (
                 bk["ess_s"] / base["ess_s"], bk["ess_s"], base["ess_s"])]
         ess = {}
-        for cfg in ("before", "defaults"):
+        for cfg in ("before", "defaults", "laplace"):
             try:
                 with open(os.path.join(a.work, "ess", "%s-%s.csv" % (clip, cfg))) as f:
                     rr = [r for r in csv.DictReader(l for l in f if not l.startswith("#"))]
@@ -137,19 +137,27 @@ def main():
             L += ["", "ESS side by side (bench_sample on the same model: 16 chains x 120 frames, "
                   "40 kept iterations each after its warm-up; whole sampling run timed):", "",
                   "| config | warm-up | energy calls | seconds | accept | ESS (bulk, log density) | "
-                  "R-hat | ESS/s |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
-            for cfg in ("before", "defaults"):
+                  "R-hat | ESS/s | worst coordinate R-hat | smallest coordinate ESS |",
+                  "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+            for cfg in ("before", "defaults", "laplace"):
                 r = ess.get(cfg)
                 if not r:
                     continue
-                L.append("| %s | %s | %s | %s | %s | %s | %s | %s |" % (
-                    cfg, r["warmup"], r["energy_calls"], num(float(r["median_s"]), "%.1f"),
+                L.append("| %s | %s | %s | %s | %s | %s | %s | %s | %s | %s |" % (
+                    cfg + (" (tau 1, --precond laplace)" if cfg == "laplace" else ""), r["warmup"],
+                    r["energy_calls"], num(float(r["median_s"]), "%.1f"),
                     num(float(r["mean_accept"])), num(float(r["ess_bulk_logp"]), "%.1f"),
-                    num(float(r["rhat_logp"])), num(float(r["ess_bulk_logp_per_s"]))))
+                    num(float(r["rhat_logp"])), num(float(r["ess_bulk_logp_per_s"])),
+                    num(float(r.get("rhat_worst", "nan"))), num(float(r.get("ess_bulk_min", "nan")), "%.1f")))
             if "before" in ess and "defaults" in ess:
                 b0, d0 = float(ess["before"]["ess_bulk_logp_per_s"]), float(ess["defaults"]["ess_bulk_logp_per_s"])
                 if b0 > 0 and d0 == d0:
                     L += ["", "ESS per second of the log density, defaults / before: **%.1fx** (goal of issue 13: 10x)." % (d0 / b0)]
+            if "laplace" in ess:
+                L += ["", "The log density's ESS is a local figure here: it is set by the stiff directions, "
+                      "which equilibrate at once, while the coordinates do not mix (worst R-hat); the "
+                      "Laplace preconditioner moves along the soft directions and finds a broader "
+                      "posterior (docs/variety.md \"The Laplace preconditioner\")."]
         L.append("")
     with open(os.path.join(a.out, "THROUGHPUT.md"), "w") as f:
         f.write("\n".join(L) + "\n")
