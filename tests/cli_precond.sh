@@ -2,7 +2,8 @@
 # Command-line tests of the Laplace preconditioner (gen/precond.h; `--precond` of gpdm sample
 # and gpdm crowd), on a small model learned here (07_01, subsample 4):
 # - `gpdm sample --precond laplace` on both backends writes every chain, records "precond":
-#   "laplace" in sample.json (and "off" without the flag), and accepts (mean acceptance > 0.3);
+#   "laplace" in sample.json, and accepts (mean acceptance > 0.3); laplace is gpdm sample's
+#   default and off gpdm crowd's (each recorded);
 # - DETERMINISM holds with it: chain 2 of a 3-chain and of a 6-chain run with random start
 #   frames is the same file byte for byte (each start's factor is built in blocks of its own);
 # - `gpdm crowd --precond laplace` makes a crowd and records it in crowd.json, at its
@@ -40,8 +41,12 @@ for be in ref cl; do
     bad "$be: sample --precond laplace failed"
   fi
 done
-"$GPDM" sample "$MODEL" -n 2 "${S[@]}" -o "$T/off" && [ "$(json "$T/off/sample.json" 'd["settings"]["precond"]')" = off ] &&
-  ok || bad "default precond is not off"
+"$GPDM" sample "$MODEL" -n 2 "${S[@]}" -o "$T/def" && [ "$(json "$T/def/sample.json" 'd["settings"]["precond"]')" = laplace ] &&
+  ok || bad "gpdm sample's default precond is not laplace"
+"$GPDM" sample "$MODEL" -n 2 "${S[@]}" --precond off -o "$T/off" && [ "$(json "$T/off/sample.json" 'd["settings"]["precond"]')" = off ] &&
+  ok || bad "--precond off not recorded"
+"$GPDM" crowd "$MODEL" -n 2 -T 40 --leapfrog 6 --seed 3 --no-previews -o "$T/coff" -q &&
+  [ "$(json "$T/coff/crowd.json" 'd["sampling"]["precond"]')" = off ] && ok || bad "gpdm crowd's default precond is not off"
 
 # determinism: chain 2 of 3 and of 6 chains, random starts
 "$GPDM" sample "$MODEL" -n 3 "${S[@]}" --start-frame random --precond laplace -o "$T/d3" &&

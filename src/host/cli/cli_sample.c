@@ -63,11 +63,13 @@ static void usage(FILE *f)
             "      --leapfrog L      leapfrog steps per iteration (default %d, jittered +-20%%)\n"
             "      --mode M          energy: joint (the GPDM's joint density, default) or markov\n"
             "                        (the paper's step-by-step form)\n"
-            "      --precond P       off (the paper's HMC on the latents, default) or laplace:\n"
-            "                        HMC in coordinates whitened by the banded Hessian of E at\n"
-            "                        each optimised trajectory (docs/variety.md \"The Laplace\n"
-            "                        preconditioner\"; mixes along the directions the dynamics\n"
-            "                        leave free, which plain HMC barely moves in)\n"
+            "      --precond P       laplace (default): HMC in coordinates whitened by the\n"
+            "                        Hessian of E at each optimised trajectory (banded for\n"
+            "                        markov, whole for joint; docs/variety.md \"The Laplace\n"
+            "                        preconditioner\"): it moves along the directions the\n"
+            "                        dynamics leave free, so the draws differ (07_01 at tau 1:\n"
+            "                        3.1 cm apart instead of 0.1); off: the paper's HMC on the\n"
+            "                        latents, whose draws stay at the optimised trajectory\n"
             "      --format F        bvh, amc (needs an ASF skeleton) or both (default bvh)\n"
             GPDM_CLI_PREDICTOR_HELP("")
             "      --backend B       ref (scalar C, threads) or cl (energy and reconstruction on\n"
@@ -371,6 +373,7 @@ static int parse_args(int argc, char **argv, sample_cli *o)
     memset(o, 0, sizeof *o);
     o->verbosity = gpdm_cli_verbosity;
     gpdm_sample_settings_init(&o->set);
+    o->set.precond = GPDM_SAMPLE_PRECOND_LAPLACE; /* the command's default (--precond) */
     optind = 1;
     opterr = 0;
     int c;

@@ -260,8 +260,9 @@ typedef struct gpdm_sample_settings {
                              frames, 0 .. 1000 (default 0: none; PIPELINE 6) */
     int pool;             /* POOLED WARM-UP: 0 (default: every chain warms up on its own)
                              or P > 0 pilot chains (PIPELINE 5) */
-    gpdm_sample_precond precond; /* LAPLACE PRECONDITIONER (precond.h; default OFF: the
-                                    paper's HMC on x) */
+    gpdm_sample_precond precond; /* LAPLACE PRECONDITIONER (precond.h). The library's default
+                                    is OFF (the paper's HMC on x); `gpdm sample` sets
+                                    LAPLACE, `gpdm crowd` keeps OFF */
     gpdm_sample_preset preset; /* PRESETS: the one applied (recorded only; default BALANCED) */
     double time_budget;   /* TIME BUDGET in seconds, 0 (default: off) or
                              0 < B <= GPDM_SAMPLE_BUDGET_MAX_S */
