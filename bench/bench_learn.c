@@ -235,7 +235,7 @@ static int run_case(clip *c, const char *mode, const char *backend, const char *
             gpdm_obj_problem p;
             gpdm_model_problem(&m, &p);
             gpdm_obj_backend *b = NULL;
-            gpdm_backend_opts o = {device, 0, 0};
+            gpdm_backend_opts o = {device, 0, 0, 0};
             if (gpdm_obj_backend_create("cl", &p, &o, &b, NULL) == GPDM_OK)
                 snprintf(r->describe, sizeof r->describe, "%s", gpdm_obj_backend_describe(b));
             gpdm_obj_backend_free(&b);

@@ -160,7 +160,7 @@ static int run_backend(const char *name, bdata *d, const char *device, int warm,
 {
     memset(r, 0, sizeof *r);
     r->backend = name;
-    gpdm_backend_opts o = {device, 0, bench_inducing};
+    gpdm_backend_opts o = {device, 0, bench_inducing, 0};
     gpdm_obj_backend *b = NULL;
     gpdm_err err = {0};
     double t0 = gpdm_bench_now();
@@ -333,7 +333,7 @@ int main(int argc, char **argv)
         }
         if (!banner_dev) {
             gpdm_obj_backend *b = NULL;
-            gpdm_backend_opts o = {device, 0, 0};
+            gpdm_backend_opts o = {device, 0, 0, 0};
             if (gpdm_obj_backend_create("cl", &d.p, &o, &b, NULL) == GPDM_OK) {
                 fprintf(out, "# device: %s\n", gpdm_obj_backend_describe(b));
                 cl_cpu_form = strstr(gpdm_obj_backend_describe(b), "cpu form") != NULL;

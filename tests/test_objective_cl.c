@@ -390,7 +390,7 @@ static void test_errors(uint64_t *rng)
     gpdm_err err = {0};
     gpdm_obj_backend *b = (gpdm_obj_backend *)&err; /* must be reset to NULL */
 
-    gpdm_backend_opts o = {"no-such-device-zz9", 0, 0};
+    gpdm_backend_opts o = {"no-such-device-zz9", 0, 0, 0};
     int st = gpdm_obj_backend_create("cl", &d.p, &o, &b, &err);
     CHECK(st == GPDM_ERR_NO_OPENCL && b == NULL && err.msg[0] != '\0',
           "bad device spec: status %d (%s), message '%s'", st, gpdm_strerror(st), err.msg);

@@ -534,7 +534,7 @@ static void test_bad_input(void)
 
     /* the backend: needs M; agrees with gpdm_sparse_eval */
     gpdm_obj_backend *b = NULL;
-    gpdm_backend_opts bo = {NULL, 0, 0};
+    gpdm_backend_opts bo = {NULL, 0, 0, 0};
     gpdm_err_clear(&e);
     expect_err(gpdm_obj_backend_create("sparse", &t.p, &bo, &b, &e), GPDM_ERR_INVALID, &e,
                "inducing", "sparse backend without M");

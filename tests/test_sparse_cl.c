@@ -267,7 +267,7 @@ done:
 /* The backends of case c ("sparse[-fitc]" and "sparse[-fitc]-cl") over t's problem. */
 static int make_pair(tprob *t, gpdm_obj_backend **ref, gpdm_obj_backend **cl)
 {
-    gpdm_backend_opts o = {NULL, 0, t->c.M};
+    gpdm_backend_opts o = {NULL, 0, t->c.M, 0};
     gpdm_err e = {0};
     const char *rn = t->c.fitc ? "sparse-fitc" : "sparse",
                *cn = t->c.fitc ? "sparse-fitc-cl" : "sparse-cl";
@@ -364,7 +364,7 @@ static void test_errors(uint64_t *rng)
     tprob_mode(&t, 0, rng);
     gpdm_err e = {0};
     gpdm_obj_backend *b = (gpdm_obj_backend *)&e; /* must come back NULL */
-    gpdm_backend_opts o = {"no-such-device-zz9", 0, 5};
+    gpdm_backend_opts o = {"no-such-device-zz9", 0, 5, 0};
     int st = gpdm_obj_backend_create("sparse-cl", &t.p, &o, &b, &e);
     CHECK(st == GPDM_ERR_NO_OPENCL && !b && e.msg[0], "bad device: %d (%s)", st, e.msg);
     printf("bad device spec -> %s\n", e.msg);
@@ -413,7 +413,7 @@ static int device_status(void)
     tprob t;
     gpdm_obj_backend *b = NULL;
     gpdm_err e = {0};
-    const gpdm_backend_opts o = {NULL, 0, 3};
+    const gpdm_backend_opts o = {NULL, 0, 3, 0};
     if (tprob_init(&t, (tcase){5, 2, 2, 1, 3, 0}, &rng)) return 1;
     const int st = gpdm_obj_backend_create("sparse-cl", &t.p, &o, &b, &e);
     tprob_free(&t);

@@ -982,7 +982,8 @@ static int open_device(gpdm_obj_backend *b, spcl *s, const gpdm_backend_opts *op
 }
 
 /* Sizes, sequences, index sets and pair table of problem p into s and its two GPs. */
-static int set_sizes(spcl *s, const gpdm_obj_problem *p, int M, gpdm_err *err)
+static int set_sizes(spcl *s, const gpdm_obj_problem *p, int M, gpdm_sparse_place pl,
+                     gpdm_err *err)
 {
     s->N = p->N, s->D = p->D, s->q = p->q, s->S = p->S, s->Nd = p->N - 2 * p->S;
     const int my = M < s->N ? M : s->N, mx = M < s->Nd ? M : s->Nd;
@@ -991,7 +992,8 @@ static int set_sizes(spcl *s, const gpdm_obj_problem *p, int M, gpdm_err *err)
         return gpdm_err_set(err, GPDM_ERR_NOMEM, "sparse objective (cl): out of memory");
     int *starts = s->ints, *iy = starts + s->S, *jx = iy + my, *pt = jx + mx;
     memcpy(starts, p->starts, (size_t)s->S * sizeof *starts);
-    gpdm_sparse_index_sets(p, M, iy, mx > 0 ? jx : NULL);
+    if (gpdm_sparse_place_sets(p, M, pl, iy, mx > 0 ? jx : NULL))
+        return gpdm_err_set(err, GPDM_ERR_NOMEM, "sparse objective (cl): out of memory");
     int np = 0;
     for (int q = 0; q < s->S; q++) {
         const int end = q + 1 < s->S ? starts[q + 1] : s->N;
@@ -1033,6 +1035,7 @@ int gpdm_obj_backend_sparse_cl_create(gpdm_obj_backend *b, const gpdm_backend_op
     gpdm_sparse_opts so;
     gpdm_sparse_opts_init(&so, opts ? opts->inducing : 0);
     so.kind = fitc ? GPDM_SPARSE_FITC : GPDM_SPARSE_DTC;
+    if (opts) so.place = (gpdm_sparse_place)opts->inducing_place;
     int st = gpdm_sparse_opts_check(&so, err); /* M >= 1: opts.inducing is required */
     if (st) return st;
     const int M = so.M;
@@ -1042,7 +1045,7 @@ int gpdm_obj_backend_sparse_cl_create(gpdm_obj_backend *b, const gpdm_backend_op
     b->state = s; /* from here on a failure is released by gpdm_obj_backend_free -> spcl_free */
     s->fitc = fitc;
     s->jitter_rel = so.jitter_rel < 0 ? GPDM_SPARSE_JITTER_REL : so.jitter_rel;
-    if ((st = set_sizes(s, b->p, M, err)) || (st = open_device(b, s, opts, err)) ||
+    if ((st = set_sizes(s, b->p, M, so.place, err)) || (st = open_device(b, s, opts, err)) ||
         (st = get_kernels(s, err)) || (st = create_buffers(s, err)) ||
         (st = upload_constants(s, b->p, err)))
         return st;

@@ -98,6 +98,7 @@ int gpdm_cli_info_model(const char *path, int json)
     gpdm_sparse_opts so;
     gpdm_sparse_opts_init(&so, m.settings.inducing);
     gpdm_sparse_kind_parse(m.settings.sparse, &so.kind);
+    gpdm_sparse_place_parse(m.settings.inducing_place, &so.place);
     rc = sparse ? gpdm_sparse_model_terms(&m, &so, &t, &err) : gpdm_model_terms(&m, &t, &err);
     if (rc) {
         gpdm_model_free(&m);

@@ -70,6 +70,12 @@ static void usage(FILE *f)
             "                        matrix; M >= 2q+1; M >= N frames falls back to the exact\n"
             "                        objective with a note; 0: exact (default 0)\n"
             "      --sparse FORM     with --inducing: dtc (projected process, default) or fitc\n"
+            "      --inducing-placement P\n"
+            "                        with --inducing: which frames (pairs) are inducing:\n"
+            "                        even (evenly spaced in time) or spread (farthest-point\n"
+            "                        over the poses: rare poses get points, repeated cycles\n"
+            "                        few; chosen once from Y)\n"
+            "                        (default " GPDM_LEARN_INDUCING_PLACE ")\n"
             "      --backend B       objective backend: auto, ref (scalar C) or cl (OpenCL);\n"
             "                        auto (default): cl from 200 frames on when an OpenCL\n"
             "                        GPU with fp64 opens, else ref (on a CPU device the\n"
@@ -326,8 +332,8 @@ static int learn_fresh(const learn_job *job, gpdm_model *m /* OUT */, progress_c
                 job->nmot, set->q, set->lambda_spec,
                 set->use_w ? (set->w_every ? "closed-form" : "gradient") : "off", set->backend);
     if (job->verbosity > 1 && set->inducing > 0)
-        fprintf(stderr, "gpdm: sparse objective %s, M = %d inducing points per GP\n", set->sparse,
-                set->inducing);
+        fprintf(stderr, "gpdm: sparse objective %s, M = %d inducing points per GP, placed %s\n",
+                set->sparse, set->inducing, set->inducing_place);
     pc->t0 = now_s();
     return gpdm_learn_files_each(job->skels, job->motions, job->nmot, set, job->fps_given, hk,
                                  on_progress, pc, m, res, job->scale, err);
@@ -482,6 +488,7 @@ enum {
     O_PLATEAU,
     O_INDUCING,
     O_SPARSE,
+    O_INDUCING_PLACE,
     O_THREADS
 };
 
@@ -512,6 +519,7 @@ static const struct option opts[] = {{"skeleton", required_argument, 0, 'a'},
                                      {"plateau", required_argument, 0, O_PLATEAU},
                                      {"inducing", required_argument, 0, O_INDUCING},
                                      {"sparse", required_argument, 0, O_SPARSE},
+                                     {"inducing-placement", required_argument, 0, O_INDUCING_PLACE},
                                      {"threads", required_argument, 0, O_THREADS},
                                      {"quiet", no_argument, 0, 'q'},
                                      {"verbose", no_argument, 0, 'v'},
@@ -527,7 +535,7 @@ typedef struct learn_cli {
     int skel_at[MAX_MOTIONS], nskel;
     const char *mskel[MAX_MOTIONS]; /* motion i's ASF (NULL: guessed), from resolve_skeletons */
     int nmot, json, fps_given, verbosity, ckpt_every, resume, refused;
-    int iters_given, gtol_given, ftol_given, backend_given, device_given;
+    int iters_given, gtol_given, ftol_given, backend_given, device_given, place_given;
     gpdm_learn_settings set;
 } learn_cli;
 
@@ -545,6 +553,7 @@ static void note_option(int c, learn_cli *o)
     o->ftol_given |= c == O_FTOL;
     o->backend_given |= c == O_BACKEND;
     o->device_given |= c == O_DEVICE;
+    o->place_given |= c == O_INDUCING_PLACE;
 }
 
 /* --threads auto: 2 when two or more CPUs are online (the K_X side on the second), else 1. */
@@ -682,6 +691,12 @@ static int parse_opt_option(int c, const char *arg, gpdm_learn_settings *s)
         if (strcmp(arg, "dtc") && strcmp(arg, "fitc"))
             return gpdm_cli_usage_error("learn", "--sparse must be dtc or fitc, got '%s'", arg);
         snprintf(s->sparse, sizeof s->sparse, "%s", arg);
+        return GO_ON;
+    case O_INDUCING_PLACE:
+        if (strcmp(arg, "even") && strcmp(arg, "spread"))
+            return gpdm_cli_usage_error(
+                "learn", "--inducing-placement must be even or spread, got '%s'", arg);
+        snprintf(s->inducing_place, sizeof s->inducing_place, "%s", arg);
         return GO_ON;
     case O_THREADS:
         if (!strcmp(arg, "auto")) {
@@ -871,6 +886,9 @@ int gpdm_cli_learn(int argc, char **argv)
                                         o.set.inducing, o.set.q, 2 * o.set.q + 1);
         if (o.set.inducing == 0 && strcmp(o.set.sparse, "dtc"))
             return gpdm_cli_usage_error("learn", "--sparse %s needs --inducing M", o.set.sparse);
+        if (o.set.inducing == 0 && o.place_given)
+            return gpdm_cli_usage_error("learn", "--inducing-placement %s needs --inducing M",
+                                        o.set.inducing_place);
         st = resolve_skeletons(&o);
         if (st != GO_ON) return st;
     }

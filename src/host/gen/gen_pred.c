@@ -90,6 +90,7 @@ int gpdm_gen_pred_resolve(const gpdm_model *m, const gpdm_gen_pred_opts *p, gpdm
         c->o.kind = (gpdm_sparse_kind)p->kind;
     else if (m->settings.inducing > 0)
         gpdm_sparse_kind_parse(m->settings.sparse, &c->o.kind);
+    if (m->settings.inducing > 0) gpdm_sparse_place_parse(m->settings.inducing_place, &c->o.place);
     c->m_x = imin(M, Nd);
     c->m_y = imin(M, m->N);
     return GPDM_OK;
@@ -111,6 +112,7 @@ void gpdm_gen_pred_json(gpdm_json *j, const gpdm_gen_pred_choice *c)
     if (c->sparse) {
         gpdm_json_str(j, "kind", gpdm_sparse_kind_name(c->o.kind));
         gpdm_json_int(j, "inducing", c->o.M);
+        gpdm_json_str(j, "placement", gpdm_sparse_place_name(c->o.place));
     }
     gpdm_json_int(j, "pairs", c->m_x);
     gpdm_json_int(j, "frames", c->m_y);

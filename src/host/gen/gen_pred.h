@@ -30,7 +30,9 @@
  * with --inducing, else the exact one; an explicit inducing M or kind also selects the sparse
  * predictor (on an exact model too: faster sampling at large N_d); form EXACT forces the exact
  * predictor, SPARSE the sparse one (an exact model then needs inducing M). The inducing sets
- * are gpdm_sparse_index_sets', so the predictor is deterministic: m_X = min(M, N_d) pairs,
+ * are gpdm_sparse_place_sets' with the placement of a model learned with --inducing (its
+ * learn.inducing_placement: the learning's own sets; even for an old model) and evenly spaced
+ * on an exact model, so the predictor is deterministic: m_X = min(M, N_d) pairs,
  * m_Y = min(M, N) frames; the K_mm jitter floor is GPDM_SPARSE_JITTER_REL (the learning's).
  *
  * OWNERSHIP. The model is borrowed during each call; gpdm_dyn / gpdm_recon own what they get

@@ -19,6 +19,8 @@ typedef struct gpdm_backend_opts {
     int verbose;         /* 1: the backend may log set-up facts (device, build) to stderr */
     int inducing;        /* the sparse backends: inducing points per GP, M >= 1
                             (model/gpdm_sparse.h); ignored by the others */
+    int inducing_place;  /* the sparse backends: how they are placed (gpdm_sparse_place;
+                            0 = evenly spaced) */
 } gpdm_backend_opts;
 
 /* name: "ref", "cl", or "sparse" / "sparse-fitc" (the DTC / FITC inducing-point

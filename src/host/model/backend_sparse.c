@@ -42,6 +42,7 @@ int gpdm_obj_backend_sparse_create(gpdm_obj_backend *b, const gpdm_backend_opts 
     gpdm_sparse_opts so;
     gpdm_sparse_opts_init(&so, M);
     so.kind = fitc ? GPDM_SPARSE_FITC : GPDM_SPARSE_DTC;
+    so.place = (gpdm_sparse_place)opts->inducing_place;
     gpdm_sparse_work *w = calloc(1, sizeof *w);
     if (!w) return gpdm_err_set(err, GPDM_ERR_NOMEM, "out of memory for a workspace");
     b->iface = fitc ? &fitc_iface : &dtc_iface;

@@ -34,6 +34,7 @@ void gpdm_learn_settings_init(gpdm_learn_settings *s)
     s->plateau_tol = GPDM_LEARN_PLATEAU_TOL;
     s->inducing = 0;
     snprintf(s->sparse, sizeof s->sparse, "dtc");
+    snprintf(s->inducing_place, sizeof s->inducing_place, "%s", GPDM_LEARN_INDUCING_PLACE);
 }
 
 void gpdm_model_init(gpdm_model *m)

@@ -49,6 +49,10 @@
 #define GPDM_LEARN_PLATEAU_TOL           0.0
 #define GPDM_LEARN_PLATEAU_K_SUGGESTED   50
 #define GPDM_LEARN_PLATEAU_TOL_SUGGESTED 1e-3
+/* the sparse objective's placement of its inducing points (gpdm_sparse.h; spread: measured
+ * better L and reconstruction than even on one-action and many-action sets, docs/sparse.md
+ * section 12). A model learned with the exact objective records "even". */
+#define GPDM_LEARN_INDUCING_PLACE "spread"
 
 /* How learning is set up: recorded in the model for reproducibility. Strings hold what the
  * user gave (empty = the default). */
@@ -77,6 +81,8 @@ typedef struct gpdm_learn_settings {
     int inducing;                    /* sparse objective (gpdm_sparse.h): M inducing points per
                                       * GP; 0 = the exact objective (default; learn.h) */
     char sparse[8];                  /* with inducing > 0: "dtc" (default) or "fitc" */
+    char inducing_place[8];          /* how the inducing points are chosen: "even" or "spread"
+                                      * (default GPDM_LEARN_INDUCING_PLACE; gpdm_sparse.h) */
     int threads;                     /* host threads per evaluation of the "ref" backend:
                                       * 0 or 1 one (default), 2 the dynamics side on a second
                                       * (gpdm_objective.h THREADS). Not in the model file: the

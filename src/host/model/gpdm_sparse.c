@@ -45,6 +45,7 @@ void gpdm_sparse_opts_init(gpdm_sparse_opts *o, int M)
 {
     o->M = M;
     o->kind = GPDM_SPARSE_DTC;
+    o->place = GPDM_SPARSE_PLACE_EVEN;
     o->jitter_rel = GPDM_SPARSE_JITTER_REL;
 }
 
@@ -62,6 +63,10 @@ int gpdm_sparse_opts_check(const gpdm_sparse_opts *o, gpdm_err *err)
     if (o->kind != GPDM_SPARSE_DTC && o->kind != GPDM_SPARSE_FITC)
         return gpdm_err_set(err, GPDM_ERR_INVALID,
                             "sparse objective: unknown kind %d (dtc or fitc)", (int)o->kind);
+    if (o->place != GPDM_SPARSE_PLACE_EVEN && o->place != GPDM_SPARSE_PLACE_SPREAD)
+        return gpdm_err_set(err, GPDM_ERR_INVALID,
+                            "sparse objective: unknown inducing placement %d (even or spread)",
+                            (int)o->place);
     double j = eff_jitter_rel(o);
     if (!(j >= 0 && j <= 1e-2))
         return gpdm_err_set(err, GPDM_ERR_INVALID,
@@ -74,18 +79,33 @@ const char *gpdm_sparse_kind_name(gpdm_sparse_kind k)
     return k == GPDM_SPARSE_FITC ? "fitc" : "dtc";
 }
 
+/* Index of s among the n words (-1: none, or s NULL). */
+static int word_index(const char *s, const char *const *words, int n)
+{
+    for (int i = 0; s && i < n; i++)
+        if (!strcmp(s, words[i])) return i;
+    return -1;
+}
+
 int gpdm_sparse_kind_parse(const char *s, gpdm_sparse_kind *k)
 {
-    if (!s) return 0;
-    if (!strcmp(s, "dtc")) {
-        *k = GPDM_SPARSE_DTC;
-        return 1;
-    }
-    if (!strcmp(s, "fitc")) {
-        *k = GPDM_SPARSE_FITC;
-        return 1;
-    }
-    return 0;
+    static const char *const words[] = {"dtc", "fitc"}; /* in gpdm_sparse_kind order */
+    const int i = word_index(s, words, 2);
+    if (i >= 0) *k = (gpdm_sparse_kind)i;
+    return i >= 0;
+}
+
+const char *gpdm_sparse_place_name(gpdm_sparse_place pl)
+{
+    return pl == GPDM_SPARSE_PLACE_SPREAD ? "spread" : "even";
+}
+
+int gpdm_sparse_place_parse(const char *s, gpdm_sparse_place *pl)
+{
+    static const char *const words[] = {"even", "spread"}; /* in gpdm_sparse_place order */
+    const int i = word_index(s, words, 2);
+    if (i >= 0) *pl = (gpdm_sparse_place)i;
+    return i >= 0;
 }
 
 /* M (<= total) points spread over S groups of len[s] points (group s starting at off[s] in
@@ -156,6 +176,111 @@ static int index_sets(const gpdm_obj_problem *p, int M, int *iy, int *jx)
 void gpdm_sparse_index_sets(const gpdm_obj_problem *p, int M, int *iy, int *jx)
 {
     (void)index_sets(p, M, iy, jx);
+}
+
+/* ---- the spread placement (farthest-point over the poses) -------------------------------- */
+
+/* The points of one farthest-point selection: point j stands for the k frames base[j],
+ * base[j] - 1, ..., base[j] - k + 1 of Y (frames: base j, k 1; pairs of target t: base t - 1,
+ * k 2, i.e. [y_{t-1}; y_{t-2}]). */
+typedef struct place_points {
+    int n, k;
+    int *base;  /* n */
+    int *seeds; /* the first point of each sequence that has one */
+    int nseed;
+} place_points;
+
+/* Squared distance between points a and b (frame bases) over the D columns of Y. */
+static double place_dist2(const gpdm_obj_problem *p, int k, int a, int b)
+{
+    double s = 0;
+    for (int c = 0; c < p->D; c++) {
+        const double *y = p->Y + (size_t)c * (size_t)p->ldy;
+        for (int l = 0; l < k; l++) {
+            const double d = y[a - l] - y[b - l];
+            s += d * d;
+        }
+    }
+    return s;
+}
+
+/* Fills pts with the frames (pairs = 0) or the dynamics pairs (pairs = 1) of p. */
+static void place_points_fill(const gpdm_obj_problem *p, int pairs, place_points *pts)
+{
+    pts->n = pts->nseed = 0;
+    pts->k = pairs ? 2 : 1;
+    for (int s = 0; s < p->S; s++) {
+        const int end = s + 1 < p->S ? p->starts[s + 1] : p->N;
+        const int first = p->starts[s] + (pairs ? 2 : 0);
+        if (first < end) pts->seeds[pts->nseed++] = pts->n;
+        for (int t = first; t < end; t++)
+            pts->base[pts->n++] = pairs ? t - 1 : t;
+    }
+}
+
+static int cmp_int(const void *a, const void *b)
+{
+    const int x = *(const int *)a, y = *(const int *)b;
+    return (x > y) - (x < y);
+}
+
+/* m (<= pts->n) of pts by max-min distance into out, sorted; mind: n doubles of scratch (the
+ * distance of each point to the chosen ones, -1 once chosen). */
+static void place_farthest(const gpdm_obj_problem *p, const place_points *pts, int m, double *mind,
+                           int *out)
+{
+    const int n = pts->n, nseed = m >= pts->nseed ? pts->nseed : 1;
+    if (m >= n) {
+        for (int j = 0; j < n; j++)
+            out[j] = j;
+        return;
+    }
+    for (int j = 0; j < n; j++)
+        mind[j] = HUGE_VAL;
+    for (int c = 0; c < m; c++) {
+        int pick = c < nseed ? pts->seeds[c] : 0;
+        for (int j = 0; c >= nseed && j < n; j++)
+            if (mind[j] > mind[pick]) pick = j;
+        out[c] = pick;
+        mind[pick] = -1.0;
+        for (int j = 0; j < n; j++) {
+            if (mind[j] < 0) continue;
+            const double d = place_dist2(p, pts->k, pts->base[pick], pts->base[j]);
+            if (d < mind[j]) mind[j] = d;
+        }
+    }
+    qsort(out, (size_t)m, sizeof *out, cmp_int);
+}
+
+static int spread_sets(const gpdm_obj_problem *p, int M, int *iy, int *jx)
+{
+    int *ints = malloc(2 * (size_t)p->N * sizeof *ints);
+    double *mind = malloc((size_t)p->N * sizeof *mind);
+    if (!ints || !mind) {
+        free(ints);
+        free(mind);
+        return GPDM_ERR_NOMEM;
+    }
+    place_points pts = {0, 0, ints, ints + p->N, 0};
+    if (iy) {
+        place_points_fill(p, 0, &pts);
+        place_farthest(p, &pts, imin(M, pts.n), mind, iy);
+    }
+    if (jx) {
+        place_points_fill(p, 1, &pts);
+        if (pts.n > 0) place_farthest(p, &pts, imin(M, pts.n), mind, jx);
+    }
+    free(ints);
+    free(mind);
+    return GPDM_OK;
+}
+
+int gpdm_sparse_place_sets(const gpdm_obj_problem *p, int M, gpdm_sparse_place pl, int *iy,
+                           int *jx)
+{
+    if (pl == GPDM_SPARSE_PLACE_EVEN) return index_sets(p, M, iy, jx);
+    if (pl == GPDM_SPARSE_PLACE_SPREAD) return spread_sets(p, M, iy, jx);
+    return GPDM_ERR_INVALID;
 }
 
 /* ---- problem pieces shared with the exact objective (same rules, same values) ------------ */
@@ -283,7 +408,7 @@ int gpdm_sparse_work_init(gpdm_sparse_work *w, const gpdm_obj_problem *p, const 
     w->jx = w->iy + my;
     w->pair_t = w->jx + mx;
     w->cols = w->pair_t + Nd;
-    if (index_sets(p, o->M, w->iy, w->jx)) {
+    if (gpdm_sparse_place_sets(p, o->M, o->place, w->iy, w->jx)) {
         gpdm_sparse_work_free(w);
         return gpdm_err_set(err, GPDM_ERR_NOMEM, "sparse objective: out of memory");
     }

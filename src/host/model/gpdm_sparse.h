@@ -20,9 +20,10 @@
  * gpdm_obj_terms are shared with the exact objective.
  *
  * TIED INDUCING INPUTS. The inducing inputs are not parameters: Z_Y = the rows I of X and
- * Z_X = the rows J of U (the pair inputs), I and J evenly spaced index sets
- * (gpdm_sparse_index_sets), so the gradient with respect to X flows through both arguments of
- * K_nm and through K_mm. m_Y = min(M, N), m_X = min(M, N_d). With M >= N every point is an
+ * Z_X = the rows J of U (the pair inputs), I and J index sets chosen once from the problem -
+ * evenly spaced in time or spread over the poses (gpdm_sparse_place_sets: both depend on Y and
+ * the sequences only, never on theta) - so the gradient with respect to X flows through both
+ * arguments of K_nm and through K_mm. m_Y = min(M, N), m_X = min(M, N_d). With M >= N every point is an
  * inducing point, Q = K_f and L, gradient equal the exact ones (to roundoff, and to the
  * jitter below).
  *
@@ -59,20 +60,30 @@ typedef enum gpdm_sparse_kind {
     GPDM_SPARSE_FITC     /* Sigma = Q + diag(K_f - Q) + s I */
 } gpdm_sparse_kind;
 
+typedef enum gpdm_sparse_place {
+    GPDM_SPARSE_PLACE_EVEN = 0, /* evenly spaced in time (gpdm_sparse_index_sets) */
+    GPDM_SPARSE_PLACE_SPREAD    /* farthest-point over the poses (gpdm_sparse_place_sets) */
+} gpdm_sparse_place;
+
 typedef struct gpdm_sparse_opts {
-    int M;                 /* inducing points per GP, >= 1 (capped at N and N_d) */
-    gpdm_sparse_kind kind; /* DTC (default) or FITC */
+    int M;                   /* inducing points per GP, >= 1 (capped at N and N_d) */
+    gpdm_sparse_kind kind;   /* DTC (default) or FITC */
+    gpdm_sparse_place place; /* how I and J are chosen (default GPDM_SPARSE_PLACE_EVEN) */
     double jitter_rel;     /* floor on K_mm, relative to its mean diagonal, in [0, 1e-2];
                             * < 0 means GPDM_SPARSE_JITTER_REL */
 } gpdm_sparse_opts;
 
-/* M inducing points, DTC, the default jitter floor. */
+/* M inducing points, DTC, evenly spaced, the default jitter floor. */
 void gpdm_sparse_opts_init(gpdm_sparse_opts *o /* OUT */, int M);
-/* GPDM_ERR_INVALID (with a message) for M < 1, an unknown kind, a jitter floor out of range. */
+/* GPDM_ERR_INVALID (with a message) for M < 1, an unknown kind or placement, a jitter floor
+ * out of range. */
 int gpdm_sparse_opts_check(const gpdm_sparse_opts *o, gpdm_err *err);
 /* "dtc" / "fitc"; parse returns 1 and sets *k on those two words, else 0. */
 const char *gpdm_sparse_kind_name(gpdm_sparse_kind k);
 int gpdm_sparse_kind_parse(const char *s, gpdm_sparse_kind *k /* OUT */);
+/* "even" / "spread"; parse as for the kind. */
+const char *gpdm_sparse_place_name(gpdm_sparse_place pl);
+int gpdm_sparse_place_parse(const char *s, gpdm_sparse_place *pl /* OUT */);
 
 /* The inducing sets for M over problem p (sequences checked by the caller): iy = I (OUT, m_Y =
  * min(M, N) frame indices) and jx = J (OUT, m_X = min(M, N_d) dynamics-pair indices, pairs ordered
@@ -81,6 +92,21 @@ int gpdm_sparse_kind_parse(const char *s, gpdm_sparse_kind *k /* OUT */);
  * evenly inside it: start_s + floor((2j + 1) n_s / (2 m_s)), j = 0 .. m_s - 1; a sequence
  * may get none when M is smaller than S. Deterministic. Either array may be NULL. */
 void gpdm_sparse_index_sets(const gpdm_obj_problem *p, int M, int *iy /* OUT */, int *jx /* OUT */);
+
+/* The inducing sets for M over problem p by placement pl, same sizes and order as
+ * gpdm_sparse_index_sets. EVEN: gpdm_sparse_index_sets. SPREAD (docs/sparse.md section 12):
+ * deterministic farthest-point (max-min distance) selection over the training poses, so rare
+ * poses get points and repeated cycles few. I over the frames, distance |y_i - y_j| (the rows
+ * of p->Y as the objective's trace term weights them at the start, W = 1); J over the pairs,
+ * distance |[y_{t-1}; y_{t-2}] - [y_{t'-1}; y_{t'-2}]| (the pair inputs in pose space). Seeds:
+ * the first frame (first pair) of every sequence that has one when m >= S, else of sequence 0
+ * only; then repeatedly the point farthest from those chosen (ties: the lowest index); the set
+ * is returned sorted. A function of Y and the sequences alone, never of X: the learning's
+ * start, every evaluation, --resume and the sampling predictors (gen/gen_pred.c) get the same
+ * sets. m >= n gives every point. O(n m D). GPDM_ERR_NOMEM (scratch of n doubles) or
+ * GPDM_ERR_INVALID (unknown placement), without a message. Either array may be NULL. */
+int gpdm_sparse_place_sets(const gpdm_obj_problem *p, int M, gpdm_sparse_place pl,
+                           int *iy /* OUT */, int *jx /* OUT */);
 
 /* One GP's state (internal; the fields are documented in gpdm_sparse.c). */
 typedef struct gpdm_sparse_gp {
@@ -96,7 +122,7 @@ typedef struct gpdm_sparse_work {
     gpdm_sparse_kind kind;
     double jitter_rel;         /* the floor in use */
     int *starts;               /* S: copy of the problem's sequence starts */
-    int *iy, *jx;              /* m_Y frames, m_X pair indices (gpdm_sparse_index_sets) */
+    int *iy, *jx;              /* m_Y frames, m_X pair indices (gpdm_sparse_place_sets) */
     int *pair_t;               /* N_d: output frame of each dynamics pair */
     int *cols;                 /* D: scratch for gpdm_sparse_model_rms */
     double *mem;               /* one block holding every buffer below and in y, x */

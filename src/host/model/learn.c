@@ -247,6 +247,10 @@ int gpdm_learn_settings_check(const gpdm_learn_settings *s, gpdm_err *err)
                             s->inducing, 2 * s->q + 1, 2 * s->q);
     if (strcmp(s->sparse, "dtc") && strcmp(s->sparse, "fitc"))
         return gpdm_err_set(err, GPDM_ERR_INVALID, "sparse form '%s' (dtc or fitc)", s->sparse);
+    gpdm_sparse_place pl;
+    if (!gpdm_sparse_place_parse(s->inducing_place, &pl))
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "inducing placement '%s' (even or spread)",
+                            s->inducing_place);
     if (s->plateau_k < 0 || !(s->plateau_tol >= 0) || !isfinite(s->plateau_tol) ||
         (s->plateau_k > 0 && !(s->plateau_tol > 0)))
         return gpdm_err_set(err, GPDM_ERR_INVALID,
@@ -262,6 +266,7 @@ static void learn_sparse_opts(const gpdm_learn_settings *s, gpdm_sparse_opts *o)
 {
     gpdm_sparse_opts_init(o, s->inducing);
     gpdm_sparse_kind_parse(s->sparse, &o->kind);
+    gpdm_sparse_place_parse(s->inducing_place, &o->place);
 }
 
 int gpdm_learn_init(gpdm_model *m, const gpdm_skel *s, const gpdm_motion *const *motions, int n,
@@ -307,6 +312,8 @@ int gpdm_learn_init(gpdm_model *m, const gpdm_skel *s, const gpdm_motion *const 
     }
     if (rc) goto done;
     if (m->settings.inducing >= pd.N) m->settings.inducing = 0; /* M >= N: the exact L */
+    if (m->settings.inducing == 0) /* no inducing points were placed */
+        snprintf(m->settings.inducing_place, sizeof m->settings.inducing_place, "even");
     memcpy(m->Y, pd.Y, (size_t)pd.N * (size_t)pd.D * sizeof *m->Y);
     memcpy(m->starts, pd.starts, ((size_t)pd.nseq + 1) * sizeof *m->starts);
     rc = gpdm_learn_lambda_parse(set->lambda_spec, pd.D, set->q, &m->lambda, err);
@@ -631,12 +638,13 @@ static int run_setup(run_ctx *c, run_bufs *b, int n, int use_lbfgs, gpdm_err *er
     if (!b->theta || !b->g || !b->wsave || !b->opt || (c->plateau_k > 0 && !c->plateau_f) ||
         !(sparse ? (void *)c->sw : (void *)c->rms_work))
         return gpdm_err_set(err, GPDM_ERR_NOMEM, "learn: out of memory (%d parameters)", n);
-    gpdm_backend_opts bo = {set->device[0] ? set->device : NULL, 0, set->inducing};
+    gpdm_backend_opts bo = {set->device[0] ? set->device : NULL, 0, set->inducing, 0};
     int rc = GPDM_OK;
     const char *ref_name = "ref", *cl_name = "cl"; /* the exact objective's two backends */
     if (sparse) {
         gpdm_sparse_opts so;
         learn_sparse_opts(set, &so);
+        bo.inducing_place = (int)so.place;
         rc = gpdm_sparse_work_init(c->sw, c->p, &so, err);
         ref_name = so.kind == GPDM_SPARSE_FITC ? "sparse-fitc" : "sparse";
         cl_name = so.kind == GPDM_SPARSE_FITC ? "sparse-fitc-cl" : "sparse-cl";

@@ -76,13 +76,15 @@ static int build_table(gpdm_model *m, kv *tab)
     ADD_OPT("learn.plateau_tol", T_DBL, &st->plateau_tol, 1, 0, 0);
     ADD_OPT("learn.inducing", T_INT, &st->inducing, 1, 0, 0);
     ADD_OPT("learn.sparse", T_STR, st->sparse, (int)sizeof st->sparse, 0, 0);
+    ADD_OPT("learn.inducing_placement", T_STR, st->inducing_place, (int)sizeof st->inducing_place,
+            0, 0);
     return n;
 }
 #undef ADD
 #undef ADD_OPT
 
 /* What a file without an optional key was learned with: SCG, no plateau rule, the exact
- * objective. */
+ * objective, evenly spaced inducing points. */
 static void set_pre_key_values(gpdm_model *m)
 {
     snprintf(m->settings.optimizer, sizeof m->settings.optimizer, "scg");
@@ -90,6 +92,7 @@ static void set_pre_key_values(gpdm_model *m)
     m->settings.plateau_tol = 0;
     m->settings.inducing = 0;
     snprintf(m->settings.sparse, sizeof m->settings.sparse, "dtc");
+    snprintf(m->settings.inducing_place, sizeof m->settings.inducing_place, "even");
 }
 
 static const char *wmode_word(gpdm_obj_wmode w)
@@ -544,6 +547,9 @@ static int check_values(const gpdm_model *m, const loaded *ld, const char *path,
     if (strcmp(m->settings.sparse, "dtc") && strcmp(m->settings.sparse, "fitc"))
         return pfail(err, path, line_of(tab, nk, m->settings.sparse),
                      "'learn.sparse' must be dtc or fitc");
+    if (strcmp(m->settings.inducing_place, "even") && strcmp(m->settings.inducing_place, "spread"))
+        return pfail(err, path, line_of(tab, nk, m->settings.inducing_place),
+                     "'learn.inducing_placement' must be even or spread");
     if (m->codec.D != m->D)
         return pfail(err, path, ld->codec_line, "the pose codec has %d columns, D is %d",
                      m->codec.D, m->D);
