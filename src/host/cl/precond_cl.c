@@ -26,46 +26,38 @@ static void precond_cl_free(gpdm_cl_energy *e)
 /* global size: C rounded up to a multiple of 64 (the kernels check c < C) */
 static size_t chains_global(int C) { return ((size_t)C + 63) / 64 * 64; }
 
-static int enqueue_to_x(gpdm_cl_ctx *ctx, int C, int n, int kd, cl_mem L, cl_mem centre, cl_mem cc,
-                        cl_mem z, cl_mem x, gpdm_err *err)
+/* Enqueues kernel `name` of precond.cl over the chains with arguments (C, n, kd, bufs...). */
+static int launch(gpdm_cl_ctx *ctx, const char *name, int C, int n, int kd, const cl_mem *bufs,
+                  int nbufs, gpdm_err *err)
 {
     int status = GPDM_OK;
     cl_kernel k;
-    status = gpdm_cl_kernel_get(ctx, "precond.cl", NULL, "gpdm_precond_to_x", &k, err);
+    status = gpdm_cl_kernel_get(ctx, "precond.cl", NULL, name, &k, err);
     if (status) return status;
-    const cl_int cC = C, cn = n, ckd = kd;
-    GPDM_CL_TRY(clSetKernelArg(k, 0, sizeof cC, &cC));
-    GPDM_CL_TRY(clSetKernelArg(k, 1, sizeof cn, &cn));
-    GPDM_CL_TRY(clSetKernelArg(k, 2, sizeof ckd, &ckd));
-    GPDM_CL_TRY(clSetKernelArg(k, 3, sizeof L, &L));
-    GPDM_CL_TRY(clSetKernelArg(k, 4, sizeof centre, &centre));
-    GPDM_CL_TRY(clSetKernelArg(k, 5, sizeof cc, &cc));
-    GPDM_CL_TRY(clSetKernelArg(k, 6, sizeof z, &z));
-    GPDM_CL_TRY(clSetKernelArg(k, 7, sizeof x, &x));
+    const cl_int ints[3] = {C, n, kd};
+    for (int i = 0; i < 3; i++) GPDM_CL_TRY(clSetKernelArg(k, (cl_uint)i, sizeof ints[i], &ints[i]));
+    for (int i = 0; i < nbufs; i++)
+        GPDM_CL_TRY(clSetKernelArg(k, (cl_uint)(3 + i), sizeof bufs[i], &bufs[i]));
     const size_t global = chains_global(C);
     GPDM_CL_TRY(clEnqueueNDRangeKernel(ctx->queue, k, 1, NULL, &global, NULL, 0, NULL, NULL));
 fail:
     return status;
 }
 
+/* x = centre + L^-T z (gpdm_precond_to_x) */
+static int enqueue_to_x(gpdm_cl_ctx *ctx, int C, int n, int kd, cl_mem L, cl_mem centre, cl_mem cc,
+                        cl_mem z, cl_mem x, gpdm_err *err)
+{
+    const cl_mem b[5] = {L, centre, cc, z, x};
+    return launch(ctx, "gpdm_precond_to_x", C, n, kd, b, 5, err);
+}
+
+/* g = L^-1 g in place (gpdm_precond_grad) */
 static int enqueue_grad(gpdm_cl_ctx *ctx, int C, int n, int kd, cl_mem L, cl_mem cc, cl_mem g,
                         gpdm_err *err)
 {
-    int status = GPDM_OK;
-    cl_kernel k;
-    status = gpdm_cl_kernel_get(ctx, "precond.cl", NULL, "gpdm_precond_grad", &k, err);
-    if (status) return status;
-    const cl_int cC = C, cn = n, ckd = kd;
-    GPDM_CL_TRY(clSetKernelArg(k, 0, sizeof cC, &cC));
-    GPDM_CL_TRY(clSetKernelArg(k, 1, sizeof cn, &cn));
-    GPDM_CL_TRY(clSetKernelArg(k, 2, sizeof ckd, &ckd));
-    GPDM_CL_TRY(clSetKernelArg(k, 3, sizeof L, &L));
-    GPDM_CL_TRY(clSetKernelArg(k, 4, sizeof cc, &cc));
-    GPDM_CL_TRY(clSetKernelArg(k, 5, sizeof g, &g));
-    const size_t global = chains_global(C);
-    GPDM_CL_TRY(clEnqueueNDRangeKernel(ctx->queue, k, 1, NULL, &global, NULL, 0, NULL, NULL));
-fail:
-    return status;
+    const cl_mem b[3] = {L, cc, g};
+    return launch(ctx, "gpdm_precond_grad", C, n, kd, b, 3, err);
 }
 
 static int precond_cl_enqueue(gpdm_cl_energy *e, cl_mem z, cl_mem E, cl_mem grad, gpdm_err *err)
