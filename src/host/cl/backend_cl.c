@@ -161,12 +161,7 @@ static size_t round_up(size_t v, size_t m) { return (v + m - 1) / m * m; }
 /* Re-records the linalg message as "objective (cl): WHAT: message". */
 static int prefix_err(gpdm_err *err, int st, const char *what)
 {
-    if (!err) return st;
-    char tmp[512];
-    size_t n = strnlen(err->msg, sizeof tmp - 1);
-    memcpy(tmp, err->msg, n);
-    tmp[n] = '\0';
-    return gpdm_err_reset(err, st, "objective (cl): %s: %s", what, tmp);
+    return gpdm_err_prefix(err, st, "objective (cl): %s", what);
 }
 
 /* ---- enqueue helpers --------------------------------------------------------------------- */

@@ -249,11 +249,7 @@ static int trsm_rows(spcl *s, const sgp *g, cl_mem C, int back, cl_mem X, cl_mem
 /* Re-records err's message as "sparse objective (cl): WHAT: message". */
 static int prefix_err(gpdm_err *err, int st, const char *what)
 {
-    if (err) {
-        const gpdm_err inner = *err;
-        gpdm_err_reset(err, st, "sparse objective (cl): %s: %s", what, inner.msg);
-    }
-    return st;
+    return gpdm_err_prefix(err, st, "sparse objective (cl): %s", what);
 }
 
 static int all_finite(const double *v, size_t n)

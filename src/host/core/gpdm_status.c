@@ -121,6 +121,18 @@ int gpdm_err_set(gpdm_err *err, int code, const char *fmt, ...)
     return code;
 }
 
+int gpdm_err_prefix(gpdm_err *err, int code, const char *fmt, ...)
+{
+    if (!err) return code;
+    char inner[GPDM_ERR_MSG_MAX], prefix[512];
+    snprintf(inner, sizeof inner, "%s", err->msg);
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(prefix, sizeof prefix, fmt, ap);
+    va_end(ap);
+    return gpdm_err_reset(err, code, "%s: %s", prefix, inner);
+}
+
 int gpdm_err_reset(gpdm_err *err, int code, const char *fmt, ...)
 {
     if (!err) return code;

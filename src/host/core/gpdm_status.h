@@ -47,5 +47,9 @@ void gpdm_err_clear(gpdm_err *err);
 #endif
 int gpdm_err_set(gpdm_err *err, int code, const char *fmt, ...) GPDM_PRINTF(3, 4);
 int gpdm_err_reset(gpdm_err *err, int code, const char *fmt, ...) GPDM_PRINTF(3, 4);
+/* Re-records the message already in err as "PREFIX: message" (PREFIX printf-style) with
+ * code, and returns code: how a caller names what it was doing when a lower layer failed
+ * ("objective: K_Y: Cholesky failed ..."). err may be NULL. */
+int gpdm_err_prefix(gpdm_err *err, int code, const char *fmt, ...) GPDM_PRINTF(3, 4);
 
 #endif

@@ -124,10 +124,7 @@ void gpdm_gen_pred_json(gpdm_json *j, const gpdm_gen_pred_choice *c)
 /* Re-records the linalg message as "predictor: I - A'^-1 of the WHAT GP: message". */
 static int prefix_err(gpdm_err *err, int st, const char *what)
 {
-    if (!err) return st;
-    char tmp[sizeof err->msg];
-    snprintf(tmp, sizeof tmp, "%s", err->msg);
-    return gpdm_err_reset(err, st, "predictor: I - A'^-1 of the %s GP: %s", what, tmp);
+    return gpdm_err_prefix(err, st, "predictor: I - A'^-1 of the %s GP", what);
 }
 
 /* Scratch of gp_predictor for m points and d targets (doubles). */

@@ -327,12 +327,7 @@ static int work_matches(const gpdm_obj_problem *p, const gpdm_obj_work *w, gpdm_
 /* Re-records the linalg message as "objective: WHAT: message". */
 static int prefix_err(gpdm_err *err, int st, const char *what)
 {
-    if (!err) return st;
-    char tmp[512];
-    size_t n = strnlen(err->msg, sizeof tmp - 1);
-    memcpy(tmp, err->msg, n);
-    tmp[n] = '\0';
-    return gpdm_err_reset(err, st, "objective: %s: %s", what, tmp);
+    return gpdm_err_prefix(err, st, "objective: %s", what);
 }
 
 /* K_Y from X and b; factor, K_Y^-1 Y, diag(Y^T K_Y^-1 Y). *ldet = ln|K_Y|. */

@@ -450,12 +450,7 @@ static int work_matches(const gpdm_obj_problem *p, const gpdm_sparse_work *w, gp
 /* Re-records the linalg message as "sparse objective: WHAT: message". */
 static int prefix_err(gpdm_err *err, int st, const char *what)
 {
-    if (!err) return st;
-    char tmp[512];
-    size_t n = strnlen(err->msg, sizeof tmp - 1);
-    memcpy(tmp, err->msg, n);
-    tmp[n] = '\0';
-    return gpdm_err_reset(err, st, "sparse objective: %s: %s", what, tmp);
+    return gpdm_err_prefix(err, st, "sparse objective: %s", what);
 }
 
 /* From Knm, Kmm, kd (filled by the caller) and the noise s: Lm, Vt, lam, S1, Ap, ldet. */
