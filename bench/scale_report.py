@@ -4,6 +4,8 @@
 Standard library only. Every figure comes from the run's files in the work folder
 (default /tmp/scale-bench); nothing is hard-coded except the goals of issue 14 (3000
 frames in <= 3 min, 10 000 frames in <= 10 min) that the figures are set against.
+A part run on its own (SB_PARTS=...) leaves its metadata in meta.PART.txt; the header names
+each such part whose run is not the one meta.txt describes.
 
     python3 bench/scale_report.py [--work DIR] [--out DIR] [--root REPO]
 """
@@ -18,6 +20,7 @@ import subprocess
 
 GOAL_3000_S = 180.0   # issue 14: 3000 frames learned in <= 3 min
 GOAL_10000_S = 600.0  # issue 14: 10 000 frames in <= 10 min
+TENK_RUN = 'all8x3_m100'  # part all8x3: the eight clips x 3 (scripts/scale-bench)
 
 
 def read(path):
@@ -350,6 +353,28 @@ def main():
     P('- binaries: `%s` (gpdm built %s, bench/bench_objective built %s); niceness %s; data `%s`'
       % (meta.get('build', '?'), meta.get('bin_gpdm', '?'), meta.get('bin_bench_objective', '?'),
          meta.get('nice', '?'), meta.get('data', '?')))
+    if meta.get('parts'):
+        P('- parts of that run: %s' % meta['parts'])
+    # parts run on their own later (SB_PARTS=...): their own metadata
+    part_meta = {}
+    for mp in sorted(glob.glob(os.path.join(work, 'meta.*.txt'))):
+        part = os.path.basename(mp)[len('meta.'):-len('.txt')]
+        pm = kv_file(mp)
+        if pm and pm.get('start') != meta.get('start'):
+            part_meta[part] = pm
+    for part, pm in sorted(part_meta.items()):
+        pd = pm.get('dirty', '?')
+        P('- part `%s` run on its own (`SB_PARTS=%s`): %s to %s (UTC); commit `%s`%s; binaries '
+          '`%s` (gpdm built %s); niceness %s; %s iterations; load average at its start %s, at '
+          'its end %s' % (
+              part, (pm.get('parts') or part).replace(' ', ','), pm.get('start', '?'),
+              pm.get('end', '(not finished)'), pm.get('commit', '?'),
+              '' if pd in ('0', '?') else ' plus a working tree with %s changed/untracked paths' % pd,
+              pm.get('build', '?'), pm.get('bin_gpdm', '?'), pm.get('nice', '?'),
+              pm.get('iters', '?'), load_avg(pm.get('uptime_start')) or '-',
+              load_avg(pm.get('uptime_end')) or '-'))
+        if pm.get('quick') == '1':
+            P('  **SMOKE RUN (`SB_QUICK=1`) for this part - not the measurement.**')
     P('')
     for k in ('start', 'end', 'commit', 'dirty', 'bin_gpdm', 'bin_bench_objective', 'cpu', 'nproc',
               'iters', 'nice', 'quick'):
@@ -357,6 +382,13 @@ def main():
             cw.append(('meta', k, k, meta[k], ''))
     cw.append(('meta', 'load_start', 'load_1_5_15', load_avg(meta.get('uptime_start')) or '', ''))
     cw.append(('meta', 'load_end', 'load_1_5_15', load_avg(meta.get('uptime_end')) or '', ''))
+    for part, pm in sorted(part_meta.items()):
+        for k in ('start', 'end', 'parts', 'commit', 'dirty', 'build', 'bin_gpdm', 'iters', 'nice',
+                  'quick'):
+            if k in pm:
+                cw.append(('meta_' + part, k, k, pm[k], ''))
+        cw.append(('meta_' + part, 'load_start', 'load_1_5_15', load_avg(pm.get('uptime_start')) or '', ''))
+        cw.append(('meta_' + part, 'load_end', 'load_1_5_15', load_avg(pm.get('uptime_end')) or '', ''))
 
     # ---- 1. per evaluation
     P('## 1. One objective + gradient evaluation (synthetic data)')
@@ -429,7 +461,7 @@ def main():
               'walks_m100': 'b. three walks, subsample 2, M 100',
               'walks_m200': 'b. three walks, subsample 2, M 200'}
     order = [n for n in ('all8_m100', 'walks_exact', 'walks_m100', 'walks_m200') if n in runs]
-    order += sorted(n for n in runs if n not in order)
+    order += sorted(n for n in runs if n not in order and n != TENK_RUN)
     if order:
         P('Wall and CPU (user + sys) time of the whole command from `/usr/bin/time`, data '
           'reading and PCA start included; "opt s" = the optimisation time `gpdm learn` reports '
@@ -525,22 +557,100 @@ def main():
     # ---- 3. 10 000 frames
     P('## 3. 10 000 frames')
     P('')
-    P('There is no clip set of 10 000 frames here (the eight CMU clips hold %s frames at full '
-      'rate), so no learning run of that size was made. **ESTIMATE** (not a measurement): the '
-      'synthetic per-evaluation time at N 10 000 (section 1, D 50, q 3, one sequence) times the '
-      'number of evaluations run (a) made in its %s iterations.' % (
-          figs['all8_m100']['N'] if 'all8_m100' in figs else '?',
-          figs['all8_m100']['iterations'] if 'all8_m100' in figs else '?'))
+    fa = figs.get('all8_m100')
+    ft, rt = figs.get(TENK_RUN), runs.get(TENK_RUN)
+    n_a = fa['N'] if fa and fa.get('N') is not None else None
+    tenk_ok = None  # the measured goal: True / False, None where not measured
+    if rt is not None:
+        n_mot = len(re.findall(r'(?:^| )-m ', rt.get('cmd') or ''))
+        P('**Measured** (part `all8x3` of `scripts/scale-bench`): one `gpdm learn` run on the '
+          'eight clips of run (a), **each given three times** (`-m` repeated: %s sequences), '
+          'full rate, `--inducing %s --inducing-placement %s`, %s iterations. These are not '
+          '10 000 distinct frames: the run measures the time and memory of learning at N %s '
+          '(the sparse cost is O(N M^2), and a repeated frame costs as much in an evaluation '
+          'as a new one), not what a model of 10 000 distinct frames would learn or look like. '
+          'Columns as in section 2; "RMS deg (PCA start)" = the learning curve\'s first row. No '
+          'exact L / exact-predictor RMS for it: the exact view needs the N x N matrices '
+          '(%s MB each at this N, O(N^3) time), so the script skips it above `SB_EXACT_VIEW_MAX`%s.' % (
+              ft['S'] or n_mot or '?', ft['M'] or '?', ft['placement'] or '?',
+              ft['iterations'] if ft['iterations'] is not None else '?',
+              ft['N'] if ft['N'] is not None else '?',
+              fnum(ft['N'] ** 2 * 8 / 1e6, '%.0f') if ft['N'] else '?',
+              ' (`%s`)' % rt['exact_skipped'] if rt.get('exact_skipped') else ''))
+        P('')
+        P('| run | N frames (seq) | D | M | backend | iterations (stop) | evaluations | wall s | CPU s | opt s | s / eval | max RSS MB | L learned | RMS deg (as learned) | RMS deg (PCA start) | load before | load after | goal <= %.0f s (wall) |' % GOAL_10000_S)
+        P('|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|')
+        done = rt.get('exit') == 0.0 and ft['N'] is not None and ft['wall_s'] is not None
+        if done:
+            tenk_ok = ft['wall_s'] <= GOAL_10000_S and ft['N'] >= 10000
+        tenk_quick = (part_meta.get('all8x3') or meta).get('quick') == '1'
+        P('| c. the eight clips x 3, full rate, M %s | %s (%s) | %s | %s | %s | %s (%s) | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s |' % (
+            ft['M'] or '?', ft['N'] if ft['N'] is not None else '-', ft['S'] or n_mot or '-',
+            ft['D'] or '-', ft['M'] or '-',
+            re.sub(r' \(auto: [^)]*\)', ' (auto)', ft['backend'] or '-'),
+            ft['iterations'] if ft['iterations'] is not None else '-', ft['stop'] or '-',
+            ft['evals'] or '-', fnum(ft['wall_s']), fnum(ft['cpu_s']), fnum(ft['opt_s']),
+            fnum(ft['s_per_eval'], '%.4f'), fnum(ft['maxrss_mb'], '%.0f'), gsep(ft['L']),
+            fnum(ft['rms_learned'], '%.3f'), fnum(ft['rms_pca'], '%.3f'),
+            rt.get('load_before') or '-', rt.get('load_after') or '-',
+            ('**met**' if tenk_ok else '**not met**') + (' (SMOKE RUN)' if tenk_quick else '') if done else
+            'not measured: the run exited %s (%s)' % (fnum(rt.get('exit'), '%.0f'),
+                                                      rt['err_tail'][0][:120])))
+        for q, v in ft.items():
+            if v is not None:
+                cw.append(('learn', TENK_RUN, q, v if isinstance(v, str) else repr(v), ''))
+        cw.append(('learn', TENK_RUN, 'load_before', rt.get('load_before') or '', ''))
+        cw.append(('learn', TENK_RUN, 'load_after', rt.get('load_after') or '', ''))
+        P('')
+        if done:
+            share = ft['cpu_s'] / ft['wall_s'] if ft['cpu_s'] and ft['wall_s'] else None
+            if share is not None:
+                P('CPU / wall %.2f: the sparse objective runs on one thread, so below 1 the '
+                  'machine\'s other work took the rest of its core (the load averages beside '
+                  'the row); the CPU time is the figure that load does not move much.' % share)
+                P('')
+                cw.append(('learn', TENK_RUN, 'cpu_over_wall', repr(share), 'ratio'))
+            extra = []
+            if fa and fa.get('s_per_eval') and ft.get('s_per_eval') and fa.get('N'):
+                extra.append('%.1f ms of optimisation time per evaluation against run (a)\'s %.1f '
+                             'ms at N %d: x %.2f for x %.2f the frames' % (
+                                 1000 * ft['s_per_eval'], 1000 * fa['s_per_eval'], fa['N'],
+                                 ft['s_per_eval'] / fa['s_per_eval'], ft['N'] / fa['N']))
+            if fa and fa.get('cpu_s') and ft.get('cpu_s') and fa.get('evals') and ft.get('evals'):
+                ca, ct = fa['cpu_s'] / fa['evals'], ft['cpu_s'] / ft['evals']
+                extra.append('the whole command\'s CPU time per evaluation (start included), which '
+                             'the load moves less: %.1f ms against run (a)\'s %.1f ms, x %.2f' % (
+                                 1000 * ct, 1000 * ca, ct / ca))
+                cw.append(('learn', TENK_RUN, 'cpu_per_eval_vs_a', repr(ct / ca), 'ratio'))
+            if fa and fa.get('maxrss_mb') and ft.get('maxrss_mb'):
+                extra.append('max RSS %.0f MB against run (a)\'s %.0f MB (one N x N matrix of '
+                             'doubles at this N would be %.0f MB)' % (
+                                 ft['maxrss_mb'], fa['maxrss_mb'], ft['N'] ** 2 * 8 / 1e6))
+            if extra:
+                P('Beside run (a): ' + '; '.join(extra) + '.')
+                P('')
+    else:
+        P('No measured run of ~10 000 frames in %s/learn (part `all8x3`: `SB_PARTS=all8x3 bash '
+          'scripts/scale-bench`).' % work)
+        P('')
+
+    # the synthetic estimate, a cross-check beside the measurement
+    P('### Cross-check: the ESTIMATE from the synthetic per-evaluation time')
+    P('')
+    P('Not a measurement: the synthetic per-evaluation time at N 10 000 (section 1, D 50, q 3, '
+      'one sequence) times the number of evaluations run (a) (the eight clips once, %s frames) '
+      'made in its %s iterations.' % (
+          n_a if n_a is not None else '?',
+          fa['iterations'] if fa and fa.get('iterations') is not None else '?'))
     P('')
     P('The synthetic problem is one sequence of D 50, q 3; run (a) has %s sequences of D %s, '
-      'q %s, so its evaluations cost somewhat differently at the same N (the line below the '
-      'table compares the two at run (a)\'s size).' % (
-          figs['all8_m100']['S'] if 'all8_m100' in figs else '?',
-          figs['all8_m100']['D'] if 'all8_m100' in figs else '?',
+      'q %s, so its evaluations cost somewhat differently at the same N (the lines below the '
+      'table compare the two).' % (
+          fa['S'] if fa else '?', fa['D'] if fa else '?',
           (runs['all8_m100']['model'] or {}).get('q', '?') if 'all8_m100' in runs else '?'))
     P('')
     est = {}
-    ev_a = figs.get('all8_m100', {}).get('evals')
+    ev_a = fa.get('evals') if fa else None
     P('| M | ms / evaluation at N 10 000 (synthetic) | evaluations (run a) | ESTIMATE s | goal <= %.0f s |' % GOAL_10000_S)
     P('|---|---|---|---|---|')
     for r in sorted((r for r in obj_rows if r['N'] == 10000 and re.match(r'^dtc\d+$', r['backend'])),
@@ -548,18 +658,17 @@ def main():
         M = int(r['backend'][3:])
         e_s = r['median_ms'] * ev_a / 1000.0 if ev_a else None
         est[M] = e_s
-        P('| %d%s | %.1f | %s | %s | %s |' % (M, ' (run a\'s M)' if M == figs.get('all8_m100', {}).get('M') else '',
+        P('| %d%s | %.1f | %s | %s | %s |' % (M, ' (run a\'s M)' if fa and M == fa.get('M') else '',
                                              r['median_ms'], ev_a or '-', fnum(e_s, '%.0f'),
                                              '-' if e_s is None else ('met (estimate)' if e_s <= GOAL_10000_S else 'not met (estimate)')))
         if e_s is not None:
             cw.append(('estimate', 'N10000_dtc%d' % M, 'seconds_estimate', repr(e_s), 's'))
     P('')
-    fa = figs.get('all8_m100')
     lin = None
     if fa and fa.get('wall_s') and fa.get('N'):
         lin = fa['wall_s'] * 10000.0 / fa['N']
-        P('Cross-check, also an ESTIMATE: run (a)\'s wall time scaled linearly in N (the sparse '
-          'cost is O(N M^2)) to 10 000 frames: %.0f s wall (CPU %s s).' % (
+        P('Also an ESTIMATE: run (a)\'s wall time scaled linearly in N (the sparse cost is '
+          'O(N M^2)) to 10 000 frames: %.0f s wall (CPU %s s).' % (
               lin, fnum(fa['cpu_s'] * 10000.0 / fa['N'], '%.0f') if fa.get('cpu_s') else '-'))
         cw.append(('estimate', 'N10000_linear_from_a', 'wall_seconds_estimate', repr(lin), 's'))
         # synthetic vs real per-evaluation
@@ -569,6 +678,18 @@ def main():
             P('Run (a) spent %.1f ms of optimisation time per evaluation at N %d (learning curve '
               'and progress included); the synthetic dtc%d evaluation at N %d takes %.1f ms.' % (
                   1000 * fa['s_per_eval'], fa['N'], fa['M'], near['N'], near['median_ms']))
+        if ft and tenk_ok is not None and ft.get('N'):
+            lin_t = fa['wall_s'] * ft['N'] / fa['N']
+            e_t = est.get(ft['M'])
+            P('Against the measurement (run c, N %d): run (a) scaled linearly to N %d gives %.0f s '
+              'wall, measured %.0f s wall, %.0f s CPU (x %.2f wall, x %.2f CPU)%s.' % (
+                  ft['N'], ft['N'], lin_t, ft['wall_s'], ft['cpu_s'], ft['wall_s'] / lin_t,
+                  ft['cpu_s'] / lin_t,
+                  '; the synthetic ESTIMATE at N 10 000, M %d: %.0f s (measured / estimate x %.2f '
+                  'wall, x %.2f CPU, at %d against 10 000 frames)' % (
+                      ft['M'], e_t, ft['wall_s'] / e_t, ft['cpu_s'] / e_t, ft['N'])
+                  if e_t else ''))
+            cw.append(('estimate', 'N%d_linear_from_a' % ft['N'], 'wall_seconds_estimate', repr(lin_t), 's'))
     P('')
 
     # ---- goals
@@ -590,13 +711,25 @@ def main():
             figs['walks_exact']['N']))
     else:
         P('| sparse beside the exact model where it fits | run (b) missing | not measured |')
-    if fa and fa.get('M') in est and est[fa['M']] is not None:
-        e_s = est[fa['M']]
-        P('| 10 000 frames in <= 10 min | ESTIMATE: %.0f s (M %d; no 10 000-frame data here) | %s |' % (
+    e_s = est.get(fa['M']) if fa else None
+    if tenk_ok is not None:
+        P('| 10 000 frames in <= 10 min | run (c), the eight clips x 3 (repeats, not 10 000 distinct frames): N %s, M %s, %s iterations: %.1f s wall, %s s CPU, max RSS %s MB%s | %s (measured) |' % (
+            ft['N'], ft['M'], ft['iterations'], ft['wall_s'], fnum(ft['cpu_s']),
+            fnum(ft['maxrss_mb'], '%.0f'),
+            '; cross-check ESTIMATE %.0f s' % e_s if e_s is not None else '',
+            ('met' if tenk_ok else 'not met') + (' - SMOKE RUN' if tenk_quick else '')))
+        cw.append(('goal', '10000_frames_10min', 'met', '1' if tenk_ok else '0', ''))
+    elif rt is not None:
+        P('| 10 000 frames in <= 10 min | run (c), the eight clips x 3, failed (exit %s)%s | not measured |' % (
+            fnum(rt.get('exit'), '%.0f'),
+            '; ESTIMATE %.0f s (M %d)' % (e_s, fa['M']) if e_s is not None else ''))
+    elif e_s is not None:
+        P('| 10 000 frames in <= 10 min | ESTIMATE only: %.0f s (M %d; part all8x3 not run) | %s |' % (
             e_s, fa['M'], 'met (estimate only)' if e_s <= GOAL_10000_S else 'not met (estimate only)'))
-        cw.append(('goal', '10000_frames_10min_estimate', 'met', '1' if e_s <= GOAL_10000_S else '0', ''))
     else:
-        P('| 10 000 frames in <= 10 min | no estimate (section 1 N 10 000 or run (a) missing) | not measured |')
+        P('| 10 000 frames in <= 10 min | no run (c) and no estimate | not measured |')
+    if e_s is not None:
+        cw.append(('goal', '10000_frames_10min_estimate', 'met', '1' if e_s <= GOAL_10000_S else '0', ''))
     P('')
 
     # ---- commands
@@ -610,7 +743,8 @@ def main():
         P(line.replace(meta.get('data', '\0'), '$GPDM_DATA_DIR'))
     P('```')
     P('')
-    fails = [n for n in order if runs[n].get('exit') not in (None, 0.0)]
+    fails = [n for n in order + ([TENK_RUN] if TENK_RUN in runs else [])
+             if runs[n].get('exit') not in (None, 0.0)]
     fails += [k for k, v in obj_meta.items() if isinstance(v, dict) and v.get('exit') not in (None, 0.0)]
     if fails:
         P('Runs that exited non-zero: %s (see their .err files in %s).' % (', '.join(fails), work))
