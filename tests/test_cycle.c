@@ -6,7 +6,8 @@
  * cycle of about 1.1 s) and kick 10_03 (not cyclic) - the test reads the pose data only, so
  * a few learning iterations suffice -, the training start equal to the training latents
  * along gpdm_cycle_next, and smoothing that keeps constant and linear deviations and damps
- * an alternating one by the exact kernel sum. */
+ * an alternating one by the exact kernel sum; and gpdm_cycle_find equal to the rule written
+ * out plainly (every pair, exact spreads) on a model of four sequences. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -217,9 +218,105 @@ static void test_smooth(void)
           "smooth: q > 64 refused");
 }
 
+/* The rule of cycle.h written out as plainly as it reads - every pair, the exact two-pass
+ * spread of each candidate, model frames throughout - against gpdm_cycle_find (which reads a
+ * row-major copy and screens candidates by prefix sums): the same loop, gap and cover to the
+ * bit, on a model of several sequences (offsets, a stand-still, noise, a walk-like loop). */
+static double ref_d2(const gpdm_model *m, int a, int b)
+{
+    double s = 0;
+    for (int j = 0; j < m->D; j++) {
+        const double t = m->Y[a + (size_t)j * m->N] - m->Y[b + (size_t)j * m->N];
+        s += t * t;
+    }
+    return s;
+}
+static double ref_spread(const gpdm_model *m, int lo, int hi)
+{
+    double ss = 0;
+    for (int j = 0; j < m->D; j++) {
+        const double *y = m->Y + (size_t)j * m->N;
+        double mu = 0, v = 0;
+        for (int i = lo; i < hi; i++) mu += y[i];
+        mu /= (hi - lo);
+        for (int i = lo; i < hi; i++) v += (y[i] - mu) * (y[i] - mu);
+        ss += v;
+    }
+    return sqrt(ss / (hi - lo));
+}
+static int cmp_d(const void *a, const void *b)
+{
+    const double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+static void ref_cycle(const gpdm_model *m, int seq, double ft, int *ls, int *le, double *gap,
+                      double *cover)
+{
+    const int lo = m->starts[seq], hi = m->starts[seq + 1], minp = (int)ceil(0.4 / ft);
+    *ls = *le = -1;
+    *gap = INFINITY;
+    *cover = 0;
+    if (hi - lo < minp + 2) return;
+    const int n = hi - lo - 1;
+    double *d = malloc(sizeof *d * (size_t)n), best = INFINITY;
+    for (int i = 0; i < n; i++) d[i] = sqrt(ref_d2(m, lo + i, lo + i + 1));
+    qsort(d, (size_t)n, sizeof *d, cmp_d);
+    const double step = n % 2 ? d[n / 2] : 0.5 * (d[n / 2 - 1] + d[n / 2]);
+    free(d);
+    const double whole = ref_spread(m, lo, hi);
+    for (int j = lo + minp + 1; j < hi; j++)
+        for (int i = lo + 1; i <= j - minp; i++) {
+            const double g2 = 0.5 * (ref_d2(m, i, j) + ref_d2(m, i - 1, j - 1));
+            if (!(g2 < best) || ref_spread(m, i, j) / whole < GPDM_CYCLE_COVER) continue;
+            best = g2, *ls = i, *le = j, *cover = ref_spread(m, i, j) / whole;
+        }
+    if (*le >= 0) *gap = sqrt(best) / step;
+}
+
+static void test_against_rule(void)
+{
+    const int len[4] = {150, 97, 260, 61}, D = 7;
+    int N = 0;
+    for (int s = 0; s < 4; s++) N += len[s];
+    gpdm_model m;
+    gpdm_model_init(&m);
+    gpdm_err err;
+    if (!CHECK(gpdm_model_alloc(&m, N, D, 2, 4, 1, &err) == 0, "alloc: %s", err.msg)) return;
+    unsigned u = 12345;
+    for (int s = 0, t0 = 0; s < 4; t0 += len[s++]) {
+        m.starts[s] = t0;
+        for (int t = 0; t < len[s]; t++)
+            for (int j = 0; j < D; j++) {
+                u = u * 1103515245u + 12345u;
+                const double noise = 1e-2 * ((double)(u >> 8) / (1 << 24) - 0.5);
+                const double ph = 2 * M_PI * t / (37.0 + 9 * s) + j;
+                /* sequence 2 stands still for 90 frames first (segments that close but do
+                 * not move), sequence 3 drifts away (no loop) */
+                double v = s == 2 && t < 90 ? 0.3 : sin(ph) * (1 + 0.3 * j) + 10 * (j == 1);
+                if (s == 3) v += 0.05 * t;
+                m.Y[t0 + t + (size_t)j * N] = v + noise;
+            }
+    }
+    m.starts[4] = N;
+    for (int s = 0; s < 4; s++) {
+        gpdm_cycle c;
+        int ls, le;
+        double gap, cover;
+        ref_cycle(&m, s, 1.0 / 60, &ls, &le, &gap, &cover);
+        if (!CHECK(gpdm_cycle_find(&m, s, 1.0 / 60, &c, &err) == 0, "rule %d: %s", s, err.msg))
+            continue;
+        CHECK(c.loop_start == ls && c.loop_end == le, "sequence %d: loop %d..%d, the rule's %d..%d",
+              s, c.loop_start, c.loop_end, ls, le);
+        CHECK(c.gap_steps == gap && c.cover == cover, "sequence %d: gap %.17g cover %.17g, the "
+              "rule's %.17g %.17g", s, c.gap_steps, c.cover, gap, cover);
+    }
+    gpdm_model_free(&m);
+}
+
 int main(void)
 {
     test_synthetic();
+    test_against_rule();
     test_smooth();
     struct stat sb;
     if (stat(test_data("cmu/10_03.amc"), &sb) == 0 && stat(test_data("cmu/07_01.amc"), &sb) == 0)
