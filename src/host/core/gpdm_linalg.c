@@ -8,6 +8,7 @@
 #include <math.h>
 #include <stddef.h>
 
+#include <cblas.h>
 #include <lapacke.h>
 
 #define IDX(i, j, ld) ((size_t)(i) + (size_t)(j) * (size_t)(ld))
@@ -89,8 +90,33 @@ int gpdm_linalg_chol_solve(int n, int nrhs, const double *l, int ldl, double *b,
     return GPDM_OK;
 }
 
-int gpdm_linalg_chol_inverse(int n, const double *l, int ldl, double *inv, int ldinv,
-                             gpdm_err *err)
+/* In-place inverse of the lower triangle of a (n x n, ld lda), recursively (dpotri's dtrtri
+ * in OpenBLAS is unblocked below a few hundred rows, a dtrmv per column: this form takes
+ * 0.4x its time at n 130, 0.5x at 316): with
+ * L = [A 0; B C], L^-1 = [A^-1 0; -C^-1 B A^-1  C^-1], the off-diagonal block by two level-3
+ * dtrmm, the diagonal blocks of at most TRI_LEAF rows by dtrtri. Returns dtrtri's info (> 0:
+ * a zero diagonal entry, the row counted from the top of a). */
+#define TRI_LEAF 16
+static lapack_int tri_inverse_rec(int n, double *a, int lda)
+{
+    if (n <= TRI_LEAF) return LAPACKE_dtrtri_work(LAPACK_COL_MAJOR, 'L', 'N', n, a, lda);
+    const int n1 = n / 2, n2 = n - n1;
+    double *a11 = a, *a21 = a + n1, *a22 = a + IDX(n1, n1, lda);
+    lapack_int info = tri_inverse_rec(n1, a11, lda);
+    if (info) return info;
+    info = tri_inverse_rec(n2, a22, lda);
+    if (info) return info + n1;
+    cblas_dtrmm(CblasColMajor, CblasRight, CblasLower, CblasNoTrans, CblasNonUnit, n2, n1, -1.0,
+                a11, lda, a21, lda);
+    cblas_dtrmm(CblasColMajor, CblasLeft, CblasLower, CblasNoTrans, CblasNonUnit, n2, n1, 1.0,
+                a22, lda, a21, lda);
+    return 0;
+}
+
+/* The two inverses: blocked 0 = dpotri, 1 = tri_inverse_rec + dlauum (the lower triangle
+ * only unless full). */
+static int chol_inverse(int n, const double *l, int ldl, double *inv, int ldinv, int blocked,
+                        int full, gpdm_err *err)
 {
     if (n < 0 || ldl < (n > 1 ? n : 1) || ldinv < (n > 1 ? n : 1))
         return gpdm_err_set(err, GPDM_ERR_INVALID, "gpdm_linalg_chol_inverse: bad size");
@@ -101,11 +127,29 @@ int gpdm_linalg_chol_inverse(int n, const double *l, int ldl, double *inv, int l
     if (inv != l)
         for (int j = 0; j < n; j++)
             for (int i = j; i < n; i++) inv[IDX(i, j, ldinv)] = l[IDX(i, j, ldl)];
-    lapack_int info = LAPACKE_dpotri_work(LAPACK_COL_MAJOR, 'L', n, inv, ldinv);
+    lapack_int info;
+    if (blocked) {
+        info = tri_inverse_rec(n, inv, ldinv);
+        if (info == 0) info = LAPACKE_dlauum_work(LAPACK_COL_MAJOR, 'L', n, inv, ldinv);
+    } else {
+        info = LAPACKE_dpotri_work(LAPACK_COL_MAJOR, 'L', n, inv, ldinv);
+    }
     if (info != 0)
         return gpdm_err_set(err, GPDM_ERR_NUMERIC, "LAPACKE_dpotri: info %d", (int)info);
-    gpdm_linalg_sym_fill_upper(n, inv, ldinv);
+    if (full) gpdm_linalg_sym_fill_upper(n, inv, ldinv);
     return GPDM_OK;
+}
+
+int gpdm_linalg_chol_inverse(int n, const double *l, int ldl, double *inv, int ldinv,
+                             gpdm_err *err)
+{
+    return chol_inverse(n, l, ldl, inv, ldinv, 0, 1, err);
+}
+
+int gpdm_linalg_chol_inverse_lower(int n, const double *l, int ldl, double *inv, int ldinv,
+                                   gpdm_err *err)
+{
+    return chol_inverse(n, l, ldl, inv, ldinv, 1, 0, err);
 }
 
 double gpdm_linalg_chol_logdet(int n, const double *l, int ldl)

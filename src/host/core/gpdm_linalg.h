@@ -47,6 +47,13 @@ int gpdm_linalg_chol_solve(int n, int nrhs, const double *l, int ldl, double *b,
 int gpdm_linalg_chol_inverse(int n, const double *l, int ldl, double *inv /* OUT */,
                              int ldinv, gpdm_err *err);
 
+/* The same inverse's LOWER triangle (with the diagonal) only; the strict upper triangle of
+ * inv is left as it was. Recursive blocked triangular inverse (level-3 dtrmm) then dlauum
+ * instead of dpotri: equal to gpdm_linalg_chol_inverse to rounding, 0.5x its time at n 130
+ * and 0.65x at 316 (OpenBLAS 0.3.21, Zen). Same statuses. */
+int gpdm_linalg_chol_inverse_lower(int n, const double *l, int ldl, double *inv /* OUT */,
+                                   int ldinv, gpdm_err *err);
+
 /* ln|A| = 2 sum_i ln L_ii from the lower factor. */
 double gpdm_linalg_chol_logdet(int n, const double *l, int ldl);
 

@@ -56,6 +56,14 @@ int gpdm_obj_backend_set_threads(gpdm_obj_backend *b, int n)
     return 1;
 }
 
+const double *gpdm_obj_backend_solved_y(const gpdm_obj_backend *b, const double *theta, int *ld,
+                                        double *jitter_y)
+{
+    if (b && b->iface && !strcmp(b->iface->name, "ref"))
+        return gpdm_obj_backend_ref_solved_y(b, theta, ld, jitter_y);
+    return NULL;
+}
+
 int gpdm_obj_backend_cpu_device(const gpdm_obj_backend *b) { return b ? b->cpu_device : 0; }
 
 void gpdm_obj_backend_free(gpdm_obj_backend **bp)

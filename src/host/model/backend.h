@@ -47,6 +47,13 @@ void gpdm_obj_backend_jitter(const gpdm_obj_backend *b, double *jy, double *jx);
  * every other backend, one. Returns the count in effect (1 or 2). Any time between
  * evaluations. */
 int gpdm_obj_backend_set_threads(gpdm_obj_backend *b, int n);
+/* K_Y^-1 Y (N x D, leading dimension *ld; K_Y with the jitter *jitter_y its factorisation
+ * needed) as the last evaluation computed it, when that evaluation succeeded at exactly theta
+ * (bitwise) and the backend keeps it ("ref"); NULL otherwise (the other backends, a failed
+ * evaluation, another point): then compute it. Valid until the next evaluation. ld, jitter_y
+ * may be NULL. The learning curve's RMS reads it (gpdm_model_recon_rms_solved). */
+const double *gpdm_obj_backend_solved_y(const gpdm_obj_backend *b, const double *theta,
+                                        int *ld /* OUT */, double *jitter_y /* OUT */);
 /* 1 when b is "cl" or a sparse OpenCL backend on a CPU OpenCL device (PoCL), else 0: what
  * the "auto" choice of learn.h needs to know. */
 int gpdm_obj_backend_cpu_device(const gpdm_obj_backend *b);

@@ -26,6 +26,9 @@ int gpdm_obj_backend_ref_create(gpdm_obj_backend *b, const gpdm_backend_opts *op
 int gpdm_obj_backend_cl_create(gpdm_obj_backend *b, const gpdm_backend_opts *opts, gpdm_err *err);
 /* backend_ref.c: gpdm_obj_backend_set_threads for "ref". */
 int gpdm_obj_backend_ref_set_threads(gpdm_obj_backend *b, int n);
+/* backend_ref.c: gpdm_obj_backend_solved_y for "ref". */
+const double *gpdm_obj_backend_ref_solved_y(const gpdm_obj_backend *b, const double *theta,
+                                            int *ld, double *jitter_y);
 /* backend_sparse.c: fitc 0 = "sparse" (DTC), 1 = "sparse-fitc". */
 int gpdm_obj_backend_sparse_create(gpdm_obj_backend *b, const gpdm_backend_opts *opts, int fitc,
                                    gpdm_err *err);

@@ -223,6 +223,22 @@ static int is_angle_col(const gpdm_model *m, int j)
            (m->codec.col_role[j] == GPDM_POSE_ROOT_ROT || m->codec.col_role[j] == GPDM_POSE_ANGLE);
 }
 
+/* (noise + jitter) * sqrt(sum B^2 / (N na)) over B (N na values; B NULL: sum given as ssq),
+ * noise = 1 / b3 clamped as the objective uses it. */
+static int rms_of(const double *B, double ssq, int N, int na, double b3, double jit, double *rms,
+                  gpdm_err *err)
+{
+    double s = ssq;
+    if (B) {
+        s = 0;
+        for (size_t k = 0; k < (size_t)N * na; k++) s += B[k] * B[k];
+    }
+    b3 = fmin(fmax(b3, GPDM_OBJ_HYP_MIN), GPDM_OBJ_HYP_MAX);
+    *rms = (1.0 / b3 + jit) * sqrt(s / ((double)N * na));
+    if (!isfinite(*rms)) return gpdm_err_set(err, GPDM_ERR_NUMERIC, "recon rms: not finite");
+    return GPDM_OK;
+}
+
 size_t gpdm_model_recon_rms_work_size(const gpdm_model *m)
 {
     if (!m || m->N < 1 || m->D < 1) return 0;
@@ -258,15 +274,28 @@ int gpdm_model_recon_rms(const gpdm_model *m, double *work, double *rms, gpdm_er
                 memcpy(B + (size_t)a++ * N, m->Y + (size_t)j * N, (size_t)N * sizeof *B);
         rc = gpdm_linalg_chol_solve(N, na, K, N, B, N, err);
     }
-    if (!rc) {
-        double s = 0;
-        for (size_t k = 0; k < (size_t)N * na; k++)
-            s += B[k] * B[k];
-        *rms = (1.0 / b[2] + jit) * sqrt(s / ((double)N * na));
-        if (!isfinite(*rms)) rc = gpdm_err_set(err, GPDM_ERR_NUMERIC, "recon rms: not finite");
-    }
+    if (!rc) rc = rms_of(B, N, N, na, b[2], jit, rms, err);
     free(own);
     return rc;
+}
+
+int gpdm_model_recon_rms_solved(const gpdm_model *m, const double *By, int ldb, double jitter,
+                                double *rms, gpdm_err *err)
+{
+    if (!m || m->N < 1 || m->D < 1 || !By || ldb < m->N || !rms)
+        return gpdm_err_set(err, GPDM_ERR_INVALID, "recon rms: bad arguments");
+    const int N = m->N, D = m->D;
+    int na = 0;
+    for (int j = 0; j < D; j++)
+        if (is_angle_col(m, j)) na++;
+    const int all = na == 0;
+    double s = 0;
+    for (int j = 0; j < D; j++) {
+        if (!all && !is_angle_col(m, j)) continue;
+        const double *c = By + (size_t)j * (size_t)ldb;
+        for (int i = 0; i < N; i++) s += c[i] * c[i];
+    }
+    return rms_of(NULL, s, N, all ? D : na, m->b[2], jitter, rms, err);
 }
 
 static int all_finite(const double *v, size_t n)

@@ -158,6 +158,11 @@ int gpdm_model_reconstruct(const gpdm_model *m, const double *Xq, int T, double 
  * here) or gpdm_model_recon_rms_work_size(m) doubles. */
 size_t gpdm_model_recon_rms_work_size(const gpdm_model *m);
 int gpdm_model_recon_rms(const gpdm_model *m, double *work, double *rms /* OUT */, gpdm_err *err);
+/* The same RMS from a K_Y^-1 Y already at hand (By: N x D, ld ldb, of K_Y = K + (1/b3 +
+ * jitter) I at the model's X and b, e.g. an evaluation's, gpdm_obj_backend_solved_y): no
+ * factorisation. Equal to gpdm_model_recon_rms to rounding (the same sum, column by column). */
+int gpdm_model_recon_rms_solved(const gpdm_model *m, const double *By, int ldb, double jitter,
+                                double *rms /* OUT */, gpdm_err *err);
 
 /* Structural consistency (sizes, sequences, finite positive hyperparameters, codec D, every
  * value finite). GPDM_ERR_INVALID with a message. */

@@ -330,6 +330,16 @@ static int prefix_err(gpdm_err *err, int st, const char *what)
     return gpdm_err_prefix(err, st, "objective: %s", what);
 }
 
+/* ---- the kernels' exponentials ---------------------------------------------------------- *
+ * v[i] = scale * exp(v[i]) over a contiguous run of arguments (-b2/2 r^2), libm's exp: K_X
+ * must equal gen_dyn.c's bit for bit (test_gen_energy), and a vectorised exp for K_Y alone
+ * (tried: 5-10 % per evaluation at N 130, bench/README.md) moves the learned trajectory at
+ * rounding level. */
+static void exp_scaled(int n, double *v, double scale)
+{
+    for (int i = 0; i < n; i++) v[i] = scale * exp(v[i]);
+}
+
 /* K_Y from X and b; factor, K_Y^-1 Y, diag(Y^T K_Y^-1 Y). *ldet = ln|K_Y|. */
 static int build_ky(const gpdm_obj_problem *p, const double *X, const double b[3],
                     gpdm_obj_work *w, double *ldet, gpdm_err *err)
@@ -337,19 +347,22 @@ static int build_ky(const gpdm_obj_problem *p, const double *X, const double b[3
     const int N = p->N, D = p->D, q = p->q;
     const double b1 = b[0], hb2 = 0.5 * b[1], noise = 1.0 / b[2];
     double *K = w->Ky, *R = w->Ry;
-    for (int j = 0; j < N; j++) {
-        R[IDX(j, j, N)] = b1;
-        K[IDX(j, j, N)] = b1 + noise;
-        for (int i = j + 1; i < N; i++) {
-            double r2 = 0.0;
-            for (int d = 0; d < q; d++) {
-                double df = X[IDX(i, d, N)] - X[IDX(j, d, N)];
-                r2 += df * df;
+    for (int j = 0; j < N; j++) { /* column j of the lower triangles, then row j of K's upper */
+        double *rc = R + IDX(0, j, N), *kc = K + IDX(0, j, N);
+        rc[j] = b1;
+        kc[j] = b1 + noise;
+        for (int i = j + 1; i < N; i++) rc[i] = 0.0; /* r^2, d outermost (contiguous in i) */
+        for (int d = 0; d < q; d++) {
+            const double *xd = X + IDX(0, d, N);
+            const double xj = xd[j];
+            for (int i = j + 1; i < N; i++) {
+                double df = xd[i] - xj;
+                rc[i] += df * df;
             }
-            double k = b1 * exp(-hb2 * r2);
-            R[IDX(i, j, N)] = R[IDX(j, i, N)] = k;
-            K[IDX(i, j, N)] = K[IDX(j, i, N)] = k;
         }
+        for (int i = j + 1; i < N; i++) rc[i] = -hb2 * rc[i];
+        exp_scaled(N - j - 1, rc + j + 1, b1);
+        for (int i = j + 1; i < N; i++) kc[i] = K[IDX(j, i, N)] = rc[i];
     }
     int st = gpdm_linalg_chol(N, K, N, GPDM_LINALG_JITTER_MAX_REL, w->scratch, &w->jitter_y,
                               err);
@@ -399,7 +412,7 @@ static int y_grad(const gpdm_obj_problem *p, const gpdm_obj_layout *lay, const d
 {
     const int N = p->N, D = p->D, q = p->q;
     double *G = w->Gy, *R = w->Ry, *gX = grad;
-    int st = gpdm_linalg_chol_inverse(N, w->Ky, N, G, N, err);
+    int st = gpdm_linalg_chol_inverse_lower(N, w->Ky, N, G, N, err);
     if (st) return st;
     for (int k = 0; k < D; k++) {
         double wk = w->wv[k];
@@ -409,29 +422,41 @@ static int y_grad(const gpdm_obj_problem *p, const gpdm_obj_layout *lay, const d
     }
     /* G_Y = D/2 K^-1 - 1/2 (K^-1 Y W)(K^-1 Y W)^T, lower triangle */
     cblas_dsyrk(CblasColMajor, CblasLower, CblasNoTrans, N, D, -0.5, w->BWy, N, 0.5 * D, G, N);
+    /* dL/dx_i = sum_j c_ij (x_i - x_j), c_ij = -2 b2 G_ij K_rbf,ij (i != j): gX += P X with
+     * P = diag(row sums of C) - C, which overwrites G's lower triangle (one dsymm) */
     const double b2 = h->b[1];
     double sumM = 0.0, sumMr = 0.0, trG = 0.0;
+    double *rs = w->scratch, *r2 = w->BWy; /* BWy is spent (dsyrk above): a column of r^2 */
+    memset(rs, 0, (size_t)N * sizeof *rs);
     for (int j = 0; j < N; j++) {
         double gjj = G[IDX(j, j, N)];
         trG += gjj;
         sumM += gjj * R[IDX(j, j, N)];
-        for (int i = j + 1; i < N; i++) {
-            double m = G[IDX(i, j, N)] * R[IDX(i, j, N)];
-            double r2 = 0.0;
-            for (int d = 0; d < q; d++) {
-                double df = X[IDX(i, d, N)] - X[IDX(j, d, N)];
-                r2 += df * df;
-            }
-            sumM += 2.0 * m;
-            sumMr += 2.0 * m * r2;
-            double c = -2.0 * b2 * m;
-            for (int d = 0; d < q; d++) {
-                double df = c * (X[IDX(i, d, N)] - X[IDX(j, d, N)]);
-                gX[IDX(i, d, N)] += df;
-                gX[IDX(j, d, N)] -= df;
+        for (int i = j + 1; i < N; i++) r2[i] = 0.0;
+        for (int d = 0; d < q; d++) {
+            const double *xd = X + IDX(0, d, N);
+            const double xj = xd[j];
+            for (int i = j + 1; i < N; i++) {
+                double df = xd[i] - xj;
+                r2[i] += df * df;
             }
         }
+        double *gc = G + IDX(0, j, N);
+        const double *rc = R + IDX(0, j, N);
+        double rsj = 0.0;
+        for (int i = j + 1; i < N; i++) {
+            double m = gc[i] * rc[i];
+            sumM += 2.0 * m;
+            sumMr += 2.0 * m * r2[i];
+            double c = -2.0 * b2 * m;
+            gc[i] = -c;
+            rs[i] += c;
+            rsj += c;
+        }
+        rs[j] += rsj;
     }
+    for (int j = 0; j < N; j++) G[IDX(j, j, N)] = rs[j];
+    cblas_dsymm(CblasColMajor, CblasLeft, CblasLower, N, q, 1.0, G, N, X, N, 1.0, gX, N);
     double gb[3] = {sumM + 1.0, -0.5 * b2 * sumMr + 1.0, -trG / h->b[2] + 1.0};
     for (int j = 0; j < 3; j++)
         if (lay->ib[j] >= 0) grad[lay->ib[j]] = h->act_b[j] * gb[j];
@@ -465,18 +490,25 @@ static void x_pairs(const gpdm_obj_problem *p, const double *X, gpdm_obj_work *w
 static void build_kx(int Nd, int q2, const double *U, const double a[4], double *K, double *R)
 {
     const double a1 = a[0], a2 = a[1], a3 = a[2], a4 = a[3];
-    for (int j = 0; j < Nd; j++) {
-        for (int i = j; i < Nd; i++) {
-            double r2 = 0.0, dot = 0.0;
-            for (int d = 0; d < q2; d++) {
-                double ui = U[IDX(i, d, Nd)], uj = U[IDX(j, d, Nd)];
-                r2 += (ui - uj) * (ui - uj);
-                dot += ui * uj;
+    for (int j = 0; j < Nd; j++) { /* column j of the lower triangles, then row j of K's upper */
+        double *rc = R + IDX(0, j, Nd), *kc = K + IDX(0, j, Nd);
+        for (int i = j; i < Nd; i++) rc[i] = kc[i] = 0.0; /* r^2, u_i.u_j: d outermost */
+        for (int d = 0; d < q2; d++) {
+            const double *ud = U + IDX(0, d, Nd);
+            const double uj = ud[j];
+            for (int i = j; i < Nd; i++) {
+                double ui = ud[i];
+                rc[i] += (ui - uj) * (ui - uj);
+                kc[i] += ui * uj;
             }
-            double k = a1 * exp(-0.5 * a2 * r2);
-            R[IDX(i, j, Nd)] = R[IDX(j, i, Nd)] = k;
-            K[IDX(i, j, Nd)] = K[IDX(j, i, Nd)] = k + a3 * dot + (i == j ? 1.0 / a4 : 0.0);
         }
+        for (int i = j; i < Nd; i++) {
+            rc[i] = -0.5 * a2 * rc[i];
+            kc[i] = a3 * kc[i];
+        }
+        exp_scaled(Nd - j, rc + j, a1); /* libm: gen_dyn.c builds K_X bit-identically */
+        kc[j] = rc[j] + kc[j] + 1.0 / a4;
+        for (int i = j + 1; i < Nd; i++) kc[i] = K[IDX(j, i, Nd)] = rc[i] + kc[i];
     }
 }
 
@@ -504,41 +536,56 @@ static int x_terms(const gpdm_obj_problem *p, gpdm_obj_work *w, gpdm_obj_terms *
 }
 
 /* Contracts G_X (lower triangle, Nd x Nd) with the kernel's derivatives over the inputs U:
- * dL/dU into dU (zeroed here) and the sums the a gradients need,
- * s = {sum G.*K_rbf, sum G.*K_rbf.*r^2, sum G.*(U U^T), trace G}. */
-static void x_contract(int Nd, int q2, const double *U, const double *G, const double *R,
-                       double a2, double a3, double *dU, double s[4])
+ * dL/dU into dU and the sums the a gradients need,
+ * s = {sum G.*K_rbf, sum G.*K_rbf.*r^2, sum G.*(U U^T), trace G}.
+ * dL/du_i = sum_j c_ij (u_i - u_j) + 2 a3 G_ij u_j with c_ij = -2 a2 G_ij K_rbf,ij (i != j),
+ * i.e. dU = P U with P = 2 a3 G - C + diag(row sums of C): P (lower triangle) overwrites G
+ * and one dsymm forms the product. scratch: Nd doubles (the row sums). */
+static void x_contract(int Nd, int q2, const double *U, double *G, const double *R, double a2,
+                       double a3, double *dU, double *scratch, double s[4])
 {
-    memset(dU, 0, (size_t)Nd * (size_t)q2 * sizeof(double));
+    double *rs = scratch, *r2 = dU; /* dU is free until the product: a column of r^2 */
+    memset(rs, 0, (size_t)Nd * sizeof *rs);
     double sumM = 0.0, sumMr = 0.0, sumGL = 0.0, trG = 0.0;
     for (int j = 0; j < Nd; j++) {
         double gjj = G[IDX(j, j, Nd)], dj = 0.0;
         for (int d = 0; d < q2; d++) {
             double uj = U[IDX(j, d, Nd)];
             dj += uj * uj;
-            dU[IDX(j, d, Nd)] += 2.0 * gjj * a3 * uj;
         }
         trG += gjj;
         sumM += gjj * R[IDX(j, j, Nd)];
         sumGL += gjj * dj;
-        for (int i = j + 1; i < Nd; i++) {
-            double g = G[IDX(i, j, Nd)];
-            double m = g * R[IDX(i, j, Nd)];
-            double r2 = 0.0, dot = 0.0;
-            double cr = -2.0 * a2 * m, cl = 2.0 * a3 * g;
-            for (int d = 0; d < q2; d++) {
-                double ui = U[IDX(i, d, Nd)], uj = U[IDX(j, d, Nd)];
-                double df = ui - uj;
-                r2 += df * df;
-                dot += ui * uj;
-                dU[IDX(i, d, Nd)] += cr * df + cl * uj;
-                dU[IDX(j, d, Nd)] += -cr * df + cl * ui;
+        /* r^2 and u_i.u_j of the column, d outermost (contiguous in i) */
+        double *dot = r2 + Nd;
+        for (int i = j + 1; i < Nd; i++) r2[i] = dot[i] = 0.0;
+        for (int d = 0; d < q2; d++) {
+            const double *ud = U + IDX(0, d, Nd);
+            const double uj = ud[j];
+            for (int i = j + 1; i < Nd; i++) {
+                double df = ud[i] - uj;
+                r2[i] += df * df;
+                dot[i] += ud[i] * uj;
             }
-            sumM += 2.0 * m;
-            sumMr += 2.0 * m * r2;
-            sumGL += 2.0 * g * dot;
         }
+        double *gc = G + IDX(0, j, Nd);
+        const double *rc = R + IDX(0, j, Nd);
+        double rsj = 0.0;
+        for (int i = j + 1; i < Nd; i++) {
+            double g = gc[i];
+            double m = g * rc[i];
+            double c = -2.0 * a2 * m;
+            sumM += 2.0 * m;
+            sumMr += 2.0 * m * r2[i];
+            sumGL += 2.0 * g * dot[i];
+            gc[i] = 2.0 * a3 * g - c;
+            rs[i] += c;
+            rsj += c;
+        }
+        rs[j] += rsj;
     }
+    for (int j = 0; j < Nd; j++) G[IDX(j, j, Nd)] = 2.0 * a3 * G[IDX(j, j, Nd)] + rs[j];
+    cblas_dsymm(CblasColMajor, CblasLeft, CblasLower, Nd, q2, 1.0, G, Nd, U, Nd, 0.0, dU, Nd);
     s[0] = sumM;
     s[1] = sumMr;
     s[2] = sumGL;
@@ -554,13 +601,13 @@ static int x_grad(const gpdm_obj_problem *p, const hyp *h, gpdm_obj_work *w, dou
     const int q = p->q, Nd = w->Nd, q2 = 2 * q;
     const double lambda = p->lambda, a2 = h->a[1], a3 = h->a[2], a4 = h->a[3];
     double *G = w->Gx, *dU = w->dU;
-    int st = gpdm_linalg_chol_inverse(Nd, w->Kx, Nd, G, Nd, err);
+    int st = gpdm_linalg_chol_inverse_lower(Nd, w->Kx, Nd, G, Nd, err);
     if (st) return st;
     /* G_X = lambda (q/2 K^-1 - 1/2 B B^T), lower triangle */
     cblas_dsyrk(CblasColMajor, CblasLower, CblasNoTrans, Nd, q, -0.5 * lambda, w->Bx, Nd,
                 0.5 * q * lambda, G, Nd);
     double s[4];
-    x_contract(Nd, q2, w->U, G, w->Rx, a2, a3, dU, s);
+    x_contract(Nd, q2, w->U, G, w->Rx, a2, a3, dU, w->scratch_x, s);
     ga[0] = s[0] + 1.0;
     ga[1] = -0.5 * a2 * s[1] + 1.0;
     ga[2] = a3 * s[2] + 1.0;

@@ -154,7 +154,9 @@ typedef struct gpdm_obj_work {
     int N, D, q, S, Nd;     /* sizes it was built for */
     int *pair_t;            /* Nd: output frame t of each dynamics pair */
     double *mem;            /* one block holding every buffer below */
-    double *Ky, *Gy, *Ry;   /* N x N: factor of K_Y, inverse then dL/dK_Y, RBF part */
+    double *Ky, *Gy, *Ry;   /* N x N: factor of K_Y, inverse then dL/dK_Y then the gradient
+                             * contraction's matrix, RBF part (Gy, Ry: lower triangle and
+                             * diagonal only) */
     double *By, *BWy, *cy;  /* N x D: K_Y^-1 Y, K_Y^-1 Y W; D: diag(Y^T K_Y^-1 Y) */
     double *Kx, *Gx, *Rx;   /* Nd x Nd, same roles for K_X */
     double *U, *Xo, *Bx;    /* Nd x 2q inputs, Nd x q outputs, K_X^-1 X_out */

@@ -425,13 +425,21 @@ static int create_auto(const gpdm_obj_problem *p, const gpdm_backend_opts *bo,
 }
 
 /* Reconstruction RMS at theta (the optimiser's best point), recomputed only when the best f
- * changed since the last time (a rejected step leaves the point as it was). -1: failed. */
+ * changed since the last time (a rejected step leaves the point as it was). When the
+ * backend's last evaluation was at theta (the usual case: an accepted trial step is the last
+ * point evaluated) its K_Y^-1 Y gives it without a factorisation; else it is computed. -1:
+ * failed. */
 static double curve_rms(run_ctx *c, const double *theta, double f)
 {
     if (c->rms_f == f && c->rms != -2) return c->rms;
     gpdm_model_set_theta(c->m, c->p, theta);
-    double r;
-    int rc = c->sw ? gpdm_sparse_model_rms(c->m, c->sw, &r, NULL)
+    double r, jy = 0;
+    int ld = 0, rc;
+    const double *By = c->sw ? NULL : gpdm_obj_backend_solved_y(c->be, theta, &ld, &jy);
+    if (By)
+        rc = gpdm_model_recon_rms_solved(c->m, By, ld, jy, &r, NULL);
+    else
+        rc = c->sw ? gpdm_sparse_model_rms(c->m, c->sw, &r, NULL)
                    : gpdm_model_recon_rms(c->m, c->rms_work, &r, NULL);
     c->rms = rc == GPDM_OK ? r : -1;
     c->rms_f = f;
