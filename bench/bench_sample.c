@@ -41,7 +41,9 @@ static void usage(void)
             "usage: bench_sample --model FILE [--chains 8] [--T 120] [--warmup 10] [--iters 10]\n"
             "                    [--leapfrog 10] [--reps 2] [--backends ref,cl] [--device SPEC]\n"
             "                    [--no-write] [--csv] [--no-dgemm] [--mode joint|markov]\n"
-            "                    [--pool P] [--tau T] [--precond off|laplace]\n");
+            "                    [--pool P] [--tau T] [--precond off|laplace]\n"
+            "                    [--predictor auto|exact|sparse] [--inducing M]\n"
+            "  --predictor, --inducing: as gpdm sample's (default auto: gen/gen_pred.h SELECTION)\n");
 }
 
 /* Removes what gpdm_sample_write put into dir, then dir. */
@@ -67,7 +69,8 @@ int main(int argc, char **argv)
 {
     const char *model = NULL, *device = NULL;
     int C = 8, T = 120, warmup = 10, iters = 10, L = 10, reps = 2, csv = 0, dgemm = 1, write = 1;
-    int use[2] = {1, 1}, pool = 0, precond = GPDM_SAMPLE_PRECOND_OFF;
+    int use[2] = {1, 1}, pool = 0, precond = GPDM_SAMPLE_PRECOND_OFF, inducing = 0;
+    gpdm_gen_pred_form pform = GPDM_GEN_PRED_AUTO;
     gpdm_dyn_mode mode = GPDM_DYN_JOINT;
     double tau = 1;
     for (int i = 1; i < argc; i++) {
@@ -103,6 +106,11 @@ int main(int argc, char **argv)
             i++;
         } else if (!strcmp(a, "--precond") && v && (!strcmp(v, "off") || !strcmp(v, "laplace"))) {
             precond = !strcmp(v, "laplace") ? GPDM_SAMPLE_PRECOND_LAPLACE : GPDM_SAMPLE_PRECOND_OFF;
+            i++;
+        } else if (!strcmp(a, "--inducing") && v && gpdm_parse_int(v, &lv) && lv >= 0 &&
+                   lv <= 1000000) {
+            inducing = (int)lv, i++; /* 0: the model's own predictor */
+        } else if (!strcmp(a, "--predictor") && v && gpdm_gen_pred_form_parse(v, &pform)) {
             i++;
         } else if (!strcmp(a, "--no-write")) {
             write = 0;
@@ -163,6 +171,8 @@ int main(int argc, char **argv)
         gpdm_sample_settings_init(&s);
         s.chains = C, s.frames = T, s.warmup = warmup, s.iters = iters, s.leapfrog = L;
         s.mode = mode, s.pool = pool, s.tau = tau, s.precond = precond;
+        s.predictor.form = pform;
+        if (inducing > 0) s.predictor.inducing = inducing;
         s.backend = be ? GPDM_SAMPLE_CL : GPDM_SAMPLE_REF;
         if (device) snprintf(s.device, sizeof s.device, "%s", device);
         gpdm_sample_result res;
@@ -193,7 +203,11 @@ int main(int argc, char **argv)
         gpdm_bench_stats st;
         gpdm_bench_stats_compute(samples, reps, &st);
         const long calls = res.hmc.energy_calls;
-        const double fl = (double)calls * gpdm_gen_cl_flops(Nd, m.q, T, C, s.mode);
+        /* the flop model at the predictor's size (m_x pairs: N_d exact, M sparse) */
+        const int npred = res.predictor.m_x > 0 ? res.predictor.m_x : Nd;
+        const double fl = (double)calls * gpdm_gen_cl_flops(npred, m.q, T, C, s.mode);
+        char pred[160];
+        gpdm_gen_pred_describe(&res.predictor, pred, sizeof pred);
         const double g = res.t_hmc > 0 ? fl / res.t_hmc * 1e-9 : NAN;
         const double mspc = calls > 0 ? 1e3 * res.t_hmc / calls : NAN;
         /* ESS of the log density (bulk, over all chains' kept draws) per second of the whole
@@ -207,10 +221,10 @@ int main(int argc, char **argv)
                 res.t_write, calls, mspc, g, 100 * g / peak, res.hmc.mean_accept,
                 res.ess_bulk_logp, res.rhat_logp, essps, be && isfinite(ref_med) ? "" : "\n");
         if (be && isfinite(ref_med)) fprintf(out, "  ref/cl %.2fx\n", ref_med / st.median);
-        fprintf(out, "#   %s: %s\n", be ? "cl" : "ref", res.backend_desc);
+        fprintf(out, "#   %s: %s; predictor %s\n", be ? "cl" : "ref", res.backend_desc, pred);
         if (csv) {
-            char desc[320];
-            snprintf(desc, sizeof desc, "%s", res.backend_desc);
+            char desc[sizeof res.backend_desc + sizeof pred + 16];
+            snprintf(desc, sizeof desc, "%s; predictor %s", res.backend_desc, pred);
             for (char *p = desc; *p; p++)
                 if (*p == ',' || *p == '"') *p = ';';
             gpdm_bench_csv_row(stdout,

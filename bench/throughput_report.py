@@ -101,8 +101,17 @@ def main():
          "density over all chains' kept draws. Quality: issue 12's measures (gpdm quality) at 60 fps; "
          "at 30 fps for the GenMM comparison.", ""]
     for clip in sorted(set(r["clip"] for r in rows)):
-        L += ["## %s" % clip, "",
-              "| system | config | agents | frames | chain evals | sampling s | wall s | ESS/s | "
+        full = clip.endswith("-full")
+        title = ("%s at full rate (120 fps; N_d >= 200, so the defaults sample with the sparse predictor, "
+                 "gen/gen_pred.h AUTO RULE)" % clip[:-5]) if full else clip
+        L += ["## %s" % title, ""]
+        if full:
+            L += ["The model learned without --subsample (as `gpdm learn` does by default). `-exact` rows: "
+                  "the same settings with `--predictor exact` (the paper's predictor over all N_d pairs, "
+                  "what the defaults ran before the AUTO RULE); ratios in the sampling column are against "
+                  "them. No `before` crowd here (each agent warming up alone on the exact joint energy: "
+                  "~15 min at this size); its ESS is in the table below. Quality at 60 fps (`--fps 60`).", ""]
+        L += ["| system | config | agents | frames | chain evals | sampling s | wall s | ESS/s | "
               "nearest cm | jitter x | skate x | pairwise cm mean / min | coverage | 30 fps: nearest / jitter / skate / pairwise |",
               "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
         base = next((r for r in rows if r["clip"] == clip and r["config"] == "before"), None)
@@ -111,8 +120,12 @@ def main():
                 continue
             q6, q3 = r["q60"], r["q30"]
             spd = ""
-            if base and r is not base and base.get("sample_s") and r.get("sample_s") and r["agents"] == base["agents"]:
-                spd = " (%.1fx)" % (base["sample_s"] / r["sample_s"])
+            b = base
+            if full:  # against the same settings on the exact predictor
+                ex = r["config"] if r["config"].endswith("-exact") else r["config"] + "-exact"
+                b = next((x for x in rows if x["clip"] == clip and x["config"] == ex and x["agents"] == r["agents"]), None)
+            if b and r is not b and b.get("sample_s") and r.get("sample_s") and r["agents"] == b["agents"]:
+                spd = " (%.1fx)" % (b["sample_s"] / r["sample_s"])
             L.append("| %s | %s | %d | %s | %s | %s%s | %s | %s | %s | %s | %s | %s / %s | %s | %s / %s / %s / %s |" % (
                 "gpdm-crowd" if r["system"] == "ours" else "GenMM", r["config"], r["agents"],
                 num(r.get("frames"), "%d"), num(r.get("evals"), "%d"), num(r.get("sample_s"), "%.1f"), spd,
@@ -125,7 +138,8 @@ def main():
             L += ["", "ESS per second, defaults (10 iterations) / before: %.1fx (%.2f vs %.2f)." % (
                 bk["ess_s"] / base["ess_s"], bk["ess_s"], base["ess_s"])]
         ess = {}
-        for cfg in ("before", "defaults", "laplace"):
+        cfgs = ("before", "defaults-exact", "defaults") if full else ("before", "defaults", "laplace")
+        for cfg in cfgs:
             try:
                 with open(os.path.join(a.work, "ess", "%s-%s.csv" % (clip, cfg))) as f:
                     rr = [r for r in csv.DictReader(l for l in f if not l.startswith("#"))]
@@ -139,12 +153,16 @@ def main():
                   "| config | warm-up | energy calls | seconds | accept | ESS (bulk, log density) | "
                   "R-hat | ESS/s | worst coordinate R-hat | smallest coordinate ESS |",
                   "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
-            for cfg in ("before", "defaults", "laplace"):
+            label = {"laplace": "laplace (tau 1, --precond laplace)",
+                     "before": "before (joint, exact predictor, tau 1)" if full else "before",
+                     "defaults-exact": "defaults, --predictor exact",
+                     "defaults": "defaults (sparse predictor, M 100: AUTO RULE)" if full else "defaults"}
+            for cfg in cfgs:
                 r = ess.get(cfg)
                 if not r:
                     continue
                 L.append("| %s | %s | %s | %s | %s | %s | %s | %s | %s | %s |" % (
-                    cfg + (" (tau 1, --precond laplace)" if cfg == "laplace" else ""), r["warmup"],
+                    label.get(cfg, cfg), r["warmup"],
                     r["energy_calls"], num(float(r["median_s"]), "%.1f"),
                     num(float(r["mean_accept"])), num(float(r["ess_bulk_logp"]), "%.1f"),
                     num(float(r["rhat_logp"])), num(float(r["ess_bulk_logp_per_s"])),
@@ -153,6 +171,10 @@ def main():
                 b0, d0 = float(ess["before"]["ess_bulk_logp_per_s"]), float(ess["defaults"]["ess_bulk_logp_per_s"])
                 if b0 > 0 and d0 == d0:
                     L += ["", "ESS per second of the log density, defaults / before: **%.1fx** (goal of issue 13: 10x)." % (d0 / b0)]
+                if full and "defaults-exact" in ess and b0 > 0:
+                    e0 = float(ess["defaults-exact"]["ess_bulk_logp_per_s"])
+                    L += ["", "Of that, the pooled markov warm-up on the exact predictor: %.1fx; the sparse "
+                          "predictor on top: %.1fx." % (e0 / b0, d0 / e0 if e0 > 0 else float("nan"))]
             if "laplace" in ess:
                 L += ["", "The log density's ESS is a local figure here: it is set by the stiff directions, "
                       "which equilibrate at once, while the coordinates do not mix (worst R-hat); the "

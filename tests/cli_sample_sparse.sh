@@ -5,6 +5,9 @@
 #   predictor by default: files written and valid, sample.json / crowd.json record
 #   "predictor" {form sparse, kind, inducing, pairs, frames}, the summary line names it; the
 #   same seed twice gives identical files; --predictor exact on it runs the exact predictor;
+# - an exact model with N_d >= 200 (07_01 at full rate) samples with the sparse dtc predictor
+#   over N_d / 2 spread points by default (gen_pred.h AUTO RULE, rule "auto", named in the
+#   summary), --predictor exact and --inducing M override it;
 # - an exact model samples exactly by default, and with --predictor sparse --inducing M,
 #   --inducing M alone, or --sparse fitc --inducing M sparsely (crowd too);
 # - gpdm info of the sparse model prints the sparse L's terms (no N x N matrix);
@@ -73,6 +76,39 @@ grep -q "^gpdm: wrote 3 motion(s) to $T/a (.*; predictor sparse dtc, M 20 (20 pa
   && pred "$T/f/sample.json" settings sparse dtc 25 25 25 && ok || { bad "--predictor sparse --inducing 25"; cat "$T/e"; }
 "$GPDM" sample "$T/x.gpdm" -o "$T/g" "${S[@]}" --inducing 100 -q 2>"$T/e" \
   && pred "$T/g/sample.json" settings sparse dtc 100 77 79 && ok || { bad "--inducing 100 alone (capped)"; cat "$T/e"; }
+
+# --- the AUTO RULE (gen_pred.h): an exact model with >= 200 dynamics pairs samples sparsely ---
+# (07_01 at full rate: N 316, N_d 314; a few iterations are enough for the rule)
+"$GPDM" learn -a "$D/cmu/07.asf" -m "$D/cmu/07_01.amc" --iters 3 -q -o "$T/big.gpdm" \
+  || { echo "FAIL: full-rate learn"; exit 1; }
+# rule FILE.json KEY FORM [M PAIRS FRAMES RULE]
+rule() {
+  python3 - "$@" <<'PY'
+import json, sys
+path, key, form = sys.argv[1:4]
+p = json.load(open(path))[key]["predictor"]
+assert p["form"] == form, p
+if form == "sparse":
+    m, pairs, frames, rule = int(sys.argv[4]), int(sys.argv[5]), int(sys.argv[6]), sys.argv[7]
+    assert p["kind"] == "dtc" and p["inducing"] == m and p["pairs"] == pairs and p["frames"] == frames, p
+    assert p["rule"] == rule, p
+    if rule == "auto":
+        assert p["placement"] == "spread", p
+else:
+    assert "inducing" not in p and "rule" not in p and p["pairs"] == 314 and p["frames"] == 316, p
+PY
+}
+"$GPDM" sample "$T/big.gpdm" -o "$T/ba" "${S[@]}" 2>"$T/e" && valid "$T/ba" 3 \
+  && rule "$T/ba/sample.json" settings sparse 157 157 157 auto && ok \
+  || { bad "N_d 314 exact model: sparse M 157 by the AUTO RULE"; cat "$T/e"; }
+grep -q "predictor sparse dtc, M 157 (157 pairs, 157 frames; auto: 314 pairs >= 200, M = N_d / 2);" "$T/e" && ok \
+  || { bad "summary names the AUTO RULE"; tail -1 "$T/e"; }
+"$GPDM" sample "$T/big.gpdm" -o "$T/bx" "${S[@]}" --predictor exact -q 2>"$T/e" \
+  && rule "$T/bx/sample.json" settings exact && ok || { bad "--predictor exact overrides the AUTO RULE"; cat "$T/e"; }
+"$GPDM" sample "$T/big.gpdm" -o "$T/bm" "${S[@]}" --inducing 60 -q 2>"$T/e" \
+  && rule "$T/bm/sample.json" settings sparse 60 60 60 asked && ok || { bad "--inducing 60 beats the rule's M"; cat "$T/e"; }
+cmp -s "$T/ba/chain_001.bvh" "$T/bx/chain_001.bvh" && bad "the AUTO RULE's motions equal the exact predictor's" || ok
+rule "$T/a/sample.json" settings sparse 20 20 20 model && ok || bad "a sparse model's own predictor: rule model"
 
 # --- crowds ---
 C=(-n 4 -T 30 --preset fast --no-previews -q)

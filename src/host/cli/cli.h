@@ -65,7 +65,10 @@ int gpdm_cli_parse_predictor(const char *cmd, int c, const char *arg, gpdm_gen_p
 #define GPDM_CLI_PREDICTOR_HELP(PAD) /* PAD: spaces that align it with the command's help */ \
     "      --predictor P     " PAD "predictors of the dynamics and the poses: auto (default: the\n" \
     "                        " PAD "model's own - a model learned with --inducing M samples with its\n" \
-    "                        " PAD "sparse predictor, same M and kind; otherwise exact), exact\n" \
+    "                        " PAD "sparse predictor, same M and kind; an exact model with fewer\n" \
+    "                        " PAD "than 200 dynamics pairs exactly, from 200 on with the sparse\n" \
+    "                        " PAD "dtc predictor over half its pairs, placed by the poses: the\n" \
+    "                        " PAD "same crowds, ~2-3x faster, docs/sparse.md section 13), exact\n" \
     "                        " PAD "(over every training frame, the paper's form: N x N matrices)\n" \
     "                        " PAD "or sparse (over inducing points: docs/sparse.md, \"Sampling\n" \
     "                        " PAD "from a sparse model\")\n" \

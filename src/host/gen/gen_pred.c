@@ -70,12 +70,17 @@ int gpdm_gen_pred_resolve(const gpdm_model *m, const gpdm_gen_pred_opts *p, gpdm
     const int asked = p->inducing > 0 || p->kind != GPDM_GEN_PRED_KIND_MODEL;
     c->sparse = p->form == GPDM_GEN_PRED_SPARSE ||
                 (p->form == GPDM_GEN_PRED_AUTO && (asked || m->settings.inducing > 0));
+    c->by_rule = p->form == GPDM_GEN_PRED_AUTO && !c->sparse && Nd >= GPDM_GEN_PRED_AUTO_MIN_PAIRS;
+    if (c->by_rule) c->sparse = 1;
+    c->nd = Nd;
     if (!c->sparse) {
         c->m_x = Nd;
         c->m_y = m->N;
         return GPDM_OK;
     }
-    const int M = p->inducing > 0 ? p->inducing : m->settings.inducing;
+    const int M = c->by_rule ? (Nd + GPDM_GEN_PRED_AUTO_SHARE - 1) / GPDM_GEN_PRED_AUTO_SHARE
+                             : p->inducing > 0 ? p->inducing : m->settings.inducing;
+    c->from_model = !c->by_rule && p->inducing <= 0;
     if (M < 1)
         return gpdm_err_set(err, GPDM_ERR_INVALID,
                             "predictor: the model was learned with the exact objective: a sparse "
@@ -91,6 +96,7 @@ int gpdm_gen_pred_resolve(const gpdm_model *m, const gpdm_gen_pred_opts *p, gpdm
     else if (m->settings.inducing > 0)
         gpdm_sparse_kind_parse(m->settings.sparse, &c->o.kind);
     if (m->settings.inducing > 0) gpdm_sparse_place_parse(m->settings.inducing_place, &c->o.place);
+    if (c->by_rule) c->o.place = GPDM_SPARSE_PLACE_SPREAD;
     c->m_x = imin(M, Nd);
     c->m_y = imin(M, m->N);
     return GPDM_OK;
@@ -98,7 +104,11 @@ int gpdm_gen_pred_resolve(const gpdm_model *m, const gpdm_gen_pred_opts *p, gpdm
 
 void gpdm_gen_pred_describe(const gpdm_gen_pred_choice *c, char *buf, size_t n)
 {
-    if (c->sparse)
+    if (c->sparse && c->by_rule)
+        snprintf(buf, n, "sparse %s, M %d (%d pairs, %d frames; auto: %d pairs >= %d, M = N_d / %d)",
+                 gpdm_sparse_kind_name(c->o.kind), c->o.M, c->m_x, c->m_y, c->nd,
+                 GPDM_GEN_PRED_AUTO_MIN_PAIRS, GPDM_GEN_PRED_AUTO_SHARE);
+    else if (c->sparse)
         snprintf(buf, n, "sparse %s, M %d (%d pairs, %d frames)", gpdm_sparse_kind_name(c->o.kind),
                  c->o.M, c->m_x, c->m_y);
     else
@@ -113,6 +123,7 @@ void gpdm_gen_pred_json(gpdm_json *j, const gpdm_gen_pred_choice *c)
         gpdm_json_str(j, "kind", gpdm_sparse_kind_name(c->o.kind));
         gpdm_json_int(j, "inducing", c->o.M);
         gpdm_json_str(j, "placement", gpdm_sparse_place_name(c->o.place));
+        gpdm_json_str(j, "rule", c->by_rule ? "auto" : c->from_model ? "model" : "asked");
     }
     gpdm_json_int(j, "pairs", c->m_x);
     gpdm_json_int(j, "frames", c->m_y);

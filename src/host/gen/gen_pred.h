@@ -27,7 +27,12 @@
  *
  * SELECTION (gpdm_gen_pred_resolve): form AUTO (the default) takes the model's own - the
  * sparse predictor with the model's learn.inducing M and learn.sparse kind when it was learned
- * with --inducing, else the exact one; an explicit inducing M or kind also selects the sparse
+ * with --inducing; on an exact model the exact one below GPDM_GEN_PRED_AUTO_MIN_PAIRS dynamics
+ * pairs and from there on the sparse dtc one over M = ceil(N_d / 2) points placed by the
+ * poses (spread) - the AUTO RULE: on the eight CMU clips at full rate the crowds' quality
+ * measures equal the exact predictor's and sampling is ~2-3x faster, while 100 evenly spaced
+ * points ruin a long varied clip (docs/sparse.md section 13); an explicit inducing M or kind
+ * also selects the sparse
  * predictor (on an exact model too: faster sampling at large N_d); form EXACT forces the exact
  * predictor, SPARSE the sparse one (an exact model then needs inducing M). The inducing sets
  * are gpdm_sparse_place_sets' with the placement of a model learned with --inducing (its
@@ -63,9 +68,17 @@ typedef struct gpdm_gen_pred_opts {
     int kind;                /* GPDM_GEN_PRED_KIND_MODEL (default) or a gpdm_sparse_kind */
 } gpdm_gen_pred_opts;
 
+/* The AUTO RULE (SELECTION): an exact model with at least this many dynamics pairs samples
+ * with the sparse dtc predictor over ceil(N_d / GPDM_GEN_PRED_AUTO_SHARE) spread points. */
+#define GPDM_GEN_PRED_AUTO_MIN_PAIRS 200
+#define GPDM_GEN_PRED_AUTO_SHARE 2
+
 /* What runs (gpdm_gen_pred_resolve). */
 typedef struct gpdm_gen_pred_choice {
     int sparse;         /* 0: exact; 1: sparse with o */
+    int by_rule;        /* 1: sparse by the AUTO RULE on an exact model */
+    int from_model;     /* 1: sparse with the model's own learn.inducing M */
+    int nd;             /* the model's dynamics pairs N_d */
     gpdm_sparse_opts o; /* M, kind, the jitter floor (sparse only) */
     int m_x, m_y;       /* predictor points: dynamics pairs, pose frames */
 } gpdm_gen_pred_choice;
@@ -81,13 +94,14 @@ int gpdm_gen_pred_opts_check(const gpdm_gen_pred_opts *p, gpdm_err *err);
  * dimensions, the learning's rule). */
 int gpdm_gen_pred_resolve(const gpdm_model *m, const gpdm_gen_pred_opts *p,
                           gpdm_gen_pred_choice *c /* OUT */, gpdm_err *err);
-/* One line (no newline) into buf: "exact (314 pairs, 316 frames)" or "sparse dtc, M 50 (50
- * pairs, 50 frames)". */
+/* One line (no newline) into buf: "exact (314 pairs, 316 frames)", "sparse dtc, M 50 (50
+ * pairs, 50 frames)" or, by the AUTO RULE, "sparse dtc, M 157 (157 pairs, 157 frames; auto:
+ * 314 pairs >= 200, M = N_d / 2)". */
 void gpdm_gen_pred_describe(const gpdm_gen_pred_choice *c, char *buf, size_t n);
 
 /* The choice as the JSON member "predictor" of an open object (sample.json, crowd.json):
- * {"form": "exact" | "sparse", ["kind": "dtc" | "fitc", "inducing": M,] "pairs": m_x,
- * "frames": m_y}. */
+ * {"form": "exact" | "sparse", ["kind": "dtc" | "fitc", "inducing": M, "placement": P,
+ * "rule": "auto" (by the AUTO RULE) | "model" | "asked",] "pairs": m_x, "frames": m_y}. */
 struct gpdm_json;
 void gpdm_gen_pred_json(struct gpdm_json *j, const gpdm_gen_pred_choice *c);
 
