@@ -156,17 +156,27 @@ def main():
             label = {"laplace": "laplace (tau 1, --precond laplace)",
                      "before": "before (joint, exact predictor, tau 1)" if full else "before",
                      "defaults-exact": "defaults, --predictor exact",
-                     "defaults": "defaults (sparse predictor, M 100: AUTO RULE)" if full else "defaults"}
+                     "defaults": "defaults (sparse predictor, M = N_d / 2: AUTO RULE)" if full else "defaults"}
+            stuck = []
             for cfg in cfgs:
                 r = ess.get(cfg)
                 if not r:
                     continue
+                undef = not math.isfinite(float(r["ess_bulk_logp"]))
+                if undef:
+                    stuck.append(label.get(cfg, cfg))
                 L.append("| %s | %s | %s | %s | %s | %s | %s | %s | %s | %s |" % (
                     label.get(cfg, cfg), r["warmup"],
                     r["energy_calls"], num(float(r["median_s"]), "%.1f"),
-                    num(float(r["mean_accept"])), num(float(r["ess_bulk_logp"]), "%.1f"),
+                    num(float(r["mean_accept"])),
+                    "undefined" if undef else num(float(r["ess_bulk_logp"]), "%.1f"),
                     num(float(r["rhat_logp"])), num(float(r["ess_bulk_logp_per_s"])),
                     num(float(r.get("rhat_worst", "nan"))), num(float(r.get("ess_bulk_min", "nan")), "%.1f")))
+            if stuck:
+                L += ["", "undefined (%s): one split chain never moved - its proposals were rejected for half the "
+                      "kept iterations in a row - and split R-hat and ESS are not defined for a "
+                      "constant chain (gen/mcmc_diag.h), so no ESS/s and no ratio: the configuration left a "
+                      "chain stuck." % ", ".join(stuck)]
             if "before" in ess and "defaults" in ess:
                 b0, d0 = float(ess["before"]["ess_bulk_logp_per_s"]), float(ess["defaults"]["ess_bulk_logp_per_s"])
                 if b0 > 0 and d0 == d0:
