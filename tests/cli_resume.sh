@@ -9,7 +9,9 @@
 #   byte-identical models; --resume without FILE takes MODEL.ckpt; an interrupted resumed
 #   run can be resumed again; SIGTERM exits 143;
 # - periodic checkpoints: killed (SIGKILL, no clean-up) at iteration 27 with
-#   --checkpoint-every 10 leaves the checkpoint of iteration 20, which resumes to the end;
+#   --checkpoint-every 10 --checkpoint-secs 0 leaves the checkpoint of iteration 20, which
+#   resumes to the end; with the default --checkpoint-secs (10 s: more than this run takes)
+#   none is written;
 # - a real SIGINT sent from outside to a long run stops it the same way;
 # - usage errors (exit 2, one line) and a missing checkpoint (exit 1, one line).
 set -u
@@ -114,7 +116,7 @@ rc=$?
 
 # --- periodic checkpoints survive a kill ---
 # (in a subshell whose stderr is dropped: bash reports the kill there)
-(GPDM_TEST_INTERRUPT_AT=27 GPDM_TEST_INTERRUPT_SIG=KILL "$GPDM" "${L[@]}" -o "$T/k.gpdm" --checkpoint "$T/k.ck" --checkpoint-every 10 -q 2>"$T/e"; exit $?) 2>/dev/null
+(GPDM_TEST_INTERRUPT_AT=27 GPDM_TEST_INTERRUPT_SIG=KILL "$GPDM" "${L[@]}" -o "$T/k.gpdm" --checkpoint "$T/k.ck" --checkpoint-every 10 --checkpoint-secs 0 -q 2>"$T/e"; exit $?) 2>/dev/null
 rc=$?
 [ $rc -eq 137 ] && ok || bad "kill: exit $rc, want 137"
 [ "$(key iterations "$T/k.ck")" = 20 ] && [ "$(key stop_reason "$T/k.ck")" = running ] && [ ! -e "$T/k.gpdm" ] && ok || bad "periodic checkpoint of iteration 20 ($(key iterations "$T/k.ck"))"
@@ -123,6 +125,9 @@ no_tmp && ok || bad "temporary file left after the kill"
 # --checkpoint-every 0: none until the interrupt
 (GPDM_TEST_INTERRUPT_AT=27 GPDM_TEST_INTERRUPT_SIG=KILL "$GPDM" "${L[@]}" -o "$T/z.gpdm" --checkpoint-every 0 -q 2>/dev/null; exit $?) 2>/dev/null
 [ ! -e "$T/z.gpdm.ckpt" ] && ok || bad "--checkpoint-every 0 wrote a periodic checkpoint"
+# the time rule: the default --checkpoint-secs (10 s) is longer than these 27 iterations
+(GPDM_TEST_INTERRUPT_AT=27 GPDM_TEST_INTERRUPT_SIG=KILL "$GPDM" "${L[@]}" -o "$T/y.gpdm" --checkpoint-every 10 -q 2>/dev/null; exit $?) 2>/dev/null
+[ ! -e "$T/y.gpdm.ckpt" ] && ok || bad "--checkpoint-secs 10 (default) wrote a checkpoint within 27 fast iterations"
 
 # --- a real SIGINT from outside (subsample 2: slow enough to be caught mid-run) ---
 "$GPDM" learn -a "$A" -m "$M" --subsample 2 --gtol 0 --ftol 0 --iters 100000 -o "$T/s.gpdm" 2>"$T/se" &
@@ -148,6 +153,8 @@ expect_usage "resume with --q-dim" --resume "$T/copy.ckpt" -d 2
 expect_usage "resume with neither FILE nor -o" --resume
 expect_usage "checkpoint = output" "${L[@]}" -o "$T/x.gpdm" --checkpoint "$T/x.gpdm"
 expect_usage "checkpoint-every -1" "${L[@]}" -o "$T/x.gpdm" --checkpoint-every -1
+expect_usage "checkpoint-secs -1" "${L[@]}" -o "$T/x.gpdm" --checkpoint-secs -1
+expect_usage "checkpoint-secs x" "${L[@]}" -o "$T/x.gpdm" --checkpoint-secs x
 expect_usage "resume with two files" --resume "$T/copy.ckpt" "$T/other"
 "$GPDM" learn --resume "$T/nothere.ckpt" -o "$T/x.gpdm" >"$T/o" 2>"$T/e"
 rc=$?
@@ -157,7 +164,7 @@ line=$(grep -n '^# ckpt.n_eval' "$T/bad.ckpt" | cut -d: -f1)
 "$GPDM" learn --resume "$T/bad.ckpt" -o "$T/x.gpdm" >"$T/o" 2>"$T/e"
 rc=$?
 [ $rc -eq 1 ] && grep -q "^gpdm: $T/bad.ckpt:$line: " "$T/e" && ok || { bad "bad checkpoint: exit $rc"; cat "$T/e"; }
-"$GPDM" learn --help | grep -q -- "--resume" && "$GPDM" learn --help | grep -q -- "--checkpoint-every" && ok || bad "--help lists the new options"
+"$GPDM" learn --help | grep -q -- "--resume" && "$GPDM" learn --help | grep -q -- "--checkpoint-every" && "$GPDM" learn --help | grep -q -- "--checkpoint-secs" && ok || bad "--help lists the new options"
 
 echo "$pass passed, $fail failed"
 [ $fail -eq 0 ]

@@ -5,7 +5,8 @@
  *   device  K_Y (kern_rbf.cl) and K_X (kern_linrbf.cl: gather u_t = [x_{t-1}; x_{t-2}],
  *           linear + RBF build), read back
  *   host    LAPACKE dpotrf with the reference's jitter escalation (gpdm_linalg_chol),
- *           ln|K| from the factor, dpotri (gpdm_linalg_chol_inverse), K^-1 uploaded
+ *           ln|K| from the factor, K^-1 (gpdm_linalg_chol_inverse_lower, the upper
+ *           triangle filled), uploaded
  *   device  B_Y = K_Y^-1 Y and B_X = K_X^-1 X_out (gemm.cl), diag(Y^T B_Y) and
  *           sum(X_out .* B_X) (column reductions); with the gradient also
  *           G_Y = D/2 K_Y^-1 - 1/2 B_Y W^2 B_Y^T, G_X = lambda (q/2 K_X^-1 - 1/2 B_X B_X^T)
@@ -366,6 +367,16 @@ fail:
     return status;
 }
 
+/* K^-1 in place of its factor (n x n, ld n), both triangles (the device reads it whole): the
+ * blocked inverse of the lower triangle and a copy into the upper, not dpotri (whose dtrtri
+ * is unblocked in OpenBLAS below a few hundred rows). */
+static int host_inverse(int n, double *K, gpdm_err *err)
+{
+    int status = gpdm_linalg_chol_inverse_lower(n, K, n, K, n, err);
+    if (!status) gpdm_linalg_sym_fill_upper(n, K, n);
+    return status;
+}
+
 /* Host: K (n x n, ld n, read back) factored with the reference's jitter escalation (jitter:
  * OUT), ldet = ln|K| (OUT) from the factor, then K^-1 in place; timed into `stage`.
  * what ("K_Y", "K_X") prefixes a factorisation failure. */
@@ -376,7 +387,7 @@ static int host_factor_inverse(clb *s, int n, double *K, const char *what, int s
     int status = gpdm_linalg_chol(n, K, n, GPDM_LINALG_JITTER_MAX_REL, s->hscr, jitter, err);
     if (status) return prefix_err(err, status, what);
     *ldet = gpdm_linalg_chol_logdet(n, K, n);
-    if ((status = gpdm_linalg_chol_inverse(n, K, n, K, n, err))) return status;
+    if ((status = host_inverse(n, K, err))) return status;
     if (s->prof) {
         s->ms[stage] += now_ms() - t0;
         s->cnt[stage]++;
@@ -867,7 +878,7 @@ static void factor_run(factor_job *j)
         return;
     }
     j->ldet = gpdm_linalg_chol_logdet(j->n, j->K, j->n);
-    j->status = gpdm_linalg_chol_inverse(j->n, j->K, j->n, j->K, j->n, &j->err);
+    j->status = host_inverse(j->n, j->K, &j->err);
     j->ms = now_ms() - t0;
 }
 

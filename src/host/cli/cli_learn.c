@@ -94,10 +94,14 @@ static void usage(FILE *f)
             "                        overrides a BVH's Frame Time too\n"
             "      --checkpoint FILE checkpoint file (default MODEL.ckpt): a model file of the\n"
             "                        best state so far plus what resuming needs; written\n"
-            "                        every --checkpoint-every iterations and on Ctrl-C /\n"
+            "                        periodically (the next two options) and on Ctrl-C /\n"
             "                        SIGTERM, removed when the run ends normally\n"
             "      --checkpoint-every N  iterations between checkpoints (default %d; 0: only\n"
             "                        on an interrupt)\n"
+            "      --checkpoint-secs S  and at least S seconds between them (default %d; 0: no\n"
+            "                        time rule): one is written at the first multiple of N\n"
+            "                        iterations S seconds or more after the start or the\n"
+            "                        previous one, so a run shorter than S writes none\n"
             "      --resume[=FILE]   continue an interrupted run from FILE (default\n"
             "                        MODEL.ckpt; a finished model works too): the set-up comes\n"
             "                        from it (only -o, --iters, --gtol, --ftol, --backend,\n"
@@ -132,7 +136,7 @@ static void usage(FILE *f)
             "Exit status: 0 ok, 1 bad input or failure (one line 'gpdm: ...'; when learning\n"
             "itself fails midway, MODEL holds the last good state), 2 usage error.\n",
             GPDM_LEARN_W_EVERY, GPDM_LEARN_ITERS, GPDM_LEARN_GTOL, GPDM_LEARN_FTOL,
-            GPDM_CKPT_EVERY);
+            GPDM_CKPT_EVERY, GPDM_CKPT_SECS);
 }
 
 /* LIST of n items, each a positive number (held at it) or '-' (free). 0 on a bad list. */
@@ -197,6 +201,8 @@ typedef struct progress_ctx {
     const char *ckpt_path;
     gpdm_learn_ckpt base; /* counters of earlier runs (resume) */
     double t0;
+    double ckpt_secs;   /* --checkpoint-secs */
+    double ckpt_last;   /* when the last periodic checkpoint was written (0: none yet) */
     int ckpt_warned;
     gpdm_learn_report last; /* the last report (iteration 0: none yet) */
 } progress_ctx;
@@ -232,6 +238,10 @@ static void ckpt_state(const progress_ctx *pc, const gpdm_learn_report *r, gpdm_
 static int on_snapshot(void *ctx, const gpdm_model *m, const gpdm_learn_report *r)
 {
     progress_ctx *pc = ctx;
+    /* the time rule: a run of a second need not write its state every few iterations */
+    double t = now_s();
+    if (t - (pc->ckpt_last > 0 ? pc->ckpt_last : pc->t0) < pc->ckpt_secs) return 0;
+    pc->ckpt_last = t;
     gpdm_learn_ckpt c;
     ckpt_state(pc, r, &c);
     gpdm_err e;
@@ -272,6 +282,7 @@ typedef struct learn_job {
     gpdm_model *rm;      /* resume: the loaded state (run_learning frees it) */
     gpdm_learn_ckpt rck; /* and its checkpoint block */
     double *scale;       /* nmot: each motion's translation scale onto the model's skeleton */
+    double ckpt_secs;    /* --checkpoint-secs */
 } learn_job;
 
 /* The checkpoint counters of a run from its start: a fresh ctx pc for job (its output,
@@ -282,6 +293,7 @@ static void init_run(const learn_job *job, progress_ctx *pc /* OUT */,
     memset(pc, 0, sizeof *pc);
     pc->verbosity = job->verbosity;
     pc->ckpt_path = job->ckpt;
+    pc->ckpt_secs = job->ckpt_secs;
     gpdm_learn_ckpt_init(&pc->base);
     test_hook(pc);
     snprintf(pc->base.output, sizeof pc->base.output, "%s", job->out);
@@ -483,6 +495,7 @@ enum {
     O_JSON,
     O_CKPT,
     O_CKPT_EVERY,
+    O_CKPT_SECS,
     O_RESUME,
     O_OPTIMIZER,
     O_PLATEAU,
@@ -514,6 +527,7 @@ static const struct option opts[] = {{"skeleton", required_argument, 0, 'a'},
                                      {"json", no_argument, 0, O_JSON},
                                      {"checkpoint", required_argument, 0, O_CKPT},
                                      {"checkpoint-every", required_argument, 0, O_CKPT_EVERY},
+                                     {"checkpoint-secs", required_argument, 0, O_CKPT_SECS},
                                      {"resume", optional_argument, 0, O_RESUME},
                                      {"optimizer", required_argument, 0, O_OPTIMIZER},
                                      {"plateau", required_argument, 0, O_PLATEAU},
@@ -535,6 +549,7 @@ typedef struct learn_cli {
     int skel_at[MAX_MOTIONS], nskel;
     const char *mskel[MAX_MOTIONS]; /* motion i's ASF (NULL: guessed), from resolve_skeletons */
     int nmot, json, fps_given, verbosity, ckpt_every, resume, refused;
+    double ckpt_secs;
     int iters_given, gtol_given, ftol_given, backend_given, device_given, place_given;
     gpdm_learn_settings set;
 } learn_cli;
@@ -545,8 +560,8 @@ static void note_option(int c, learn_cli *o)
 {
     int allowed = c == 'o' || c == 'q' || c == 'v' || c == 'h' || c == O_ITERS || c == O_GTOL ||
                   c == O_FTOL || c == O_BACKEND || c == O_DEVICE || c == O_THREADS ||
-                  c == O_CKPT || c == O_CKPT_EVERY || c == O_RESUME || c == O_INFO ||
-                  c == O_JSON || c == '?' || c == ':';
+                  c == O_CKPT || c == O_CKPT_EVERY || c == O_CKPT_SECS || c == O_RESUME ||
+                  c == O_INFO || c == O_JSON || c == '?' || c == ':';
     if (!o->refused && !allowed) o->refused = c;
     o->iters_given |= c == O_ITERS;
     o->gtol_given |= c == O_GTOL;
@@ -744,6 +759,12 @@ static int parse_io_option(int c, const char *arg, const char *word, learn_cli *
             return gpdm_cli_usage_error("learn",
                                         "--checkpoint-every needs an integer >= 0, got '%s'", arg);
         return GO_ON;
+    case O_CKPT_SECS:
+        if (!gpdm_parse_double(arg, &v) || !(v >= 0) || v > 1e9)
+            return gpdm_cli_usage_error("learn", "--checkpoint-secs needs a number >= 0, got '%s'",
+                                        arg);
+        o->ckpt_secs = v;
+        return GO_ON;
     case O_RESUME:
         o->resume = 1;
         if (arg && !*arg) return gpdm_cli_usage_error("learn", "--resume= needs a FILE");
@@ -763,6 +784,7 @@ static int parse_args(int argc, char **argv, learn_cli *o)
     memset(o, 0, sizeof *o);
     o->verbosity = gpdm_cli_verbosity;
     o->ckpt_every = GPDM_CKPT_EVERY;
+    o->ckpt_secs = GPDM_CKPT_SECS;
     gpdm_learn_settings_init(&o->set);
     o->set.threads = auto_threads();
     optind = 1;
@@ -900,7 +922,7 @@ int gpdm_cli_learn(int argc, char **argv)
     learn_job job = {o.mskel,        o.out,         o.ckpt,       o.resume_from, o.motions,
                      o.nmot,         o.fps_given,   o.verbosity,  o.ckpt_every,  o.resume,
                      &o.set,         o.iters_given, o.gtol_given, o.ftol_given,  o.backend_given,
-                     o.device_given, &rm,           rck,          scale};
+                     o.device_given, &rm,           rck,          scale,         o.ckpt_secs};
     st = run_learning(&job);
     gpdm_model_free(&rm);
     return st;

@@ -340,8 +340,18 @@ static void exp_scaled(int n, double *v, double scale)
     for (int i = 0; i < n; i++) v[i] = scale * exp(v[i]);
 }
 
+/* The kernel builds' and contractions' loops, also compiled for AVX2 and picked at run time
+ * (an ifunc): 4 doubles a step instead of SSE2's 2. AVX2 without FMA: the same IEEE
+ * operations in the same order (no contraction, no reassociation: the reductions stay in
+ * order), so the values are bit-identical whichever clone runs (K_X stays gen_dyn.c's). */
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && defined(__linux__)
+#define HOT_LOOPS __attribute__((target_clones("avx2", "default")))
+#else
+#define HOT_LOOPS
+#endif
+
 /* K_Y from X and b; factor, K_Y^-1 Y, diag(Y^T K_Y^-1 Y). *ldet = ln|K_Y|. */
-static int build_ky(const gpdm_obj_problem *p, const double *X, const double b[3],
+HOT_LOOPS static int build_ky(const gpdm_obj_problem *p, const double *X, const double b[3],
                     gpdm_obj_work *w, double *ldet, gpdm_err *err)
 {
     const int N = p->N, D = p->D, q = p->q;
@@ -407,8 +417,9 @@ static int y_terms(const gpdm_obj_problem *p, const double *X, const hyp *h, gpd
 
 /* Gradient of the reconstruction terms (with the b hyperpriors) from y_terms' state in w:
  * adds dL/dX into grad[0 .. N q), writes dL/d ln b_j at grad[lay->ib[j]]. */
-static int y_grad(const gpdm_obj_problem *p, const gpdm_obj_layout *lay, const double *X,
-                  const hyp *h, gpdm_obj_work *w, double *grad, gpdm_err *err)
+HOT_LOOPS static int y_grad(const gpdm_obj_problem *p, const gpdm_obj_layout *lay,
+                            const double *X, const hyp *h, gpdm_obj_work *w, double *grad,
+                            gpdm_err *err)
 {
     const int N = p->N, D = p->D, q = p->q;
     double *G = w->Gy, *R = w->Ry, *gX = grad;
@@ -487,7 +498,8 @@ static void x_pairs(const gpdm_obj_problem *p, const double *X, gpdm_obj_work *w
 
 /* K_X (Nd x Nd, into K) over the inputs U (Nd x q2) with hyperparameters a, and its RBF part
  * (into R). */
-static void build_kx(int Nd, int q2, const double *U, const double a[4], double *K, double *R)
+HOT_LOOPS static void build_kx(int Nd, int q2, const double *U, const double a[4], double *K,
+                               double *R)
 {
     const double a1 = a[0], a2 = a[1], a3 = a[2], a4 = a[3];
     for (int j = 0; j < Nd; j++) { /* column j of the lower triangles, then row j of K's upper */
@@ -541,8 +553,9 @@ static int x_terms(const gpdm_obj_problem *p, gpdm_obj_work *w, gpdm_obj_terms *
  * dL/du_i = sum_j c_ij (u_i - u_j) + 2 a3 G_ij u_j with c_ij = -2 a2 G_ij K_rbf,ij (i != j),
  * i.e. dU = P U with P = 2 a3 G - C + diag(row sums of C): P (lower triangle) overwrites G
  * and one dsymm forms the product. scratch: Nd doubles (the row sums). */
-static void x_contract(int Nd, int q2, const double *U, double *G, const double *R, double a2,
-                       double a3, double *dU, double *scratch, double s[4])
+HOT_LOOPS static void x_contract(int Nd, int q2, const double *U, double *G, const double *R,
+                                 double a2, double a3, double *dU, double *scratch,
+                                 double s[4])
 {
     double *rs = scratch, *r2 = dU; /* dU is free until the product: a column of r^2 */
     memset(rs, 0, (size_t)Nd * sizeof *rs);
@@ -724,9 +737,24 @@ static void *worker_main(void *arg)
     return NULL;
 }
 
+/* OpenBLAS starts its own server threads when it loads (one per CPU but one) and they spin
+ * (sched_yield) for ~0.1 s before they sleep; with the BLAS set to one thread (main.c) they
+ * never get work, but while they spin they hold the CPU the worker needs: at N 130 the first
+ * ~160 evaluations of a learning run found the worker not started and ran both sides here
+ * (~70 ms of a 0.85 s run, under chrt -f). So the worker's start shuts them down when the
+ * BLAS is single-threaded (OpenBLAS re-creates them if it is given more threads later).
+ * Weak: another BLAS without the symbol links too, and this does nothing. */
+extern int blas_thread_shutdown_(void) __attribute__((weak));
+
+static void blas_idle_threads_off(void)
+{
+    if (blas_thread_shutdown_ && openblas_get_num_threads() == 1) blas_thread_shutdown_();
+}
+
 /* Starts w's worker (none yet). 0 on success; on failure nothing is left behind. */
 static int worker_start(gpdm_obj_work *w)
 {
+    blas_idle_threads_off();
     obj_worker *k = calloc(1, sizeof *k);
     if (!k) return -1;
     atomic_init(&k->state, JOB_IDLE);

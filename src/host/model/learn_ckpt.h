@@ -42,6 +42,8 @@
 #define GPDM_CKPT_MAGIC   "gpdm-checkpoint"
 #define GPDM_CKPT_VERSION 1
 #define GPDM_CKPT_EVERY   100 /* default --checkpoint-every (iterations) */
+#define GPDM_CKPT_SECS    10 /* default --checkpoint-secs: seconds at least between periodic
+                                checkpoints (and from the start to the first) */
 
 typedef struct gpdm_learn_ckpt {
     int present; /* loading: 1 when the file had the checkpoint block */
