@@ -29,7 +29,9 @@ L=(learn -a "$D/cmu/07.asf" -m "$D/cmu/07_01.amc" --subsample 4 --iters 60 -q)
 "$GPDM" "${L[@]}" -o "$T/x.gpdm" || { echo "FAIL: exact learn"; exit 1; }
 S=(-n 3 -T 30 --warmup 5 --iters 3 --leapfrog 3)
 
-# pred FILE.json KEY FORM [KIND M PAIRS FRAMES]: the "predictor" member under KEY
+# pred FILE.json KEY exact [PAIRS FRAMES] | pred FILE.json KEY sparse KIND M PAIRS FRAMES [RULE]:
+# the "predictor" member under KEY (exact: 77 pairs and 79 frames unless given; RULE: how the
+# sparse one was chosen, auto = gen_pred.h's AUTO RULE, whose points are spread)
 pred() {
   python3 - "$@" <<'PY'
 import json, sys
@@ -39,8 +41,12 @@ assert p["form"] == form, p
 if form == "sparse":
     kind, m, pairs, frames = sys.argv[4], int(sys.argv[5]), int(sys.argv[6]), int(sys.argv[7])
     assert p["kind"] == kind and p["inducing"] == m and p["pairs"] == pairs and p["frames"] == frames, p
+    if len(sys.argv) > 8:
+        assert p["rule"] == sys.argv[8], p
+        assert sys.argv[8] != "auto" or p["placement"] == "spread", p
 else:
-    assert "inducing" not in p and p["pairs"] == 77 and p["frames"] == 79, p
+    pairs, frames = (int(sys.argv[4]), int(sys.argv[5])) if len(sys.argv) > 5 else (77, 79)
+    assert "inducing" not in p and "rule" not in p and p["pairs"] == pairs and p["frames"] == frames, p
 PY
 }
 # valid DIR N: N chain BVH files of 30 frames, no temporaries
@@ -81,34 +87,17 @@ grep -q "^gpdm: wrote 3 motion(s) to $T/a (.*; predictor sparse dtc, M 20 (20 pa
 # (07_01 at full rate: N 316, N_d 314; a few iterations are enough for the rule)
 "$GPDM" learn -a "$D/cmu/07.asf" -m "$D/cmu/07_01.amc" --iters 3 -q -o "$T/big.gpdm" \
   || { echo "FAIL: full-rate learn"; exit 1; }
-# rule FILE.json KEY FORM [M PAIRS FRAMES RULE]
-rule() {
-  python3 - "$@" <<'PY'
-import json, sys
-path, key, form = sys.argv[1:4]
-p = json.load(open(path))[key]["predictor"]
-assert p["form"] == form, p
-if form == "sparse":
-    m, pairs, frames, rule = int(sys.argv[4]), int(sys.argv[5]), int(sys.argv[6]), sys.argv[7]
-    assert p["kind"] == "dtc" and p["inducing"] == m and p["pairs"] == pairs and p["frames"] == frames, p
-    assert p["rule"] == rule, p
-    if rule == "auto":
-        assert p["placement"] == "spread", p
-else:
-    assert "inducing" not in p and "rule" not in p and p["pairs"] == 314 and p["frames"] == 316, p
-PY
-}
 "$GPDM" sample "$T/big.gpdm" -o "$T/ba" "${S[@]}" 2>"$T/e" && valid "$T/ba" 3 \
-  && rule "$T/ba/sample.json" settings sparse 157 157 157 auto && ok \
+  && pred "$T/ba/sample.json" settings sparse dtc 157 157 157 auto && ok \
   || { bad "N_d 314 exact model: sparse M 157 by the AUTO RULE"; cat "$T/e"; }
 grep -q "predictor sparse dtc, M 157 (157 pairs, 157 frames; auto: 314 pairs >= 200, M = N_d / 2);" "$T/e" && ok \
   || { bad "summary names the AUTO RULE"; tail -1 "$T/e"; }
 "$GPDM" sample "$T/big.gpdm" -o "$T/bx" "${S[@]}" --predictor exact -q 2>"$T/e" \
-  && rule "$T/bx/sample.json" settings exact && ok || { bad "--predictor exact overrides the AUTO RULE"; cat "$T/e"; }
+  && pred "$T/bx/sample.json" settings exact 314 316 && ok || { bad "--predictor exact overrides the AUTO RULE"; cat "$T/e"; }
 "$GPDM" sample "$T/big.gpdm" -o "$T/bm" "${S[@]}" --inducing 60 -q 2>"$T/e" \
-  && rule "$T/bm/sample.json" settings sparse 60 60 60 asked && ok || { bad "--inducing 60 beats the rule's M"; cat "$T/e"; }
+  && pred "$T/bm/sample.json" settings sparse dtc 60 60 60 asked && ok || { bad "--inducing 60 beats the rule's M"; cat "$T/e"; }
 cmp -s "$T/ba/chain_001.bvh" "$T/bx/chain_001.bvh" && bad "the AUTO RULE's motions equal the exact predictor's" || ok
-rule "$T/a/sample.json" settings sparse 20 20 20 model && ok || bad "a sparse model's own predictor: rule model"
+pred "$T/a/sample.json" settings sparse dtc 20 20 20 model && ok || bad "a sparse model's own predictor: rule model"
 
 # --- crowds ---
 C=(-n 4 -T 30 --preset fast --no-previews -q)
