@@ -796,19 +796,8 @@ int main(void)
     setvbuf(stdout, NULL, _IONBF, 0);
     unsetenv("GPDM_HMC_WG");
     test_requires();
-    gpdm_err err = {0};
-    int st = gpdm_cl_ctx_init(&ctx, NULL, &err);
-    if (st == GPDM_ERR_NO_OPENCL) {
-        printf("SKIP: %s\n", err.msg);
-        return 77;
-    }
-    if (!CHECK(st == GPDM_OK, "gpdm_cl_ctx_init: %s", err.msg)) return test_summary();
-    printf("device: %s (platform %s)\n", ctx.info.name, ctx.platform_name);
-    if (!ctx.info.fp64) {
-        gpdm_cl_ctx_free(&ctx);
-        printf("SKIP: device has no fp64\n");
-        return 77;
-    }
+    const int open_rc = test_cl_open(&ctx);
+    if (open_rc >= 0) return open_rc;
     timed("exact", test_exact);
     timed("leapfrog", test_leapfrog);
     timed("moments", test_moments);

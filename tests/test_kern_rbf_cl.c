@@ -347,20 +347,8 @@ static void test_no_fp64(void)
 int main(void)
 {
     gpdm_cl_ctx ctx = {0};
-    gpdm_err err = {0};
-    int st = gpdm_cl_ctx_init(&ctx, NULL, &err);
-    if (st == GPDM_ERR_NO_OPENCL) {
-        printf("SKIP: %s\n", err.msg);
-        return 77;
-    }
-    if (!CHECK(st == GPDM_OK, "gpdm_cl_ctx_init: %s", err.msg)) return test_summary();
-    printf("device: %s (platform %s), fp64 %s\n", ctx.info.name, ctx.platform_name,
-           ctx.info.fp64 ? "yes" : "no");
-    if (!ctx.info.fp64) {
-        gpdm_cl_ctx_free(&ctx);
-        printf("SKIP: device has no fp64\n");
-        return 77;
-    }
+    const int open_rc = test_cl_open(&ctx);
+    if (open_rc >= 0) return open_rc;
     double t0 = now_s();
     test_compute(&ctx);
     printf("(first build + all K(X,X) cases: %.2f s)\n", now_s() - t0);

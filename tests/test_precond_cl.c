@@ -183,19 +183,8 @@ static void test_errors(void)
 
 int main(void)
 {
-    gpdm_err err = {0};
-    int st = gpdm_cl_ctx_init(&ctx, NULL, &err);
-    if (st == GPDM_ERR_NO_OPENCL) {
-        printf("SKIP: %s\n", err.msg);
-        return 77;
-    }
-    if (!CHECK(st == GPDM_OK, "gpdm_cl_ctx_init: %s", err.msg)) return test_summary();
-    if (!ctx.info.fp64) {
-        gpdm_cl_ctx_free(&ctx);
-        printf("SKIP: device has no fp64\n");
-        return 77;
-    }
-    printf("device: %s (platform %s)\n", ctx.info.name, ctx.platform_name);
+    const int open_rc = test_cl_open(&ctx);
+    if (open_rc >= 0) return open_rc;
     test_kernels();
     test_wrapper();
     test_errors();

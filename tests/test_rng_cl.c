@@ -206,20 +206,10 @@ fail:
 int main(void)
 {
     gpdm_cl_ctx ctx = {0};
+    const int open_rc = test_cl_open(&ctx);
+    if (open_rc >= 0) return open_rc;
     gpdm_err err = {0};
-    int st = gpdm_cl_ctx_init(&ctx, NULL, &err);
-    if (st == GPDM_ERR_NO_OPENCL) {
-        printf("SKIP: %s\n", err.msg);
-        return 77;
-    }
-    if (!CHECK(st == GPDM_OK, "gpdm_cl_ctx_init: %s", err.msg)) return test_summary();
-    printf("device: %s (platform %s), fp64 %s\n", ctx.info.name, ctx.platform_name,
-           ctx.info.fp64 ? "yes" : "no");
-    if (!ctx.info.fp64) {
-        gpdm_cl_ctx_free(&ctx);
-        printf("SKIP: device has no fp64\n");
-        return 77;
-    }
+    int st = GPDM_OK;
     static const struct {
         uint64_t seed;
         uint32_t chain0;

@@ -2,6 +2,8 @@
 #define _GNU_SOURCE
 #include "test_util.h"
 
+#include "cl/cl_util.h"
+
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -114,4 +116,23 @@ int test_summary(void)
 {
     printf("%d passed, %d failed\n", test_passed, test_failed);
     return test_failed ? 1 : 0;
+}
+
+int test_cl_open(gpdm_cl_ctx *ctx)
+{
+    gpdm_err err = {0};
+    int st = gpdm_cl_ctx_init(ctx, NULL, &err);
+    if (st == GPDM_ERR_NO_OPENCL) {
+        printf("SKIP: %s\n", err.msg);
+        return 77;
+    }
+    if (!CHECK(st == GPDM_OK, "gpdm_cl_ctx_init: %s", err.msg)) return test_summary();
+    printf("device: %s (platform %s), fp64 %s\n", ctx->info.name, ctx->platform_name,
+           ctx->info.fp64 ? "yes" : "no");
+    if (!ctx->info.fp64) {
+        gpdm_cl_ctx_free(ctx);
+        printf("SKIP: device has no fp64\n");
+        return 77;
+    }
+    return -1;
 }

@@ -38,4 +38,11 @@ double test_urand(uint64_t *state);
 
 int test_summary(void);
 
+/* The OpenCL tests' start: opens the default device into ctx and prints "device: NAME
+ * (platform P), fp64 yes|no". Returns -1 to go on, else the exit status to return at once:
+ * 77 (skip: no OpenCL, or a device without fp64 - ctx then freed) or test_summary()'s after
+ * a failed open. */
+struct gpdm_cl_ctx;
+int test_cl_open(struct gpdm_cl_ctx *ctx);
+
 #endif
