@@ -32,6 +32,9 @@ find_library(LAPACKE_LIB lapacke REQUIRED)  # liblapacke-dev
 find_library(OPENBLAS_LIB openblas REQUIRED) # libopenblas-dev: BLAS/LAPACK underneath, and cblas
 find_path(RANDOM123_INCLUDE_DIR Random123/philox.h REQUIRED) # librandom123-dev
 find_library(M_LIB m)
+# glibc's libmvec (part of libc6-dev): the AVX2 exponential of the kernel builds
+# (core/gpdm_vmath.h); without it those use libm's exp
+find_library(MVEC_LIB mvec)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(CAIRO REQUIRED IMPORTED_TARGET cairo) # libcairo2-dev: PNG/SVG pictures
 
@@ -90,6 +93,10 @@ add_library(gpdm STATIC ${GPDM_LIB_SRC} ${GPDM_CL_GEN} ${GPDM_WEB_GEN})
 target_include_directories(gpdm PUBLIC ${CMAKE_SOURCE_DIR}/src/host ${LAPACKE_INCLUDE_DIR} ${RANDOM123_INCLUDE_DIR})
 target_compile_definitions(gpdm PUBLIC CL_TARGET_OPENCL_VERSION=120)
 target_link_libraries(gpdm PUBLIC OpenCL::OpenCL PkgConfig::CAIRO ${LAPACKE_LIB} ${OPENBLAS_LIB} ${M_LIB})
+if(MVEC_LIB)
+  target_compile_definitions(gpdm PRIVATE GPDM_HAVE_LIBMVEC=1)
+  target_link_libraries(gpdm PUBLIC ${MVEC_LIB})
+endif()
 
 # ---- the gpdm command ------------------------------------------------------------------
 file(GLOB GPDM_CLI_SRC CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/host/cli/*.c)

@@ -129,22 +129,9 @@ int gpdm_dyn_init(gpdm_dyn *d, const double *X, int N, int q, int ldx, const int
                 d->Xo[IDX(pi, k, Nd)] = X[IDX(t, k, ldx)];
             }
     }
-    /* K_X by the objective's loop (same operations, same order) */
-    const double a1 = d->a[0], a2 = d->a[1], a3 = d->a[2], a4 = d->a[3];
-    const double *U = d->U;
-    double *K = d->L;
-    for (int j = 0; j < Nd; j++)
-        for (int i = j; i < Nd; i++) {
-            double r2 = 0.0, dot = 0.0;
-            for (int k = 0; k < q2; k++) {
-                double ui = U[IDX(i, k, Nd)], uj = U[IDX(j, k, Nd)];
-                r2 += (ui - uj) * (ui - uj);
-                dot += ui * uj;
-            }
-            double kr = a1 * exp(-0.5 * a2 * r2);
-            K[IDX(i, j, Nd)] = K[IDX(j, i, Nd)] = kr + a3 * dot + (i == j ? 1.0 / a4 : 0.0);
-        }
-    st = gpdm_linalg_chol(Nd, K, Nd, GPDM_LINALG_JITTER_MAX_REL, d->scratch, &d->jitter, err);
+    /* K_X by the objective's own construction (bit for bit) */
+    gpdm_obj_kx_build(Nd, q2, d->U, d->a, d->L, NULL, d->scratch);
+    st = gpdm_linalg_chol(Nd, d->L, Nd, GPDM_LINALG_JITTER_MAX_REL, d->scratch, &d->jitter, err);
     if (st) {
         gpdm_dyn_free(d);
         return st;

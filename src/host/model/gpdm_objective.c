@@ -2,7 +2,7 @@
  * docs/gpdm-spec.md section 2).
  *
  * Cost per evaluation with gradient: two Cholesky factorisations and inverses (N^3/3 +
- * 2N^3/3, N_d likewise), one dpotrs with D right-hand sides (2 N^2 D), one dsyrk (N^2 D),
+ * 2N^3/3, N_d likewise), K_Y^-1 Y as one dsymm with D columns (2 N^2 D), one dsyrk (N^2 D),
  * then O(N^2 q) contraction loops over the lower triangles. No allocation.
  *
  * TWO SIDES. An evaluation is the reconstruction side (K_Y: y_terms, y_grad) and the
@@ -25,6 +25,7 @@
 #include <cblas.h>
 
 #include "core/gpdm_linalg.h"
+#include "core/gpdm_vmath.h"
 
 #define IDX(i, j, ld) ((size_t)(i) + (size_t)(j) * (size_t)(ld))
 
@@ -330,15 +331,9 @@ static int prefix_err(gpdm_err *err, int st, const char *what)
     return gpdm_err_prefix(err, st, "objective: %s", what);
 }
 
-/* ---- the kernels' exponentials ---------------------------------------------------------- *
- * v[i] = scale * exp(v[i]) over a contiguous run of arguments (-b2/2 r^2), libm's exp: K_X
- * must equal gen_dyn.c's bit for bit (test_gen_energy), and a vectorised exp for K_Y alone
- * (tried: 5-10 % per evaluation at N 130, bench/README.md) moves the learned trajectory at
- * rounding level. */
-static void exp_scaled(int n, double *v, double scale)
-{
-    for (int i = 0; i < n; i++) v[i] = scale * exp(v[i]);
-}
+/* The kernels' exponentials: gpdm_vexp_scaled (core/gpdm_vmath.h, libmvec's AVX2 exp where
+ * the CPU has it) over each column's contiguous run of arguments -b/2 r^2. gen_dyn.c builds
+ * its K_X through gpdm_obj_kx_build, so the two stay equal bit for bit (test_gen_energy). */
 
 /* The kernel builds' and contractions' loops, also compiled for AVX2 and picked at run time
  * (an ifunc): 4 doubles a step instead of SSE2's 2. AVX2 without FMA: the same IEEE
@@ -350,9 +345,14 @@ static void exp_scaled(int n, double *v, double scale)
 #define HOT_LOOPS
 #endif
 
-/* K_Y from X and b; factor, K_Y^-1 Y, diag(Y^T K_Y^-1 Y). *ldet = ln|K_Y|. */
+/* K_Y from X and b; factor, K_Y^-1 (lower triangle, into w->Gy: y_grad takes it from there),
+ * K_Y^-1 Y as one dsymm with it, diag(Y^T K_Y^-1 Y). *ldet = ln|K_Y|. The gradient needs
+ * K_Y^-1 anyway, and the dsymm takes 2/3 of the time of dpotrs's two triangular solves with D
+ * right-hand sides (at N 130, D 46: 60 vs 88 us). Evaluations without the gradient (rare:
+ * `gpdm info`, the start, the W update) take the same path, so L does not depend on whether
+ * the gradient was asked for (test_objective_threads). */
 HOT_LOOPS static int build_ky(const gpdm_obj_problem *p, const double *X, const double b[3],
-                    gpdm_obj_work *w, double *ldet, gpdm_err *err)
+                              gpdm_obj_work *w, double *ldet, gpdm_err *err)
 {
     const int N = p->N, D = p->D, q = p->q;
     const double b1 = b[0], hb2 = 0.5 * b[1], noise = 1.0 / b[2];
@@ -371,17 +371,16 @@ HOT_LOOPS static int build_ky(const gpdm_obj_problem *p, const double *X, const 
             }
         }
         for (int i = j + 1; i < N; i++) rc[i] = -hb2 * rc[i];
-        exp_scaled(N - j - 1, rc + j + 1, b1);
+        gpdm_vexp_scaled(N - j - 1, rc + j + 1, b1);
         for (int i = j + 1; i < N; i++) kc[i] = K[IDX(j, i, N)] = rc[i];
     }
     int st = gpdm_linalg_chol(N, K, N, GPDM_LINALG_JITTER_MAX_REL, w->scratch, &w->jitter_y,
                               err);
     if (st) return prefix_err(err, st, "K_Y");
     *ldet = gpdm_linalg_chol_logdet(N, K, N);
-    for (int k = 0; k < D; k++) memcpy(w->By + IDX(0, k, N), p->Y + IDX(0, k, p->ldy),
-                                       (size_t)N * sizeof(double));
-    st = gpdm_linalg_chol_solve(N, D, K, N, w->By, N, err);
-    if (st) return st;
+    if ((st = gpdm_linalg_chol_inverse_lower(N, K, N, w->Gy, N, err))) return st;
+    cblas_dsymm(CblasColMajor, CblasLeft, CblasLower, N, D, 1.0, w->Gy, N, p->Y, p->ldy, 0.0,
+                w->By, N);
     for (int k = 0; k < D; k++) {
         const double *y = p->Y + IDX(0, k, p->ldy), *bk = w->By + IDX(0, k, N);
         double s = 0.0;
@@ -400,7 +399,8 @@ static int all_finite(const double *v, size_t n)
 
 /* ---- the terms of L and their gradients ------------------------------------------------ */
 
-/* The reconstruction terms y_logdet, y_trace into t; leaves K_Y factored in w (build_ky). */
+/* The reconstruction terms y_logdet, y_trace into t; leaves K_Y factored and inverted in w
+ * (build_ky). */
 static int y_terms(const gpdm_obj_problem *p, const double *X, const hyp *h, gpdm_obj_work *w,
                    gpdm_obj_terms *t, gpdm_err *err)
 {
@@ -417,14 +417,11 @@ static int y_terms(const gpdm_obj_problem *p, const double *X, const hyp *h, gpd
 
 /* Gradient of the reconstruction terms (with the b hyperpriors) from y_terms' state in w:
  * adds dL/dX into grad[0 .. N q), writes dL/d ln b_j at grad[lay->ib[j]]. */
-HOT_LOOPS static int y_grad(const gpdm_obj_problem *p, const gpdm_obj_layout *lay,
-                            const double *X, const hyp *h, gpdm_obj_work *w, double *grad,
-                            gpdm_err *err)
+HOT_LOOPS static void y_grad(const gpdm_obj_problem *p, const gpdm_obj_layout *lay,
+                             const double *X, const hyp *h, gpdm_obj_work *w, double *grad)
 {
     const int N = p->N, D = p->D, q = p->q;
-    double *G = w->Gy, *R = w->Ry, *gX = grad;
-    int st = gpdm_linalg_chol_inverse_lower(N, w->Ky, N, G, N, err);
-    if (st) return st;
+    double *G = w->Gy, *R = w->Ry, *gX = grad; /* G: K_Y^-1 from y_terms */
     for (int k = 0; k < D; k++) {
         double wk = w->wv[k];
         const double *bk = w->By + IDX(0, k, N);
@@ -471,7 +468,6 @@ HOT_LOOPS static int y_grad(const gpdm_obj_problem *p, const gpdm_obj_layout *la
     double gb[3] = {sumM + 1.0, -0.5 * b2 * sumMr + 1.0, -trG / h->b[2] + 1.0};
     for (int j = 0; j < 3; j++)
         if (lay->ib[j] >= 0) grad[lay->ib[j]] = h->act_b[j] * gb[j];
-    return GPDM_OK;
 }
 
 /* The dynamics pairs from X: w->pair_t (each pair's output frame), w->U (inputs
@@ -496,14 +492,13 @@ static void x_pairs(const gpdm_obj_problem *p, const double *X, gpdm_obj_work *w
     }
 }
 
-/* K_X (Nd x Nd, into K) over the inputs U (Nd x q2) with hyperparameters a, and its RBF part
- * (into R). */
-HOT_LOOPS static void build_kx(int Nd, int q2, const double *U, const double a[4], double *K,
-                               double *R)
+/* K_X (gpdm_objective.h): column j of the lower triangles, then row j of K's upper. */
+HOT_LOOPS void gpdm_obj_kx_build(int Nd, int q2, const double *U, const double a[4], double *K,
+                                 double *R, double *col)
 {
     const double a1 = a[0], a2 = a[1], a3 = a[2], a4 = a[3];
-    for (int j = 0; j < Nd; j++) { /* column j of the lower triangles, then row j of K's upper */
-        double *rc = R + IDX(0, j, Nd), *kc = K + IDX(0, j, Nd);
+    for (int j = 0; j < Nd; j++) {
+        double *rc = R ? R + IDX(0, j, Nd) : col, *kc = K + IDX(0, j, Nd);
         for (int i = j; i < Nd; i++) rc[i] = kc[i] = 0.0; /* r^2, u_i.u_j: d outermost */
         for (int d = 0; d < q2; d++) {
             const double *ud = U + IDX(0, d, Nd);
@@ -518,7 +513,7 @@ HOT_LOOPS static void build_kx(int Nd, int q2, const double *U, const double a[4
             rc[i] = -0.5 * a2 * rc[i];
             kc[i] = a3 * kc[i];
         }
-        exp_scaled(Nd - j, rc + j, a1); /* libm: gen_dyn.c builds K_X bit-identically */
+        gpdm_vexp_scaled(Nd - j, rc + j, a1);
         kc[j] = rc[j] + kc[j] + 1.0 / a4;
         for (int i = j + 1; i < Nd; i++) kc[i] = K[IDX(j, i, Nd)] = rc[i] + kc[i];
     }
@@ -688,7 +683,7 @@ static void dyn_side(dyn_job *j)
     gpdm_obj_work *w = j->w;
     for (int k = 0; k < 4; k++) j->ga[k] = 1.0;
     x_pairs(p, j->X, w);
-    build_kx(w->Nd, 2 * p->q, w->U, j->h->a, w->Kx, w->Rx);
+    gpdm_obj_kx_build(w->Nd, 2 * p->q, w->U, j->h->a, w->Kx, w->Rx, NULL);
     j->st = x_terms(p, w, &j->t, j->err);
     if (!j->st && j->want_grad && w->Nd > 0) j->st = x_grad(p, j->h, w, j->ga, j->err);
 }
@@ -855,7 +850,7 @@ static int both_sides(const gpdm_obj_problem *p, const gpdm_obj_layout *lay, con
     int st;
     if (!(p->lambda > 0.0)) { /* GP-LVM: no dynamics side */
         if ((st = y_terms(p, X, h, w, t, err))) return st;
-        if (grad && (st = y_grad(p, lay, X, h, w, grad, err))) return st;
+        if (grad) y_grad(p, lay, X, h, w, grad);
         if (grad)
             for (int k = 0; k < 4; k++)
                 if (lay->ia[k] >= 0) grad[lay->ia[k]] = h->act_a[k];
@@ -878,7 +873,7 @@ static int both_sides(const gpdm_obj_problem *p, const gpdm_obj_layout *lay, con
         j.err = err;
     }
     st = y_terms(p, X, h, w, t, err);
-    if (!st && grad) st = y_grad(p, lay, X, h, w, grad, err);
+    if (!st && grad) y_grad(p, lay, X, h, w, grad);
     if (wk) {
         worker_finish(wk, &j);
         if (st) w->jitter_x = 0.0; /* as on one thread, where the dynamics side never ran */

@@ -187,6 +187,15 @@ int gpdm_obj_work_set_threads(gpdm_obj_work *w, int n);
 int gpdm_obj_eval(const gpdm_obj_problem *p, const double *theta, double *f /* OUT */,
                   double *grad /* OUT, may be NULL */, gpdm_obj_work *work, gpdm_err *err);
 
+/* K_X of the dynamics GP (spec section 2) over the Nd inputs U (Nd x q2, column-major,
+ * leading dimension Nd) with a = {a1, a2, a3, a4}: K[i + j Nd] = a1 exp(-a2/2 |u_i - u_j|^2)
+ * + a3 u_i.u_j + delta_ij / a4, both triangles. R (Nd x Nd) receives the RBF part in its
+ * lower triangle, or is NULL and col (Nd doubles) is the scratch. The one construction of
+ * K_X: the objective and the generation's predictor (gen_dyn.c) both build through it, so
+ * the two are equal bit for bit. */
+void gpdm_obj_kx_build(int Nd, int q2, const double *U, const double a[4], double *K,
+                       double *R /* OUT, may be NULL */, double *col);
+
 /* Every term of L separately (for `gpdm info`). total = the sum = gpdm_obj_eval's f. */
 typedef struct gpdm_obj_terms {
     double y_logdet;   /* D/2 ln|K_Y| */
