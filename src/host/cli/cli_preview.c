@@ -20,11 +20,17 @@ static void usage(FILE *f)
             "usage: gpdm preview -m MOTION [-m MOTION ...] [-a SKEL.asf ...] -o OUT.png|.svg|.mp4\n"
             "                    [--every K] [--view side|front|top|three-quarter] [--size WxH]\n"
             "                    [--fps F] [--centred|--advancing] [--overlay] [--title T]\n"
+            "                    [--bvh-unit auto|m|cm|mm|in|cmu|M]\n"
             "       gpdm preview --learning-curve MODEL -o OUT.png|.svg [--title T]\n"
             "\n"
             "Draws stick figures of motions (AMC with its ASF, or BVH): a filmstrip of every\n"
             "K-th frame (.png, .svg) or an animation (.mp4, needs ffmpeg). Several -m are drawn\n"
-            "side by side (one row or panel each) at one scale.\n"
+            "side by side (one row or panel each) at one scale, in metres: an AMC in its\n"
+            "ASF's unit (CMU: 1/0.45 inch), a BVH, which states no unit, in the one of m,\n"
+            "cmu (1/0.45 inch: `gpdm sample`, `gpdm convert`'s default), in, cm, mm that makes\n"
+            "its figure (the longest side of its rest pose's box) closest to 1.7 m: right for\n"
+            "any human of 1.15-2.5 m; `gpdm crowd` writes metres. Each guess is reported\n"
+            "(without -q); --bvh-unit overrides it.\n"
             "With --learning-curve: the learning curve a model file holds (L, L - min L and the\n"
             "reconstruction RMS per iteration, %dx%d; docs/model-format.md); a model written\n"
             "before curves were recorded has none (an error).\n"
@@ -46,8 +52,11 @@ static void usage(FILE *f)
             "                        motions that travel)\n"
             "      --overlay         several motions overlaid in one row, one colour each\n"
             "      --title T         title (default: the motion file name)\n"
+            "      --bvh-unit U      length unit of every BVH -m: auto (default: guessed, as\n"
+            "                        above), m, cm, mm, in, cmu (1/0.45 inch), or metres per\n"
+            "                        unit as a number (0.01 = cm)\n"
             "      --learning-curve MODEL  draw MODEL's learning curve instead (no -m)\n"
-            "  -q, --quiet           no 'wrote' line\n"
+            "  -q, --quiet           no 'wrote' line, no 'BVH unit taken as' lines\n"
             "  -h, --help            this help\n",
             GPDM_VIZ_LEARNING_W, GPDM_VIZ_LEARNING_H, PREVIEW_MAX);
 }
@@ -71,7 +80,10 @@ static int parse_size(const char *s, int *w, int *h)
     return 1;
 }
 
-enum { O_VIEW = 1000, O_SIZE, O_FPS, O_CENTRED, O_ADVANCING, O_OVERLAY, O_TITLE, O_PERSP, O_CURVE };
+enum {
+    O_VIEW = 1000, O_SIZE, O_FPS, O_CENTRED, O_ADVANCING, O_OVERLAY, O_TITLE, O_PERSP, O_CURVE,
+    O_BVH_UNIT
+};
 
 /* --learning-curve MODEL -o OUT */
 static int learning_curve(const char *model, const char *out, const char *title, int quiet)
@@ -114,11 +126,11 @@ static int learning_curve(const char *model, const char *out, const char *title,
 enum { GO_ON = -1 };
 
 /* The command line of `gpdm preview`, parsed. w, h: -1 unless --size; centred: -1 unless
- * --centred or --advancing. */
+ * --centred or --advancing; bvh_unit_m: metres per BVH unit, 0 (auto) unless --bvh-unit. */
 typedef struct preview_cli {
     const char *motions[PREVIEW_MAX], *skels[PREVIEW_MAX], *out, *title, *curve;
     int nm, ns, every, w, h, centred, overlay, persp, quiet;
-    double fps;
+    double fps, bvh_unit_m;
     gpdm_viz_view view;
 } preview_cli;
 
@@ -140,6 +152,7 @@ static int parse_args(int argc, char **argv, preview_cli *o)
                                          {"title", required_argument, 0, O_TITLE},
                                          {"perspective", no_argument, 0, O_PERSP},
                                          {"learning-curve", required_argument, 0, O_CURVE},
+                                         {"bvh-unit", required_argument, 0, O_BVH_UNIT},
                                          {"quiet", no_argument, 0, 'q'},
                                          {"help", no_argument, 0, 'h'},
                                          {0, 0, 0, 0}};
@@ -191,6 +204,14 @@ static int parse_args(int argc, char **argv, preview_cli *o)
         case O_TITLE: o->title = optarg; break;
         case O_PERSP: o->persp = 1; break;
         case O_CURVE: o->curve = optarg; break;
+        case O_BVH_UNIT:
+            if (!strcmp(optarg, "auto")) o->bvh_unit_m = 0;
+            else if (!(o->bvh_unit_m = gpdm_unit_parse(optarg)))
+                return gpdm_cli_usage_error(
+                    "preview",
+                    "--bvh-unit wants auto, m, cm, mm, in, cmu or metres per unit > 0, got '%s'",
+                    optarg);
+            break;
         case 'q': o->quiet = 1; break;
         case 'h': usage(stdout); return 0;
         default:
@@ -203,10 +224,27 @@ static int parse_args(int argc, char **argv, preview_cli *o)
     return GO_ON;
 }
 
-/* Loads the motions of o and their stick-figure tracks (*nt: how many loaded, all of them
- * unless it fails). */
+/* How a motion's length unit was found, for the report line after drawing. */
+typedef struct track_unit {
+    double unit_m, size; /* metres per file unit; the skeleton's size (file units) */
+    const char *guess;   /* BVH, guessed: the unit's name; else NULL */
+} track_unit;
+
+/* Metres per file unit of a motion on s: the ASF's unit, else --bvh-unit, else guessed from
+ * the skeleton's size (UNIT GUESS, mocap.h). */
+static track_unit unit_of(const preview_cli *o, const gpdm_skel *s)
+{
+    track_unit u = {gpdm_skel_unit_m(s), gpdm_skel_size(s), NULL};
+    if (u.unit_m > 0) return u;
+    u.unit_m = o->bvh_unit_m;
+    if (!(u.unit_m > 0)) u.unit_m = gpdm_skel_guess_unit_m(s, &u.guess);
+    return u;
+}
+
+/* Loads the motions of o and their stick-figure tracks in metres (*nt: how many loaded, all
+ * of them unless it fails; units[i]: how track i's unit was found). */
 static int load_tracks(const preview_cli *o, gpdm_viz_track tracks[PREVIEW_MAX], int *nt /* OUT */,
-                       gpdm_err *err)
+                       track_unit units[PREVIEW_MAX] /* OUT */, gpdm_err *err)
 {
     int rc = GPDM_OK;
     *nt = 0;
@@ -217,6 +255,11 @@ static int load_tracks(const preview_cli *o, gpdm_viz_track tracks[PREVIEW_MAX],
                              err);
         if (!rc) rc = gpdm_viz_track_fk(&tracks[i], &s, &m, err);
         if (!rc) {
+            /* one unit for all, before the pictures choose their common scale */
+            units[i] = unit_of(o, &s);
+            size_t n = (size_t)tracks[i].nframes * (size_t)tracks[i].njoints * 3;
+            for (size_t k = 0; k < n; k++) tracks[i].pos[k] *= units[i].unit_m;
+            tracks[i].unit_m = 1;
             snprintf(tracks[i].label, sizeof tracks[i].label, "%s", base_name(o->motions[i]));
             tracks[i].color = o->nm == 1 ? 0 : i;
             (*nt)++;
@@ -271,7 +314,8 @@ static int preview_motions(const preview_cli *o)
     gpdm_viz_track tracks[PREVIEW_MAX];
     memset(tracks, 0, sizeof tracks);
     int nt;
-    int rc = load_tracks(o, tracks, &nt, &err);
+    track_unit units[PREVIEW_MAX];
+    int rc = load_tracks(o, tracks, &nt, units, &err);
     char deftitle[256];
     const char *title = o->title;
     if (!title) {
@@ -285,8 +329,16 @@ static int preview_motions(const preview_cli *o)
     for (int i = 0; i < nt; i++)
         gpdm_viz_track_free(&tracks[i]);
     if (rc) return gpdm_cli_fail(&err);
-    if (!o->quiet && gpdm_cli_verbosity > 0)
+    if (!o->quiet && gpdm_cli_verbosity > 0) {
+        for (int i = 0; i < nt; i++)
+            if (units[i].guess)
+                fprintf(stderr,
+                        "gpdm: %s: BVH unit taken as %s (1 unit = %g m: its figure is %.4g units, "
+                        "%.2f m; --bvh-unit to change)\n",
+                        o->motions[i], units[i].guess, units[i].unit_m, units[i].size,
+                        units[i].size * units[i].unit_m);
         fprintf(stderr, "gpdm: wrote %s (%d motion%s)\n", o->out, o->nm, o->nm == 1 ? "" : "s");
+    }
     return 0;
 }
 

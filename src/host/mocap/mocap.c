@@ -75,6 +75,65 @@ double gpdm_skel_unit_m(const gpdm_skel *s)
     return 0.0;
 }
 
+double gpdm_skel_size(const gpdm_skel *s)
+{
+    if (!s || s->njoints < 1) return 0.0;
+    double *frame = calloc((size_t)(s->nchan > 0 ? s->nchan : 1), sizeof(double));
+    double *pos = malloc((size_t)s->njoints * 3 * sizeof(double));
+    double size = 0.0;
+    if (frame && pos) {
+        gpdm_skel_fk(s, frame, pos, NULL);
+        for (int k = 0; k < 3; k++) {
+            double lo = pos[k], hi = pos[k];
+            for (int j = 1; j < s->njoints; j++) {
+                lo = fmin(lo, pos[3 * j + k]);
+                hi = fmax(hi, pos[3 * j + k]);
+            }
+            if (hi - lo > size) size = hi - lo;
+        }
+    }
+    free(frame);
+    free(pos);
+    return isfinite(size) ? size : 0.0;
+}
+
+/* the candidates of UNIT GUESS (mocap.h), also the names gpdm_unit_parse knows */
+static const struct {
+    const char *name;
+    double m;
+} unit_table[] = {
+    {"m", 1.0}, {"cmu", 0.0254 / 0.45}, {"in", 0.0254}, {"cm", 0.01}, {"mm", 0.001},
+};
+
+double gpdm_skel_guess_unit_m(const gpdm_skel *s, const char **name)
+{
+    double size = gpdm_skel_size(s);
+    int best = 0;
+    if (size > 0) {
+        double best_d = INFINITY;
+        for (int i = 0; i < (int)(sizeof unit_table / sizeof unit_table[0]); i++) {
+            double d = fabs(log(size * unit_table[i].m / GPDM_UNIT_HUMAN_M));
+            if (d < best_d) {
+                best_d = d;
+                best = i;
+            }
+        }
+    }
+    if (name) *name = unit_table[best].name;
+    return unit_table[best].m;
+}
+
+double gpdm_unit_parse(const char *text)
+{
+    if (!text || !*text) return 0.0;
+    for (int i = 0; i < (int)(sizeof unit_table / sizeof unit_table[0]); i++)
+        if (!strcasecmp(text, unit_table[i].name)) return unit_table[i].m;
+    char *end;
+    double v = strtod(text, &end);
+    if (*end || !isfinite(v) || !(v > 0) || v > 1e6) return 0.0;
+    return v;
+}
+
 int gpdm_motion_summarise(const gpdm_skel *s, const gpdm_motion *m, gpdm_motion_summary *out,
                           gpdm_err *err)
 {

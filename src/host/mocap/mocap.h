@@ -26,6 +26,33 @@ int gpdm_mocap_load(const char *skel_path, const char *motion_path, gpdm_skel *s
  * unknown (BVH carries no units). */
 double gpdm_skel_unit_m(const gpdm_skel *s);
 
+/* Size of a skeleton: the longest side of the box around its joints in the rest pose (all
+ * channels zero), in file units; 0 for an empty one. The longest side, not the height, so
+ * that it measures a standing figure (height), a T-pose (height or arm span, alike for a
+ * human) and a file whose up axis is z instead of y alike. */
+double gpdm_skel_size(const gpdm_skel *s);
+
+/* UNIT GUESS. Metres per file unit inferred from the size of a human skeleton, for files
+ * that carry no unit (BVH). gpdm's own BVH writers use metres (`gpdm crowd`, `gpdm convert
+ * --units m`), the skeleton's file unit (`gpdm sample`, `gpdm convert` by default: for a CMU
+ * ASF 1/0.45 inch), centimetres or inches (`gpdm convert --units cm|in`); other programs
+ * write centimetres (the CMU Daz-friendly BVH conversion, data/bvh), inches or millimetres.
+ * Of those candidates (unit_table in mocap.c) the guess is the one that makes the figure's size
+ * closest to GPDM_UNIT_HUMAN_M (1.7 m) on a log scale. Neighbouring candidates meet at
+ * sizes S (file units) of 7.2, 45, 107 and 537: S < 7.2 is read as metres, 7.2-45 as CMU ASF
+ * units, 45-107 as inches, 107-537 as centimetres, more as millimetres; so a figure of
+ * 1.15-2.5 m (a child to a tall adult, a T-pose's arm span included) comes out right in every
+ * candidate unit. Returns the candidate's metres per unit, and its name ("m", "cmu", "in",
+ * "cm", "mm") in *name when name is not NULL; for an empty skeleton (size 0) 1 ("m").
+ * Meaningful for human figures only: callers let the user override it. */
+#define GPDM_UNIT_HUMAN_M 1.7
+double gpdm_skel_guess_unit_m(const gpdm_skel *s, const char **name /* OUT, may be NULL */);
+
+/* Metres per unit of a unit name as above ("m", "cm", "mm", "in", "cmu" = 1/0.45 inch, the
+ * CMU ASF unit; any case) or of a number in (0, 1e6] (itself: metres per unit). 0 if not one
+ * of them. */
+double gpdm_unit_parse(const char *text);
+
 typedef struct gpdm_motion_summary {
     int nframes;
     double fps, duration_s;
