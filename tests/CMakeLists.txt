@@ -17,8 +17,10 @@ foreach(src ${GPDM_TESTS})
     ENVIRONMENT "GPDM_DATA_DIR=${GPDM_DATA_DIR};GPDM_CL_DIR=;ASAN_OPTIONS=detect_leaks=1;LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan.supp:print_suppressions=0")
 endforeach()
 
-# Command-line tests: tests/cli_*.sh run with GPDM=<the gpdm binary>.
+# Command-line tests: tests/cli_*.sh run with GPDM=<the gpdm binary>; cli_lib.sh is the part
+# they share (sourced by each), not a test.
 file(GLOB GPDM_CLI_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli_*.sh)
+list(REMOVE_ITEM GPDM_CLI_TESTS ${CMAKE_CURRENT_SOURCE_DIR}/cli_lib.sh)
 foreach(sh ${GPDM_CLI_TESTS})
   get_filename_component(name ${sh} NAME_WE)
   add_test(NAME ${name} COMMAND bash ${sh})

@@ -8,13 +8,9 @@
 # the error reports (the script's header lists every check). The clip: GPDM_DATA_DIR/bvh/10_01.bvh,
 # else the CMU kick 10_01 converted to BVH by `gpdm convert`. Skipped (77) only when blender
 # is not installed or the data folder has neither. About 15 s (40 s with the ASan build).
-set -u
-: "${GPDM:?GPDM must name the gpdm binary}"
-D=${GPDM_DATA_DIR:-../shared/data}
-SRC=${GPDM_SRC:-$(cd "$(dirname "$0")/.." && pwd)}
-command -v blender >/dev/null || { echo "SKIP: blender is not installed"; exit 77; }
-T=$(mktemp -d /tmp/gpdm-cli-blender-addon-XXXXXX)
-trap 'rm -rf "$T"' EXIT
+. "$(dirname "$0")/cli_lib.sh"
+need_cmd blender "blender is not installed"
+tmpdir blender-addon
 
 if [ -f "$D/bvh/10_01.bvh" ]; then
   bvh=$D/bvh/10_01.bvh
@@ -22,11 +18,9 @@ elif [ -f "$D/cmu/10.asf" ] && [ -f "$D/cmu/10_01.amc" ]; then
   bvh=$T/10_01.bvh
   "$GPDM" convert -a "$D/cmu/10.asf" -m "$D/cmu/10_01.amc" -o "$bvh" -q || { echo "FAIL: convert"; exit 1; }
 else
-  echo "SKIP: no 10_01 clip (BVH or ASF/AMC) in $D"
-  exit 77
+  skip "no 10_01 clip (BVH or ASF/AMC) in $D"
 fi
 
-fail=0
 bash "$SRC/scripts/blender-addon-zip" "$T/a.zip" >/dev/null && bash "$SRC/scripts/blender-addon-zip" "$T/b.zip" >/dev/null ||
   { echo "FAIL: scripts/blender-addon-zip"; exit 1; }
 if cmp -s "$T/a.zip" "$T/b.zip"; then echo "ok: the zip is byte-identical when built twice"; else

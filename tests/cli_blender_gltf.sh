@@ -8,14 +8,10 @@
 # BVH file within 1e-5 m (see the script's header). Agent 2 is checked: placed away from
 # the origin, with a heading. Skipped (77) only when blender is not installed or the data
 # folder lacks the clip. Takes a few seconds (Blender starts in about 2 s).
-set -u
-: "${GPDM:?GPDM must name the gpdm binary}"
-D=${GPDM_DATA_DIR:-../shared/data}
-SRC=${GPDM_SRC:-$(cd "$(dirname "$0")/.." && pwd)}
-[ -f "$D/cmu/07.asf" ] && [ -f "$D/cmu/07_01.amc" ] || { echo "SKIP: no data in $D"; exit 77; }
-command -v blender >/dev/null || { echo "SKIP: blender is not installed"; exit 77; }
-T=$(mktemp -d /tmp/gpdm-cli-blender-XXXXXX)
-trap 'rm -rf "$T"' EXIT
+. "$(dirname "$0")/cli_lib.sh"
+need_data cmu/07.asf cmu/07_01.amc
+need_cmd blender "blender is not installed"
+tmpdir blender
 
 "$GPDM" learn -a "$D/cmu/07.asf" -m "$D/cmu/07_01.amc" --subsample 4 --iters 60 -o "$T/m.gpdm" -q ||
   { echo "FAIL: learn"; exit 1; }

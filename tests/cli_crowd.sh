@@ -14,16 +14,10 @@
 # distance for every pair at every frame; every link and picture of index.html exists (no broken links,
 # nothing remote); MP4s are MP4s. Bad options exit 2 with one line; an impossible placement
 # and a missing model exit 1 with one line "gpdm: ...". GPDM_TEST_QUICK=1: no videos.
-set -u
-: "${GPDM:?GPDM must name the gpdm binary}"
-D=${GPDM_DATA_DIR:-../shared/data}
-[ -f "$D/cmu/07.asf" ] || { echo "SKIP: no data in $D"; exit 77; }
-command -v python3 >/dev/null || { echo "SKIP: no python3"; exit 77; }
-T=$(mktemp -d /tmp/gpdm-cli-crowd-XXXXXX)
-trap 'rm -rf "$T"' EXIT
-pass=0 fail=0
-ok() { pass=$((pass + 1)); }
-bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
+. "$(dirname "$0")/cli_lib.sh"
+need_data cmu/07.asf
+need_cmd python3
+tmpdir crowd
 quick=${GPDM_TEST_QUICK:-0}
 MODEL="$T/m.gpdm"
 "$GPDM" learn -a "$D/cmu/07.asf" -m "$D/cmu/07_01.amc" --subsample 4 --iters 60 -o "$MODEL" -q ||
@@ -422,5 +416,4 @@ for args in "--smooth -1" "--init x" "--foot-contact 0" "--foot-lock-smooth -2";
   [ $? -eq 2 ] && grep -q "^gpdm: crowd: " "$T/e" && ok || bad "bad option '$args'"
 done
 
-echo "$pass passed, $fail failed"
-[ $fail -eq 0 ]
+finish

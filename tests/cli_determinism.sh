@@ -10,15 +10,9 @@
 #   --backend cl sample twice, and -n 3 vs -n 7 on cl -> identical (when a device exists);
 #   no output holds a non-finite number.
 # Short runs: 07_01 subsampled by 4, 30 iterations, -T 30, few HMC iterations.
-set -u
-: "${GPDM:?GPDM must name the gpdm binary}"
-D=${GPDM_DATA_DIR:-../shared/data}
-[ -f "$D/cmu/07.asf" ] || { echo "SKIP: no data in $D"; exit 77; }
-T=$(mktemp -d /tmp/gpdm-cli-determinism-XXXXXX)
-trap 'rm -rf "$T"' EXIT
-pass=0 fail=0
-ok() { pass=$((pass + 1)); }
-bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
+. "$(dirname "$0")/cli_lib.sh"
+need_data cmu/07.asf
+tmpdir determinism
 A="$D/cmu/07.asf"
 M="$D/cmu/07_01.amc"
 LEARN=(learn -a "$A" -m "$M" --subsample 4 --iters 30)
@@ -119,5 +113,4 @@ else
   echo "note: no OpenCL device; the cl checks were skipped"
 fi
 
-echo "$pass passed, $fail failed"
-[ $fail -eq 0 ]
+finish

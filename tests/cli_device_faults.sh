@@ -13,16 +13,9 @@
 #   - `gpdm sample MODEL -o DIR -n 100000000` (when the sample command exists): refused at
 #     once with one line naming the number, nothing written to DIR.
 # Needs GPDM (binary), GPDM_DATA_DIR (CMU 07.asf / 07_01.amc) and GPDM_SRC (for src/cl).
-set -u
-: "${GPDM:?set GPDM to the gpdm binary}"
-D=${GPDM_DATA_DIR:-../shared/data}
-SRC=${GPDM_SRC:-$(cd "$(dirname "$0")/.." && pwd)}
-[ -f "$D/cmu/07.asf" ] || { echo "SKIP: no data in $D"; exit 77; }
-T=$(mktemp -d /tmp/gpdm-cli-devfaults-XXXXXX)
-trap 'rm -rf "$T"' EXIT
-pass=0 fail=0
-ok() { pass=$((pass + 1)); }
-bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
+. "$(dirname "$0")/cli_lib.sh"
+need_data cmu/07.asf
+tmpdir devfaults
 A="$D/cmu/07.asf"
 M="$D/cmu/07_01.amc"
 LEARN=(learn -a "$A" -m "$M" --subsample 8 --iters 2 -q)
@@ -67,10 +60,7 @@ env "$NOCL" "$GPDM" "${LEARN[@]}" --backend ref -o "$T/ref_nocl.gpdm" 2>"$T/e" &
 
 # --- the rest needs an OpenCL device ------------------------------------------------------
 if ! "$GPDM" devices --json >"$T/devs.json" 2>"$T/devs.err"; then
-  echo "$pass passed, $fail failed"
-  [ $fail -eq 0 ] || exit 1
-  echo "SKIP: no OpenCL device ($(cat "$T/devs.err")): device checks skipped"
-  exit 77
+  skip_rest "no OpenCL device ($(cat "$T/devs.err")): device checks skipped"
 fi
 read -r ndev types first_name < <(python3 - "$T/devs.json" <<'PY'
 import json, sys
@@ -134,5 +124,4 @@ else
   echo "note: no 'gpdm sample' command: too-many-chains check not run"
 fi
 
-echo "$pass passed, $fail failed"
-[ $fail -eq 0 ]
+finish

@@ -2,65 +2,57 @@
 # cli_devices: `gpdm devices` lists the OpenCL platforms/devices that clinfo sees, --json is
 # valid JSON with the same devices and one selected, and with no OpenCL platform at all the
 # command fails with one "gpdm: ..." line naming OpenCL. Needs GPDM=<gpdm binary>.
-set -u
-: "${GPDM:?set GPDM to the gpdm binary}"
-fail=0 pass=0
-ok() { pass=$((pass + 1)); }
-bad() { echo "FAIL: $*" >&2; fail=$((fail + 1)); }
-tmp=$(mktemp -d /tmp/gpdm-cli-devices-XXXXXX)
-trap 'rm -rf "$tmp"' EXIT
+. "$(dirname "$0")/cli_lib.sh"
+tmpdir devices
 
 # --- no OpenCL platform at all: runs whether or not this machine has a device -----------
-mkdir -p "$tmp/no-vendors"
-OCL_ICD_VENDORS="$tmp/no-vendors" "$GPDM" devices >"$tmp/none.out" 2>"$tmp/none.err"
+mkdir -p "$T/no-vendors"
+OCL_ICD_VENDORS="$T/no-vendors" "$GPDM" devices >"$T/none.out" 2>"$T/none.err"
 rc=$?
 [ $rc -eq 1 ] && ok || bad "no platform: exit $rc, want 1"
-[ "$(wc -l <"$tmp/none.err")" -eq 1 ] && ok || bad "no platform: want one stderr line, got: $(cat "$tmp/none.err")"
-grep -q '^gpdm: .*OpenCL' "$tmp/none.err" && ok || bad "no platform: stderr does not start 'gpdm:' or lacks 'OpenCL': $(cat "$tmp/none.err")"
-grep -q 'pocl-opencl-icd' "$tmp/none.err" && ok || bad "no platform: message does not say what to install"
-[ ! -s "$tmp/none.out" ] && ok || bad "no platform: unexpected stdout: $(cat "$tmp/none.out")"
+[ "$(wc -l <"$T/none.err")" -eq 1 ] && ok || bad "no platform: want one stderr line, got: $(cat "$T/none.err")"
+grep -q '^gpdm: .*OpenCL' "$T/none.err" && ok || bad "no platform: stderr does not start 'gpdm:' or lacks 'OpenCL': $(cat "$T/none.err")"
+grep -q 'pocl-opencl-icd' "$T/none.err" && ok || bad "no platform: message does not say what to install"
+[ ! -s "$T/none.out" ] && ok || bad "no platform: unexpected stdout: $(cat "$T/none.out")"
 
 # --- usage -------------------------------------------------------------------------------
-"$GPDM" devices -h >"$tmp/help.out" 2>&1 && grep -q -- '--json' "$tmp/help.out" && ok || bad "devices -h"
-"$GPDM" devices --no-such-flag >/dev/null 2>"$tmp/flag.err"
+"$GPDM" devices -h >"$T/help.out" 2>&1 && grep -q -- '--json' "$T/help.out" && ok || bad "devices -h"
+"$GPDM" devices --no-such-flag >/dev/null 2>"$T/flag.err"
 rc=$?
-[ $rc -eq 2 ] && grep -q '^gpdm: devices:' "$tmp/flag.err" && ok || bad "unknown flag: exit $rc, $(cat "$tmp/flag.err")"
+[ $rc -eq 2 ] && grep -q '^gpdm: devices:' "$T/flag.err" && ok || bad "unknown flag: exit $rc, $(cat "$T/flag.err")"
 
 # --- with a device ------------------------------------------------------------------------
 ndev=""
 if command -v clinfo >/dev/null 2>&1; then
-  clinfo -l >"$tmp/clinfo.txt" 2>/dev/null || true
-  ndev=$(grep -c 'Device #' "$tmp/clinfo.txt" || true)
+  clinfo -l >"$T/clinfo.txt" 2>/dev/null || true
+  ndev=$(grep -c 'Device #' "$T/clinfo.txt" || true)
 fi
 if [ -z "$ndev" ] || [ "$ndev" -eq 0 ]; then
-  echo "$pass passed, $fail failed"
-  [ $fail -eq 0 ] || exit 1
-  echo "SKIP: clinfo shows no OpenCL device (or clinfo is not installed); listing checks skipped"
-  exit 77
+  skip_rest "clinfo shows no OpenCL device (or clinfo is not installed); listing checks skipped"
 fi
 
-"$GPDM" devices >"$tmp/list.out" 2>"$tmp/list.err"
+"$GPDM" devices >"$T/list.out" 2>"$T/list.err"
 rc=$?
-[ $rc -eq 0 ] && ok || bad "devices: exit $rc: $(cat "$tmp/list.err")"
-cat "$tmp/list.out"
+[ $rc -eq 0 ] && ok || bad "devices: exit $rc: $(cat "$T/list.err")"
+cat "$T/list.out"
 # every platform clinfo names is listed
 while IFS= read -r name; do
-  grep -qF "$name" "$tmp/list.out" && ok || bad "platform '$name' (clinfo) not listed"
-done < <(sed -n 's/^Platform #[0-9]*: //p' "$tmp/clinfo.txt")
-if grep -q 'Portable Computing Language' "$tmp/clinfo.txt"; then
-  grep -q 'Portable Computing Language' "$tmp/list.out" && ok || bad "PoCL not listed"
+  grep -qF "$name" "$T/list.out" && ok || bad "platform '$name' (clinfo) not listed"
+done < <(sed -n 's/^Platform #[0-9]*: //p' "$T/clinfo.txt")
+if grep -q 'Portable Computing Language' "$T/clinfo.txt"; then
+  grep -q 'Portable Computing Language' "$T/list.out" && ok || bad "PoCL not listed"
 fi
-nlisted=$(grep -cE '^[* ] +[0-9]+  [0-9]+:[0-9]+ ' "$tmp/list.out" || true)
+nlisted=$(grep -cE '^[* ] +[0-9]+  [0-9]+:[0-9]+ ' "$T/list.out" || true)
 [ "$nlisted" -eq "$ndev" ] && ok || bad "devices listed: $nlisted, clinfo: $ndev"
-[ "$(grep -cE '^\* +[0-9]+ ' "$tmp/list.out")" -eq 1 ] && ok || bad "want exactly one device marked '*'"
+[ "$(grep -cE '^\* +[0-9]+ ' "$T/list.out")" -eq 1 ] && ok || bad "want exactly one device marked '*'"
 grep -qE 'fp64 (yes|no), global memory [0-9.]+ [KMG]iB, max alloc [0-9.]+ [KMG]iB, [0-9]+ compute units, max work-group [0-9]+' \
-  "$tmp/list.out" && ok || bad "device detail line missing fields"
+  "$T/list.out" && ok || bad "device detail line missing fields"
 
-"$GPDM" devices --json >"$tmp/list.json" 2>"$tmp/json.err"
+"$GPDM" devices --json >"$T/list.json" 2>"$T/json.err"
 rc=$?
-[ $rc -eq 0 ] && ok || bad "devices --json: exit $rc: $(cat "$tmp/json.err")"
-python3 -m json.tool "$tmp/list.json" >/dev/null && ok || bad "--json output is not JSON"
-python3 - "$tmp/list.json" "$ndev" <<'PY' && ok || bad "--json content"
+[ $rc -eq 0 ] && ok || bad "devices --json: exit $rc: $(cat "$T/json.err")"
+python3 -m json.tool "$T/list.json" >/dev/null && ok || bad "--json output is not JSON"
+python3 - "$T/list.json" "$ndev" <<'PY' && ok || bad "--json content"
 import json, sys
 d = json.load(open(sys.argv[1]))
 devs = [x for p in d["platforms"] for x in p["devices"]]
@@ -77,15 +69,14 @@ for x in devs:
 PY
 
 # --device and GPDM_DEVICE choose the marked device; a spec that matches nothing fails
-"$GPDM" devices --json --device "$((ndev - 1))" >"$tmp/last.json" &&
-  python3 -c "import json,sys; d=json.load(open(sys.argv[1])); assert d['selected']==$((ndev - 1)) and d['selected_by'].startswith('--device')" "$tmp/last.json" &&
+"$GPDM" devices --json --device "$((ndev - 1))" >"$T/last.json" &&
+  python3 -c "import json,sys; d=json.load(open(sys.argv[1])); assert d['selected']==$((ndev - 1)) and d['selected_by'].startswith('--device')" "$T/last.json" &&
   ok || bad "--device N marks device N"
-GPDM_DEVICE=0:0 "$GPDM" devices --json >"$tmp/env.json" &&
-  python3 -c "import json,sys; d=json.load(open(sys.argv[1])); assert d['selected']==0 and d['selected_by'].startswith('GPDM_DEVICE')" "$tmp/env.json" &&
+GPDM_DEVICE=0:0 "$GPDM" devices --json >"$T/env.json" &&
+  python3 -c "import json,sys; d=json.load(open(sys.argv[1])); assert d['selected']==0 and d['selected_by'].startswith('GPDM_DEVICE')" "$T/env.json" &&
   ok || bad "GPDM_DEVICE=0:0 marks device 0"
-"$GPDM" devices --device no-such-device-xyz >/dev/null 2>"$tmp/nomatch.err"
+"$GPDM" devices --device no-such-device-xyz >/dev/null 2>"$T/nomatch.err"
 rc=$?
-[ $rc -eq 1 ] && grep -q "^gpdm: .*no-such-device-xyz" "$tmp/nomatch.err" && ok || bad "unmatched --device: exit $rc, $(cat "$tmp/nomatch.err")"
+[ $rc -eq 1 ] && grep -q "^gpdm: .*no-such-device-xyz" "$T/nomatch.err" && ok || bad "unmatched --device: exit $rc, $(cat "$T/nomatch.err")"
 
-echo "$pass passed, $fail failed"
-[ $fail -eq 0 ]
+finish

@@ -4,15 +4,9 @@
 # terms of L print (gpdm info MODEL, or gpdm learn --info MODEL while info is not hooked);
 # bad options exit 2 with one line; a bad motion exits 1 with one line naming FILE:LINE and
 # leaves no model file (and an existing model untouched).
-set -u
-: "${GPDM:?GPDM must name the gpdm binary}"
-D=${GPDM_DATA_DIR:-../shared/data}
-[ -f "$D/cmu/07.asf" ] || { echo "SKIP: no data in $D"; exit 77; }
-T=$(mktemp -d /tmp/gpdm-cli-learn-XXXXXX)
-trap 'rm -rf "$T"' EXIT
-pass=0 fail=0
-ok() { pass=$((pass + 1)); }
-bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
+. "$(dirname "$0")/cli_lib.sh"
+need_data cmu/07.asf
+tmpdir learn
 A="$D/cmu/07.asf"
 M="$D/cmu/07_01.amc"
 
@@ -158,5 +152,4 @@ sed '3s/.*/bogus 1/' "$T/model.gpdm" >"$T/badmodel.gpdm"
 "${INFO[@]}" "$T/badmodel.gpdm" >"$T/o" 2>"$T/e"; rc=$?
 [ $rc -eq 1 ] && [ "$(wc -l <"$T/e")" -eq 1 ] && grep -q "^gpdm: $T/badmodel.gpdm:3: unknown key 'bogus'" "$T/e" && ok || { bad "info on a bad model"; cat "$T/e"; }
 
-echo "$pass passed, $fail failed"
-[ $fail -eq 0 ]
+finish

@@ -10,16 +10,9 @@
 #   form, --sparse without --inducing, --inducing with --resume;
 # - a model file without the keys (written before they existed) still loads; a bad
 #   learn.sparse value is refused naming its line.
-set -u
-: "${GPDM:?GPDM must name the gpdm binary}"
-D=${GPDM_DATA_DIR:-../shared/data}
-[ -f "$D/cmu/07.asf" ] || { echo "SKIP: no data in $D"; exit 77; }
-T=$(mktemp -d /tmp/gpdm-cli-sparse-XXXXXX)
-trap 'rm -rf "$T"' EXIT
-pass=0 fail=0
-ok() { pass=$((pass + 1)); }
-bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
-key() { grep -m1 "^$1 " "$2" | cut -d' ' -f2-; }
+. "$(dirname "$0")/cli_lib.sh"
+need_data cmu/07.asf
+tmpdir sparse
 L=(learn -a "$D/cmu/07.asf" -m "$D/cmu/07_01.amc" -m "$D/cmu/07_02.amc" --subsample 4)
 
 # --- a sparse run ---
@@ -88,5 +81,4 @@ sed 's/^learn\.inducing 20$/learn.inducing -4/' "$T/s.gpdm" >"$T/bad2.gpdm"
 "$GPDM" info "$T/bad2.gpdm" >"$T/o" 2>"$T/e"
 [ $? -eq 1 ] && grep -q "bad2.gpdm:" "$T/e" && ok || { bad "negative learn.inducing"; cat "$T/e"; }
 
-echo "$pass passed, $fail failed"
-[ $fail -eq 0 ]
+finish

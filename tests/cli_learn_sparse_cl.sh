@@ -13,17 +13,10 @@
 #   why in the last line;
 # - with no OpenCL platform --backend cl fails in one line (exit 1, no model), auto falls back.
 # Skipped (77) without the data or without any OpenCL device.
-set -u
-: "${GPDM:?GPDM must name the gpdm binary}"
-D=${GPDM_DATA_DIR:-../shared/data}
-[ -f "$D/cmu/07.asf" ] || { echo "SKIP: no data in $D"; exit 77; }
-"$GPDM" devices >/dev/null 2>&1 || { echo "SKIP: no OpenCL device"; exit 77; }
-pass=0 fail=0
-ok() { pass=$((pass + 1)); }
-bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
-key() { grep -m1 "^$1 " "$2" | cut -d' ' -f2-; }
-T=$(mktemp -d /tmp/gpdm-cli-sparse-cl-XXXXXX)
-trap 'rm -rf "$T"' EXIT
+. "$(dirname "$0")/cli_lib.sh"
+need_data cmu/07.asf
+need_device
+tmpdir sparse-cl
 # close A B TOL: |A - B| <= TOL |B|
 close() { python3 -c "import sys; a, b = float('$1'), float('$2'); sys.exit(0 if abs(a - b) <= $3 * abs(b) else 1)"; }
 L=(learn -a "$D/cmu/07.asf" -m "$D/cmu/07_01.amc" --iters 40 --inducing 20)
@@ -74,5 +67,4 @@ env "$NOCL" "$GPDM" "${L[@]}" --iters 3 -o "$T/n2.gpdm" -v 2>"$T/e" \
   && grep -q "backend sparse (auto: no usable OpenCL device)" "$T/e" && ok \
   || { bad "auto without a platform"; cat "$T/e"; }
 
-echo "$pass passed, $fail failed"
-[ $fail -eq 0 ]
+finish

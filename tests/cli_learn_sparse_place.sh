@@ -9,16 +9,9 @@
 # - usage errors exit 2 with one line: an unknown placement, the flag without --inducing or with
 #   --resume;
 # - a model file without the key loads as even; a bad value is refused naming its line.
-set -u
-: "${GPDM:?GPDM must name the gpdm binary}"
-D=${GPDM_DATA_DIR:-../shared/data}
-[ -f "$D/cmu/10_03.amc" ] || { echo "SKIP: no data in $D"; exit 77; }
-T=$(mktemp -d /tmp/gpdm-cli-place-XXXXXX)
-trap 'rm -rf "$T"' EXIT
-pass=0 fail=0
-ok() { pass=$((pass + 1)); }
-bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
-key() { grep -m1 "^$1 " "$2" | cut -d' ' -f2-; }
+. "$(dirname "$0")/cli_lib.sh"
+need_data cmu/10_03.amc
+tmpdir place
 L=(learn -a "$D/cmu/07.asf" -m "$D/cmu/07_01.amc" -a "$D/cmu/10.asf" -m "$D/cmu/10_03.amc"
   --subsample 4 --iters 30 --inducing 20)
 
@@ -99,5 +92,4 @@ rc=$?
   && grep -Eq "bad.gpdm:[0-9]+: 'learn.inducing_placement' must be even or spread" "$T/e" && ok \
   || { bad "bad learn.inducing_placement (rc $rc)"; cat "$T/e"; }
 
-echo "$pass passed, $fail failed"
-[ $fail -eq 0 ]
+finish

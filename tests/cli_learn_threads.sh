@@ -2,15 +2,9 @@
 # `gpdm learn --threads`: the ref backend on 1 and 2 threads writes byte-identical models
 # (one sequence and two, GPDM and GP-LVM, W learned and closed-form), the summary names the
 # 2 threads, bad values are usage errors (exit 2, one line), and --resume takes --threads.
-set -u
-: "${GPDM:?GPDM must name the gpdm binary}"
-D=${GPDM_DATA_DIR:-../shared/data}
-[ -f "$D/cmu/07.asf" ] && [ -f "$D/cmu/07_02.amc" ] || { echo "SKIP: no data in $D"; exit 77; }
-T=$(mktemp -d /tmp/gpdm-cli-threads-XXXXXX)
-trap 'rm -rf "$T"' EXIT
-pass=0 fail=0
-ok() { pass=$((pass + 1)); }
-bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
+. "$(dirname "$0")/cli_lib.sh"
+need_data cmu/07.asf cmu/07_02.amc
+tmpdir threads
 A="$D/cmu/07.asf"
 M="$D/cmu/07_01.amc"
 
@@ -59,5 +53,4 @@ for v in 0 -1 two 1.5 ""; do
 done
 "$GPDM" learn --help | grep -q -- "--threads N" && ok || bad "--help lists --threads"
 
-echo "$pass passed, $fail failed"
-[ $fail -eq 0 ]
+finish

@@ -2,15 +2,9 @@
 # Command-line tests of `gpdm info` and `gpdm convert`: real files work; every bad input
 # gives exactly one line "gpdm: FILE:LINE: ..." (or "gpdm: FILE: ...") on stderr, exit 1,
 # and leaves no output file (and an existing output untouched).
-set -u
-: "${GPDM:?GPDM must name the gpdm binary}"
-D=${GPDM_DATA_DIR:-../shared/data}
-[ -f "$D/cmu/07.asf" ] || { echo "SKIP: no data in $D"; exit 77; }
-T=$(mktemp -d /tmp/gpdm-cli-XXXXXX)
-trap 'rm -rf "$T"' EXIT
-pass=0 fail=0
-ok() { pass=$((pass + 1)); }
-bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
+. "$(dirname "$0")/cli_lib.sh"
+need_data cmu/07.asf
+tmpdir mocap
 
 # --- good paths ---
 "$GPDM" info "$D/cmu/07.asf" >"$T/o" 2>"$T/e" && grep -q "channels    62" "$T/o" && ok || bad "info asf"
@@ -72,5 +66,4 @@ echo keep >"$T/keep.bvh"
 "$GPDM" convert --bogus 2>/dev/null; [ $? -eq 2 ] && ok || bad "unknown flag is a usage error"
 "$GPDM" frobnicate 2>/dev/null; [ $? -eq 2 ] && ok || bad "unknown command"
 
-echo "$pass passed, $fail failed"
-[ $fail -eq 0 ]
+finish

@@ -11,18 +11,12 @@
 # DOFs differ from the first's (a temporary copy of 10.asf with ltibia's DOF changed), the
 # BVH 10_01 beside an AMC clip, two BVH files of different frame rates (until --fps); an -a
 # that no -m follows is a usage error (exit 2).
-set -u
-: "${GPDM:?GPDM must name the gpdm binary}"
-D=${GPDM_DATA_DIR:-../shared/data}
+. "$(dirname "$0")/cli_lib.sh"
 for f in cmu/07.asf cmu/07_01.amc cmu/10.asf cmu/10_03.amc bvh/10_01.bvh; do
-  [ -f "$D/$f" ] || { echo "SKIP: no $D/$f"; exit 77; }
+  [ -f "$D/$f" ] || skip "no $D/$f"
 done
-command -v python3 >/dev/null || { echo "SKIP: no python3"; exit 77; }
-T=$(mktemp -d /tmp/gpdm-cli-multiclip-XXXXXX)
-trap 'rm -rf "$T"' EXIT
-pass=0 fail=0
-ok() { pass=$((pass + 1)); }
-bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
+need_cmd python3
+tmpdir multiclip
 C="$D/cmu"
 L=(--subsample 8 --iters 20)
 
@@ -125,5 +119,4 @@ expect_fail "frame rates differ" \
 [ $? -eq 2 ] && [ "$(wc -l <"$T/e")" -eq 1 ] && grep -q "^gpdm: learn: -a $C/10.asf is followed by no -m motion" "$T/e" &&
   [ ! -e "$T/x.gpdm" ] && ok || { bad "-a with no motion after it"; cat "$T/e"; }
 
-echo "$pass passed, $fail failed"
-[ $fail -eq 0 ]
+finish

@@ -9,16 +9,10 @@
 # - `gpdm crowd --precond laplace` makes a crowd and records it in crowd.json, at its
 #   temperature rule tau = (variety / 0.25)^2;
 # - bad values exit 2 with one line naming the flag.
-set -u
-: "${GPDM:?GPDM must name the gpdm binary}"
-D=${GPDM_DATA_DIR:-../shared/data}
-[ -f "$D/cmu/07.asf" ] || { echo "SKIP: no data in $D"; exit 77; }
-command -v python3 >/dev/null || { echo "SKIP: no python3"; exit 77; }
-T=$(mktemp -d /tmp/gpdm-cli-precond-XXXXXX)
-trap 'rm -rf "$T"' EXIT
-pass=0 fail=0
-ok() { pass=$((pass + 1)); }
-bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
+. "$(dirname "$0")/cli_lib.sh"
+need_data cmu/07.asf
+need_cmd python3
+tmpdir precond
 json() { python3 -c 'import json,sys; d=json.load(open(sys.argv[1])); print(eval(sys.argv[2]))' "$1" "$2"; }
 MODEL="$T/m.gpdm"
 "$GPDM" learn -a "$D/cmu/07.asf" -m "$D/cmu/07_01.amc" --subsample 4 --iters 60 -o "$MODEL" -q ||
@@ -74,5 +68,4 @@ for cmd in sample crowd; do
       bad "$cmd --precond '$v': rc $rc, $(cat "$T/e")"
   done
 done
-echo "cli_precond: $pass passed, $fail failed"
-[ $fail = 0 ]
+finish cli_precond

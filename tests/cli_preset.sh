@@ -13,16 +13,10 @@
 #   the settings' counts and gives the files of the run without a budget. Only recorded
 #   settings are asserted, never a wall-clock comparison;
 # - bad values (negative, zero, NaN, inf, not a number, an unknown preset) exit 2 with one line.
-set -u
-: "${GPDM:?GPDM must name the gpdm binary}"
-D=${GPDM_DATA_DIR:-../shared/data}
-[ -f "$D/cmu/07.asf" ] || { echo "SKIP: no data in $D"; exit 77; }
-command -v python3 >/dev/null || { echo "SKIP: no python3"; exit 77; }
-T=$(mktemp -d /tmp/gpdm-cli-preset-XXXXXX)
-trap 'rm -rf "$T"' EXIT
-pass=0 fail=0
-ok() { pass=$((pass + 1)); }
-bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
+. "$(dirname "$0")/cli_lib.sh"
+need_data cmu/07.asf
+need_cmd python3
+tmpdir preset
 MODEL="$T/m.gpdm"
 "$GPDM" learn -a "$D/cmu/07.asf" -m "$D/cmu/07_01.amc" --subsample 4 --iters 60 -o "$MODEL" -q ||
   { echo "FAIL: learn"; exit 1; }
@@ -178,5 +172,4 @@ for cmd in crowd sample; do
     ok || bad "$cmd: the preset's error names it"
 done
 
-echo "$pass passed, $fail failed"
-[ $fail -eq 0 ]
+finish

@@ -3,15 +3,9 @@
 # that parses as XML, an MP4 when ffmpeg exists (frames and duration checked with ffprobe
 # when it exists), a report whose links resolve; bad inputs exit 1 with one line and leave
 # no output file.
-set -u
-: "${GPDM:?GPDM must name the gpdm binary}"
-D=${GPDM_DATA_DIR:-../shared/data}
-[ -f "$D/cmu/07.asf" ] || { echo "SKIP: no data in $D"; exit 77; }
-T=$(mktemp -d /tmp/gpdm-cli-preview-XXXXXX)
-trap 'rm -rf "$T"' EXIT
-pass=0 fail=0
-ok() { pass=$((pass + 1)); }
-bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
+. "$(dirname "$0")/cli_lib.sh"
+need_data cmu/07.asf
+tmpdir preview
 png_size() { python3 -c "import struct,sys; d=open(sys.argv[1],'rb').read(24); assert d[:8]==b'\x89PNG\r\n\x1a\n'; print('%dx%d'%struct.unpack('>II',d[16:24]))" "$1"; }
 
 # --- good paths ---
@@ -62,7 +56,64 @@ sed '/^curve /,/^end$/{/^end$/!d}' "$T/m.gpdm" >"$T/old.gpdm"
 "$GPDM" preview --learning-curve "$T/old.gpdm" -o "$T/none.png" 2>"$T/e"; rc=$?
 [ $rc -eq 1 ] && [ "$(wc -l <"$T/e")" -eq 1 ] && grep -q "^gpdm: $T/old.gpdm: the model holds no learning curve" "$T/e" && [ ! -e "$T/none.png" ] && ok || { bad "model without a curve: exit $rc"; cat "$T/e"; }
 "$GPDM" preview --learning-curve "$T/m.gpdm" -m "$D/cmu/07_01.amc" -o "$T/none.png" 2>/dev/null; [ $? -eq 2 ] && ok || bad "--learning-curve with -m is a usage error"
-rm -f "$T/old.gpdm" "$T/m.gpdm"
+# one scale, in metres: the clip (ASF units), a crowd agent (BVH in metres), the clip through
+# `gpdm convert` (BVH in the ASF's unit) and a third-party BVH (centimetres) are drawn with
+# figures of one height, within 20 % (each row's height in pixels, from the PNG)
+fig_heights() { # PNG ROWS: per filmstrip row (title 34 px, rows of equal height) the height
+  # in px of its coloured pixels right of the row labels
+  python3 - "$1" "$2" <<'PY'
+import struct, sys, zlib
+d = open(sys.argv[1], "rb").read()
+i, idat = 8, b""
+while i < len(d):
+    n, t = struct.unpack(">I4s", d[i:i + 8])
+    if t == b"IHDR": w, h = struct.unpack(">II", d[i + 8:i + 16]); bpp = {6: 4, 2: 3}[d[i + 17]]
+    if t == b"IDAT": idat += d[i + 8:i + 8 + n]
+    i += 12 + n
+raw, s, prev, rows = zlib.decompress(idat), w * bpp, bytearray(w * bpp), []
+for y in range(h):
+    f, line = raw[y * (s + 1)], bytearray(raw[y * (s + 1) + 1:(y + 1) * (s + 1)])
+    for x in range(s):
+        a = line[x - bpp] if x >= bpp else 0
+        b, c = prev[x], (prev[x - bpp] if x >= bpp else 0)
+        if f == 1: line[x] = (line[x] + a) & 255
+        elif f == 2: line[x] = (line[x] + b) & 255
+        elif f == 3: line[x] = (line[x] + (a + b) // 2) & 255
+        elif f == 4:
+            p = a + b - c; pa, pb, pc = abs(p - a), abs(p - b), abs(p - c)
+            line[x] = (line[x] + (a if pa <= pb and pa <= pc else b if pb <= pc else c)) & 255
+    rows.append(line); prev = line
+nr = int(sys.argv[2]); rh = (h - 34) // nr; out = []
+for r in range(nr):
+    ys = [y for y in range(34 + r * rh, 34 + (r + 1) * rh)
+          if any(max(rows[y][x:x + 3]) - min(rows[y][x:x + 3]) > 40 for x in range(bpp * (w // 4), bpp * w, bpp))]
+    out.append(ys[-1] - ys[0] + 1 if ys else 0)
+print(" ".join(map(str, out)))
+PY
+}
+same_height() { # "H0 H1 ...": every height within 20 % of the first
+  python3 -c "import sys; h=[int(v) for v in sys.argv[1].split()]; assert h[0] > 100 and all(abs(v / h[0] - 1) < 0.2 for v in h), h" "$1"
+}
+"$GPDM" crowd "$T/m.gpdm" -n 1 -T 60 --seed 1 --no-previews -q -o "$T/crowd" && [ -s "$T/crowd/agents/agent_000.bvh" ] && ok || bad "crowd of one agent"
+"$GPDM" convert -q -a "$D/cmu/07.asf" -m "$D/cmu/07_01.amc" -o "$T/native.bvh" && ok || bad "convert to BVH (native units)"
+"$GPDM" preview -a "$D/cmu/07.asf" -m "$D/cmu/07_01.amc" -m "$T/crowd/agents/agent_000.bvh" -m "$T/native.bvh" --every 20 -o "$T/units.png" 2>"$T/e" && ok || { bad "clip + agent + BVH preview"; cat "$T/e"; }
+hs=$(fig_heights "$T/units.png" 3) && same_height "$hs" && ok || bad "clip, agent (m) and BVH (ASF units) drawn at one scale: heights '$hs' px"
+grep -q "agent_000.bvh: BVH unit taken as m (1 unit = 1 m" "$T/e" && grep -q "native.bvh: BVH unit taken as cmu " "$T/e" && [ "$(grep -c 'BVH unit taken' "$T/e")" -eq 2 ] && ok || { bad "unit guesses reported"; cat "$T/e"; }
+if [ -f "$D/bvh/10_01.bvh" ] && [ -f "$D/cmu/10.asf" ]; then
+  "$GPDM" preview -q -a "$D/cmu/10.asf" -m "$D/cmu/10_01.amc" -m "$D/bvh/10_01.bvh" --every 40 -o "$T/units10.png" 2>"$T/e" && [ ! -s "$T/e" ] && ok || { bad "subject 10: ASF + third-party BVH preview -q"; cat "$T/e"; }
+  hs=$(fig_heights "$T/units10.png" 2) && same_height "$hs" && ok || bad "subject 10 ASF and third-party BVH (cm) at one scale: heights '$hs' px"
+else
+  echo "SKIP: no $D/bvh/10_01.bvh, third-party BVH not checked"
+fi
+# --bvh-unit overrides the guess: the agent read as centimetres is drawn a hundredth as tall
+"$GPDM" preview -q -a "$D/cmu/07.asf" -m "$D/cmu/07_01.amc" -m "$T/crowd/agents/agent_000.bvh" --bvh-unit cm --every 20 -o "$T/units_cm.png" && ok || bad "--bvh-unit cm"
+hs=$(fig_heights "$T/units_cm.png" 2) && python3 -c "import sys; h=[int(v) for v in sys.argv[1].split()]; assert h[0] > 100 and h[1] < 0.1 * h[0], h" "$hs" && ok || bad "--bvh-unit cm: heights '$hs' px, want the agent tiny"
+"$GPDM" preview -q -a "$D/cmu/07.asf" -m "$D/cmu/07_01.amc" -m "$T/native.bvh" --bvh-unit 0.0564444 --every 20 -o "$T/units_n.png" && hs=$(fig_heights "$T/units_n.png" 2) && same_height "$hs" && ok || bad "--bvh-unit 0.0564444: heights '$hs' px"
+for u in furlong 0 -1 1cm; do
+  "$GPDM" preview -m "$T/native.bvh" --bvh-unit "$u" -o "$T/y.png" 2>/dev/null; [ $? -eq 2 ] && [ ! -e "$T/y.png" ] && ok || bad "--bvh-unit $u is a usage error"
+done
+"$GPDM" preview --help | grep -q -- "--bvh-unit U" && ok || bad "--bvh-unit in --help"
+rm -rf "$T/old.gpdm" "$T/m.gpdm" "$T/crowd" "$T"/units*.png "$T/native.bvh"
 # report over the folder (pictures two folder levels down are gathered too, three are not)
 mkdir -p "$T/run/previews/deeper"
 cp "$T/curve.png" "$T/run/previews/two_down.png"
@@ -118,5 +169,4 @@ echo keep >"$T/keep.png"
 "$GPDM" preview -m "$D/cmu/07_01.amc" --size 10by10 -o "$T/y.png" 2>/dev/null; [ $? -eq 2 ] && ok || bad "bad --size is a usage error"
 "$GPDM" report 2>/dev/null; [ $? -eq 2 ] && ok || bad "report without folder is a usage error"
 
-echo "$pass passed, $fail failed"
-[ $fail -eq 0 ]
+finish

@@ -5,16 +5,9 @@
 # agents give one pair; usage errors exit 2; bad inputs (another subject's skeleton, a
 # broken file, a missing or empty folder) exit 1 with one line "gpdm: ..." and leave no
 # JSON behind.
-set -u
-: "${GPDM:?GPDM must name the gpdm binary}"
-D=${GPDM_DATA_DIR:-../shared/data}
-[ -f "$D/cmu/07.asf" ] && [ -f "$D/cmu/07_01.amc" ] && [ -f "$D/cmu/07_02.amc" ] ||
-  { echo "SKIP: no data in $D"; exit 77; }
-T=$(mktemp -d /tmp/gpdm-cli-XXXXXX)
-trap 'rm -rf "$T"' EXIT
-pass=0 fail=0
-ok() { pass=$((pass + 1)); }
-bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
+. "$(dirname "$0")/cli_lib.sh"
+need_data cmu/07.asf cmu/07_01.amc cmu/07_02.amc
+tmpdir quality
 
 mkdir -p "$T/self" "$T/two" "$T/amc" "$T/m" "$T/empty"
 "$GPDM" convert -q -a "$D/cmu/07.asf" -m "$D/cmu/07_01.amc" -o "$T/self/07_01.bvh" && ok || bad "convert 07_01"
@@ -144,5 +137,4 @@ expect_fail "too few frames at --fps 0.5" "$D/cmu/07_01.amc: .*fewer than 3" --a
 "$GPDM" quality "$T/self" -a "$D/cmu/07.asf" -m "$D/cmu/07_01.amc" --json "$T/nodir/x.json" >/dev/null 2>"$T/e"
 [ $? -eq 1 ] && [ "$(wc -l <"$T/e")" -eq 1 ] && [ ! -e "$T/nodir" ] && ok || bad "JSON into a missing folder: $(cat "$T/e")"
 
-echo "$pass passed, $fail failed"
-[ $fail -eq 0 ]
+finish

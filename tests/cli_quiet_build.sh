@@ -14,17 +14,11 @@
 # (also from PoCL's cache); a kernel that does not compile fails with exit 1 and one
 # message carrying the whole build log, the #warning included, without -v.
 # Skipped (77) only when there is no data or no OpenCL device.
-set -u
-: "${GPDM:?GPDM must name the gpdm binary}"
+. "$(dirname "$0")/cli_lib.sh"
 : "${GPDM_SRC:?GPDM_SRC must name the source root}"
-D=${GPDM_DATA_DIR:-../shared/data}
-[ -f "$D/cmu/07.asf" ] || { echo "SKIP: no data in $D"; exit 77; }
-"$GPDM" devices >/dev/null 2>&1 || { echo "SKIP: no OpenCL device (gpdm devices fails)"; exit 77; }
-T=$(mktemp -d /tmp/gpdm-cli-quiet-build-XXXXXX)
-trap 'rm -rf "$T"' EXIT
-pass=0 fail=0
-ok() { pass=$((pass + 1)); }
-bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
+need_data cmu/07.asf
+need_device "no OpenCL device (gpdm devices fails)"
+tmpdir quiet-build
 pocl=0
 # the selected device's line and the version line under it ("OpenCL 3.0 PoCL ...")
 "$GPDM" devices | grep -A1 '^\*' | grep -q 'PoCL' && pocl=1
@@ -122,5 +116,4 @@ grep -q "$PURPOSE" "$T/broken.err" && ok ||
   { bad "broken kernel: the log lacks the #warning (a silent build's log, not the whole one)"; head -20 "$T/broken.err"; }
 [ ! -e "$T/broken.gpdm" ] && ok || bad "broken kernel: a model was written"
 
-echo "$pass passed, $fail failed"
-[ $fail -eq 0 ]
+finish

@@ -18,18 +18,11 @@
 #   the side panel then shows agent_003's seed, chain and figures from crowd.json; played,
 #   the view keeps drawing. Exit 77 (skipped) only when no Chromium is installed (after
 #   the checks that need none).
-set -u
-: "${GPDM:?GPDM must name the gpdm binary}"
-D=${GPDM_DATA_DIR:-../shared/data}
-SRC=${GPDM_SRC:-$(cd "$(dirname "$0")/.." && pwd)}
+. "$(dirname "$0")/cli_lib.sh"
 CHECK="$SRC/tests/web/check_view.py"
-[ -f "$D/cmu/07.asf" ] || { echo "SKIP: no data in $D"; exit 77; }
-command -v python3 >/dev/null || { echo "SKIP: no python3"; exit 77; }
-T=$(mktemp -d /tmp/gpdm-cli-report3d-XXXXXX)
-trap 'rm -rf "$T"' EXIT
-pass=0 fail=0
-ok() { pass=$((pass + 1)); }
-bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
+need_data cmu/07.asf
+need_cmd python3
+tmpdir report3d
 
 THREE=${GPDM_THREEJS_DIR:-/usr/share/javascript/three}
 [ -s "$THREE/three.min.js" ] || [ -s "$THREE/build/three.min.js" ] ||
@@ -129,10 +122,7 @@ PY
 CHROME=""
 for c in chromium chromium-browser google-chrome; do command -v "$c" >/dev/null && { CHROME=$c; break; }; done
 if [ -z "$CHROME" ]; then
-  echo "$pass passed, $fail failed"
-  [ $fail -eq 0 ] || exit 1
-  echo "SKIP: no chromium (the browser checks need it)"
-  exit 77
+  skip_rest "no chromium (the browser checks need it)"
 fi
 URL="file://$C/index.html"
 # WebGL without a GPU: SwiftShader; a profile of its own; the sandbox needs a non-root user
@@ -171,5 +161,4 @@ URL="file://$T/odd/index.html" chrome --dump-dom -- "pause" >"$T/odd.html" 2>"$T
 python3 "$CHECK" status "$T/odd.html" "$T/odd.err" agents=1 frames=1 'draw_calls=>0' >"$T/st4.json" && ok ||
   { bad "the awkward scene loads in the browser"; cat "$T/st4.json"; }
 
-echo "$pass passed, $fail failed"
-[ $fail -eq 0 ]
+finish

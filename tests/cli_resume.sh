@@ -14,19 +14,12 @@
 #   none is written;
 # - a real SIGINT sent from outside to a long run stops it the same way;
 # - usage errors (exit 2, one line) and a missing checkpoint (exit 1, one line).
-set -u
-: "${GPDM:?GPDM must name the gpdm binary}"
-D=${GPDM_DATA_DIR:-../shared/data}
-[ -f "$D/cmu/07.asf" ] || { echo "SKIP: no data in $D"; exit 77; }
-T=$(mktemp -d /tmp/gpdm-cli-resume-XXXXXX)
-trap 'rm -rf "$T"' EXIT
-pass=0 fail=0
-ok() { pass=$((pass + 1)); }
-bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
+. "$(dirname "$0")/cli_lib.sh"
+need_data cmu/07.asf
+tmpdir resume
 A="$D/cmu/07.asf"
 M="$D/cmu/07_01.amc"
 L=(learn -a "$A" -m "$M" --subsample 4 --gtol 0 --ftol 0 --iters 60)
-key() { grep -m1 "^$1 " "$2" | cut -d' ' -f2-; }
 no_tmp() { ! ls "$T" | grep -q '\.tmp\.'; }
 finite() { # no token of the file is a non-finite number
   python3 - "$1" <<'PY'
@@ -166,5 +159,4 @@ rc=$?
 [ $rc -eq 1 ] && grep -q "^gpdm: $T/bad.ckpt:$line: " "$T/e" && ok || { bad "bad checkpoint: exit $rc"; cat "$T/e"; }
 "$GPDM" learn --help | grep -q -- "--resume" && "$GPDM" learn --help | grep -q -- "--checkpoint-every" && "$GPDM" learn --help | grep -q -- "--checkpoint-secs" && ok || bad "--help lists the new options"
 
-echo "$pass passed, $fail failed"
-[ $fail -eq 0 ]
+finish

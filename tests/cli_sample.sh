@@ -6,15 +6,9 @@
 # same seed twice gives identical files; --help lists every flag with defaults; bad options
 # exit 2 with one line "gpdm: sample: ..."; a bad model exits 1 with one line naming
 # MODEL:LINE and writes nothing; --backend cl runs when a device exists.
-set -u
-: "${GPDM:?GPDM must name the gpdm binary}"
-D=${GPDM_DATA_DIR:-../shared/data}
-[ -f "$D/cmu/07.asf" ] || { echo "SKIP: no data in $D"; exit 77; }
-T=$(mktemp -d /tmp/gpdm-cli-sample-XXXXXX)
-trap 'rm -rf "$T"' EXIT
-pass=0 fail=0
-ok() { pass=$((pass + 1)); }
-bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
+. "$(dirname "$0")/cli_lib.sh"
+need_data cmu/07.asf
+tmpdir sample
 A="$D/cmu/07.asf"
 M="$D/cmu/07_01.amc"
 MODEL="$T/m.gpdm"
@@ -186,5 +180,4 @@ else
   [ $rc -eq 1 ] && [ "$(wc -l <"$T/e")" -eq 1 ] && ok || bad "cl without a device: exit $rc: $(cat "$T/e")"
 fi
 
-echo "$pass passed, $fail failed"
-[ $fail -eq 0 ]
+finish

@@ -15,15 +15,9 @@
 #   values); a sparse predictor on an exact model without M, and M < 2q + 1, exit 1 with one
 #   line and write nothing; --help lists the three flags in both commands;
 # - with an OpenCL device, --backend cl on the sparse model runs too.
-set -u
-: "${GPDM:?GPDM must name the gpdm binary}"
-D=${GPDM_DATA_DIR:-../shared/data}
-[ -f "$D/cmu/07.asf" ] || { echo "SKIP: no data in $D"; exit 77; }
-T=$(mktemp -d /tmp/gpdm-cli-sample-sparse-XXXXXX)
-trap 'rm -rf "$T"' EXIT
-pass=0 fail=0
-ok() { pass=$((pass + 1)); }
-bad() { fail=$((fail + 1)); echo "FAIL: $*"; }
+. "$(dirname "$0")/cli_lib.sh"
+need_data cmu/07.asf
+tmpdir sample-sparse
 L=(learn -a "$D/cmu/07.asf" -m "$D/cmu/07_01.amc" --subsample 4 --iters 60 -q)
 "$GPDM" "${L[@]}" --inducing 20 -o "$T/s.gpdm" || { echo "FAIL: sparse learn"; exit 1; }
 "$GPDM" "${L[@]}" -o "$T/x.gpdm" || { echo "FAIL: exact learn"; exit 1; }
@@ -160,5 +154,4 @@ else
   echo "no OpenCL device: --backend cl not tried"
 fi
 
-echo "$pass passed, $fail failed"
-[ $fail -eq 0 ]
+finish
