@@ -4,11 +4,14 @@
  *   bench_learn [--data DIR] [--clips 07_01,10_03] [--backends ref,cl] [--device SPEC]
  *               [--modes gpdm,gplvm] [--gplvm-clips 07_01] [--reps 3] [--warmup-iters 5]
  *               [--iters 1000] [--gplvm-iters 300] [--csv] [--no-dgemm]
- *               [--dump-y FILE] [--dump-x FILE] [--dump-only]
+ *               [--dump-y FILE] [--dump-x FILE] [--dump-dir DIR] [--dump-only]
  *
  * Data: DIR/cmu/SUBJECT.asf + DIR/cmu/CLIP.amc (DIR from --data, else env GPDM_DATA_DIR,
  * else the data folder CMake found). Pose vectors: the default DOF set (50 of CMU's 62
  * channels; constant ones dropped, so 07_01 has D = 46), every frame, mean-subtracted.
+ * A clip may be a part of one: CLIP@FIRST-LAST/K is frames FIRST..LAST (1-based, as the AMC
+ * numbers them) of CLIP, every K-th (`gpdm learn --subsample K`; /K optional, default 1):
+ * 07_01@1-260/2 is issue 14's 130-frame workload (07_01 cut at frame 260, at 60 fps).
  *
  * Modes (one row per clip x mode x backend):
  *   gpdm   the `gpdm learn` defaults: balanced lambda (D/q), W in the gradient, q = 3, SCG
@@ -31,7 +34,9 @@
  * count for both backends, so GFLOP/s compare times.
  *
  * --dump-y / --dump-x write the first clip's Y (N x D) and PCA start X (N x q) as CSV
- * (one row per frame, %.17g, no header), for peer_gpy.py to fit the identical numbers.
+ * (one row per frame, %.17g, no header), for peer_gpy.py to fit the identical numbers;
+ * --dump-dir DIR writes DIR/Y_TAG.csv and DIR/X0_TAG.csv for every --gplvm-clips clip, TAG
+ * the clip with '@', '-' and '/' as '_' (07_01@1-260/2 -> 07_01_1_260_2).
  * With --csv, stdout carries CSV only (the table goes to stderr).
  *
  * OPTIMIZERS TO THE SAME L (--same-l; bench/README.md "Optimizers to the same L"):
@@ -103,21 +108,59 @@ static int list_has(const list *l, const char *s)
 typedef struct clip {
     char name[64];
     char asf[4096], amc[4096];
+    int subsample; /* the learning's --subsample (CLIP@FIRST-LAST/K) */
     gpdm_skel skel;
     gpdm_motion *mot;
 } clip;
 
+/* name: CLIP or CLIP@FIRST-LAST[/K] (see the top). */
 static int clip_load(clip *c, const char *dir, const char *name, gpdm_err *err)
 {
     memset(c, 0, sizeof *c);
     snprintf(c->name, sizeof c->name, "%s", name);
+    c->subsample = 1;
+    char base[64];
+    snprintf(base, sizeof base, "%s", name);
+    long first = 0, last = 0, k = 1;
+    char *at = strchr(base, '@');
+    if (at) {
+        *at = '\0';
+        char tail[32] = "";
+        int n = sscanf(at + 1, "%ld-%ld%31s", &first, &last, tail);
+        if (n >= 3 && sscanf(tail, "/%ld", &k) != 1) n = 0;
+        if (n < 2 || first < 1 || last < first || k < 1 || k > 1000)
+            return gpdm_err_set(err, GPDM_ERR_INVALID,
+                                "clip '%s': want CLIP@FIRST-LAST or CLIP@FIRST-LAST/K", name);
+        c->subsample = (int)k;
+    }
     char subj[64];
-    snprintf(subj, sizeof subj, "%s", name);
+    snprintf(subj, sizeof subj, "%s", base);
     subj[strcspn(subj, "_")] = '\0';
     snprintf(c->asf, sizeof c->asf, "%s/cmu/%s.asf", dir, subj);
-    snprintf(c->amc, sizeof c->amc, "%s/cmu/%s.amc", dir, name);
+    snprintf(c->amc, sizeof c->amc, "%s/cmu/%s.amc", dir, base);
     const char *m[1] = {c->amc};
-    return gpdm_learn_load(c->asf, m, 1, 0, 0, &c->skel, &c->mot, err);
+    int rc = gpdm_learn_load(c->asf, m, 1, 0, 0, &c->skel, &c->mot, err);
+    if (rc || !at) return rc;
+    gpdm_motion *mo = c->mot;
+    if (last > mo->nframes) {
+        rc = gpdm_err_set(err, GPDM_ERR_INVALID, "clip '%s': %s has %d frames", name, c->amc,
+                          mo->nframes);
+        gpdm_learn_motions_free(&c->mot, 1);
+        gpdm_skel_free(&c->skel);
+        return rc;
+    }
+    memmove(mo->data, mo->data + (size_t)(first - 1) * (size_t)mo->nchan,
+            (size_t)(last - first + 1) * (size_t)mo->nchan * sizeof *mo->data);
+    mo->nframes = (int)(last - first + 1);
+    return GPDM_OK;
+}
+
+/* The file tag of a clip name: '@', '-', '/' as '_'. */
+static void clip_tag(const char *name, char *tag, size_t n)
+{
+    snprintf(tag, n, "%s", name);
+    for (char *t = tag; *t; t++)
+        if (*t == '@' || *t == '-' || *t == '/') *t = '_';
 }
 
 static void clip_free(clip *c)
@@ -127,9 +170,10 @@ static void clip_free(clip *c)
 }
 
 static void settings_for(gpdm_learn_settings *s, const char *mode, const char *backend,
-                         const char *device, int iters, int gplvm_iters)
+                         const char *device, int iters, int gplvm_iters, int subsample)
 {
     gpdm_learn_settings_init(s);
+    s->subsample = subsample;
     /* "ref-2t": the reference with its dynamics side on a second thread (gpdm learn's
      * default on two or more CPUs) */
     const int r2 = !strcmp(backend, "ref-2t");
@@ -183,7 +227,7 @@ static int run_case(clip *c, const char *mode, const char *backend, const char *
     r->clip = c->name, r->mode = mode, r->backend = backend, r->reps = reps;
     r->deterministic = 1;
     gpdm_learn_settings set;
-    settings_for(&set, mode, backend, device, iters, gplvm_iters);
+    settings_for(&set, mode, backend, device, iters, gplvm_iters, c->subsample);
     const gpdm_motion *mots[1] = {c->mot};
     gpdm_err err = {0};
     gpdm_model m;
@@ -310,8 +354,7 @@ static int same_run(clip *c, int subsample, const char *opt, int threads, int ca
                     int stop_at_target, trace_ctx *t, same_row *r)
 {
     gpdm_learn_settings set;
-    settings_for(&set, "gpdm", "ref", NULL, cap, 0);
-    set.subsample = subsample;
+    settings_for(&set, "gpdm", "ref", NULL, cap, 0, subsample * c->subsample);
     set.threads = threads;
     snprintf(set.optimizer, sizeof set.optimizer, "%s", opt);
     const gpdm_motion *mots[1] = {c->mot};
@@ -462,6 +505,26 @@ static int same_l_main(clip *cl, int nclips, int subsample, int cap, int lbfgs_c
     return status;
 }
 
+/* Y and the PCA start X of clip c (as its gplvm rows learn them) as CSV into py / px (either
+ * may be NULL). */
+static int dump_clip(clip *c, const char *py, const char *px, int iters, int giters, FILE *out,
+                     gpdm_err *err)
+{
+    gpdm_learn_settings set;
+    settings_for(&set, "gplvm", "ref", NULL, iters, giters, c->subsample);
+    gpdm_model m;
+    gpdm_model_init(&m);
+    const gpdm_motion *mots[1] = {c->mot};
+    int rc = gpdm_learn_init(&m, &c->skel, mots, 1, &set, err);
+    if (!rc && py) rc = dump_csv(py, m.Y, m.N, m.D, err);
+    if (!rc && px) rc = dump_csv(px, m.X, m.N, m.q, err);
+    if (!rc)
+        fprintf(out, "# dumped %s: Y %d x %d%s%s, X %d x %d%s%s\n", c->name, m.N, m.D,
+                py ? " -> " : "", py ? py : "", m.N, m.q, px ? " -> " : "", px ? px : "");
+    gpdm_model_free(&m);
+    return rc;
+}
+
 static void usage(void)
 {
     fprintf(stderr,
@@ -469,7 +532,8 @@ static void usage(void)
             "                   [--device SPEC] [--modes gpdm,gplvm] [--gplvm-clips 07_01]\n"
             "                   [--reps 3] [--warmup-iters 5] [--iters 1000]\n"
             "                   [--gplvm-iters 300] [--csv] [--no-dgemm]\n"
-            "                   [--dump-y FILE] [--dump-x FILE] [--dump-only]\n"
+            "                   [--dump-y FILE] [--dump-x FILE] [--dump-dir DIR] [--dump-only]\n"
+            "  a clip: CLIP (07_01) or CLIP@FIRST-LAST/K (frames FIRST..LAST, every K-th)\n"
             "       bench_learn --same-l [--clips LIST] [--subsample 2] [--iters 1000]\n"
             "                   [--lbfgs-cap 3000] [--threads 1,2] [--data DIR] [--csv]\n");
 }
@@ -478,7 +542,7 @@ int main(int argc, char **argv)
 {
     const char *dir = getenv("GPDM_DATA_DIR");
     if (!dir || !*dir) dir = GPDM_BENCH_DATA_DIR;
-    const char *device = NULL, *dump_y = NULL, *dump_x = NULL;
+    const char *device = NULL, *dump_y = NULL, *dump_x = NULL, *dump_dir = NULL;
     list clips, backends, modes, gclips;
     list_parse("07_01,10_03", &clips);
     list_parse("ref,cl", &backends);
@@ -539,6 +603,8 @@ int main(int argc, char **argv)
             dump_y = v, i++;
         } else if (!strcmp(a, "--dump-x") && v) {
             dump_x = v, i++;
+        } else if (!strcmp(a, "--dump-dir") && v) {
+            dump_dir = v, i++;
         } else if (!strcmp(a, "--dump-only")) {
             dump_only = 1;
         } else if (!strcmp(a, "--csv")) {
@@ -593,25 +659,20 @@ int main(int argc, char **argv)
         for (int i = 0; i < clips.n; i++) clip_free(&cl[i]);
         return st;
     }
-    if (dump_y || dump_x) {
-        gpdm_learn_settings set;
-        settings_for(&set, "gplvm", "ref", NULL, iters, giters);
-        gpdm_model m;
-        gpdm_model_init(&m);
-        const gpdm_motion *mots[1] = {cl[0].mot};
-        int rc = gpdm_learn_init(&m, &cl[0].skel, mots, 1, &set, &err);
-        if (!rc && dump_y) rc = dump_csv(dump_y, m.Y, m.N, m.D, &err);
-        if (!rc && dump_x) rc = dump_csv(dump_x, m.X, m.N, m.q, &err);
-        if (rc) fprintf(stderr, "bench_learn: dump: %s\n", err.msg);
-        else
-            fprintf(out, "# dumped %s: Y %d x %d%s%s, X %d x %d%s%s\n", cl[0].name, m.N, m.D,
-                    dump_y ? " -> " : "", dump_y ? dump_y : "", m.N, m.q, dump_x ? " -> " : "",
-                    dump_x ? dump_x : "");
-        gpdm_model_free(&m);
-        if (rc || dump_only) {
-            for (int i = 0; i < clips.n; i++) clip_free(&cl[i]);
-            return rc ? 1 : 0;
-        }
+    int rc = 0;
+    if (dump_y || dump_x) rc = dump_clip(&cl[0], dump_y, dump_x, iters, giters, out, &err);
+    for (int i = 0; dump_dir && !rc && i < clips.n; i++) {
+        if (!list_has(&gclips, clips.item[i])) continue;
+        char tag[64], py[4096], px[4096];
+        clip_tag(cl[i].name, tag, sizeof tag);
+        snprintf(py, sizeof py, "%s/Y_%s.csv", dump_dir, tag);
+        snprintf(px, sizeof px, "%s/X0_%s.csv", dump_dir, tag);
+        rc = dump_clip(&cl[i], py, px, iters, giters, out, &err);
+    }
+    if (rc) fprintf(stderr, "bench_learn: dump: %s\n", err.msg);
+    if (rc || dump_only) {
+        for (int i = 0; i < clips.n; i++) clip_free(&cl[i]);
+        return rc ? 1 : 0;
     }
 
     gpdm_bench_banner(out, NULL);
@@ -639,7 +700,7 @@ int main(int argc, char **argv)
             "deterministic"};
         gpdm_bench_csv_header(stdout, cols, (int)(sizeof cols / sizeof cols[0]));
     }
-    fprintf(out, "\n%-6s %-5s %-4s %4s %3s %6s %6s %-10s %14s %10s %9s %8s %8s %9s %8s\n", "clip",
+    fprintf(out, "\n%-13s %-5s %-6s %4s %3s %6s %6s %-10s %14s %10s %9s %8s %8s %9s %8s\n", "clip",
             "mode", "be", "N", "D", "iters", "evals", "stop", "L final", "median s", "IQR s",
             "ms/eval", "GFLOP/s", "of peak", "ref/cl");
     int status = 0;
@@ -671,7 +732,7 @@ int main(int argc, char **argv)
                 else if (isfinite(ref_median))
                     snprintf(ratio, sizeof ratio, "%.2fx", ref_median / r.st.median);
                 fprintf(out,
-                        "%-6s %-5s %-4s %4d %3d %6d %6d %-10s %14.6f %10.3f %9.3f %8.3f %8.2f "
+                        "%-13s %-5s %-6s %4d %3d %6d %6d %-10s %14.6f %10.3f %9.3f %8.3f %8.2f "
                         "%8.1f%% %8s%s\n",
                         r.clip, r.mode, r.backend, r.N, r.D, r.iterations, r.n_eval, r.stop,
                         r.f_final, r.st.median, r.st.iqr, mspe, g, 100.0 * g / peak, ratio,

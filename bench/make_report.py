@@ -10,7 +10,7 @@ Raw files (any may be missing; the report then names the gap):
   devices.json        `gpdm devices --json`
   objective_D.csv     bench_objective --csv on device tag D (d0 = the default device)
   learn_D.csv         bench_learn --csv
-  gpy.csv             peer_gpy.py --csv
+  gpy_TAG.csv         peer_gpy.py --csv, one per gplvm clip (gpy.csv: an older run's one)
   energy_D.txt        bench_energy text output (it has no CSV mode); energy4096_D.txt
   recon_D.csv, sample_D.csv
   *.log               stderr of each program (banners: dgemm ceilings)"""
@@ -18,6 +18,7 @@ Raw files (any may be missing; the report then names the gap):
 import argparse
 import csv
 import json
+import glob
 import math
 import os
 import re
@@ -333,7 +334,8 @@ def main():
                      ", ".join("%s %.2f" % (k, b) for k, b in slopes) + ".")
 
     # ---------------------------------------------------------------- learning
-    R.w("## 2. Whole learning runs (07_01, 10_03)")
+    R.w("## 2. Whole learning runs (07_01, 10_03, and 07_01@1-260/2: issue 14's 130-frame "
+        "workload, 07_01 cut at frame 260 at 60 fps)")
     R.w()
     learn = []
     for t in tags:
@@ -383,23 +385,28 @@ def main():
                                              fmt(fnum(g["f_final"]), 2)))
 
     # ---------------------------------------------------------------- GPy
-    R.w("## 3. Peer: GPy's GPLVM vs our plain GP-LVM (07_01)")
+    R.w("## 3. Peer: GPy's GPLVM vs our plain GP-LVM")
     R.w()
-    gpy = read_csv(os.path.join(raw, "gpy.csv"))
-    gl = [r for r in learn if r["mode"] == "gplvm" and r["clip"] == "07_01"]
-    if not gpy:
+    gpys = []  # (clip, GPy row, our gplvm rows of that clip)
+    paths = sorted(glob.glob(os.path.join(raw, "gpy_*.csv"))) or [os.path.join(raw, "gpy.csv")]
+    for path in paths:
+        for g in read_csv(path):
+            clip = g.get("clip", "07_01")
+            gpys.append((clip, g, [r for r in learn if r["mode"] == "gplvm" and r["clip"] == clip]))
+    if not gpys:
         why = meta.get("gpy_status", "not run")
         R.gaps.append("GPy peer row missing: %s" % why)
         R.w("_GPy was not run: %s._" % why)
-    else:
-        g = gpy[0]
-        R.add("peer", "07_01/gplvm", "GPy", "", g)
-        R.w("Same data (our pose encoder's 07_01 Y, %s x %s, mean-subtracted, dumped by "
-            "`bench_learn --dump-y`), same start (our PCA X, unit variance), same RBF kernel "
+    for clip, g, gl in gpys:
+        R.add("peer", "%s/gplvm" % clip, "GPy", "", g)
+        R.w("### %s" % clip)
+        R.w()
+        R.w("Same data (our pose encoder's %s Y, %s x %s, mean-subtracted, dumped by "
+            "`bench_learn --dump-dir`), same start (our PCA X, unit variance), same RBF kernel "
             "(ARD off) with white noise, same free parameters (X, signal variance, length "
             "scale, noise), same optimiser family (SCG) for the same %s iterations, "
             "tolerances off on both sides. GPy %s (%s) on %s."
-            % (g["N"], g["D"], g["iters"], g["version"], meta.get("gpy_versions", ""), g["blas"]))
+            % (clip, g["N"], g["D"], g["iters"], g["version"], meta.get("gpy_versions", ""), g["blas"]))
         R.w()
         R.w("| | wall s (median) | IQR s | CPU s | iterations | evaluations | -ln p(Y|X) final | our L form |")
         R.w("|---|---:|---:|---:|---:|---:|---:|---:|")
@@ -416,15 +423,16 @@ def main():
         for r in gl:
             ratio = fnum(g["median_s"]) / fnum(r["median_s"])
             cratio = fnum(g.get("cpu_median_s")) / fnum(r.get("cpu_median_s"))
-            R.long.append(("peer", "07_01/gplvm", r["_key"], "", "gpy_over_ours_wall", "%.4f" % ratio))
-            R.long.append(("peer", "07_01/gplvm", r["_key"], "", "gpy_over_ours_cpu", "%.4f" % cratio))
+            R.long.append(("peer", "%s/gplvm" % clip, r["_key"], "", "gpy_over_ours_wall", "%.4f" % ratio))
+            R.long.append(("peer", "%s/gplvm" % clip, r["_key"], "", "gpy_over_ours_cpu", "%.4f" % cratio))
             R.w("- GPy / ours (%s): **%.1fx** wall, %.1fx CPU time, for the same %s iterations."
                 % (r["_key"], ratio, cratio, r["iters"]))
-            heads.append("GPy GPLVM %s s vs ours (%s, lambda 0) %s s for %s iterations: GPy/ours "
-                         "= %.1fx wall (%.1fx CPU); -ln p(Y|X): GPy %s, ours %s." % (
-                             fmt(fnum(g["median_s"]), 2), r["_key"], fmt(fnum(r["median_s"]), 2),
-                             r["iters"], ratio, cratio, fmt(fnum(g["nll_final"]), 1),
-                             fmt(fnum(r["nll_final"]), 1)))
+            heads.append("GPy GPLVM on %s (N %s) %s s vs ours (%s, lambda 0) %s s for %s "
+                         "iterations: GPy/ours = %.1fx wall (%.1fx CPU); -ln p(Y|X): GPy %s, "
+                         "ours %s." % (
+                             clip, g["N"], fmt(fnum(g["median_s"]), 2), r["_key"],
+                             fmt(fnum(r["median_s"]), 2), r["iters"], ratio, cratio,
+                             fmt(fnum(g["nll_final"]), 1), fmt(fnum(r["nll_final"]), 1)))
         R.w("- The objectives: GPy minimises -ln p(Y|X) = D/2 ln|K| + 1/2 tr(K^-1 Y Y^T) + "
             "N D/2 ln 2pi. Our L with lambda = 0 and W off is that same quantity plus "
             "sum_j ln a_j (a held at (0.1, 1, 0.9, e): the constant -1.4079) plus sum_j ln b_j "
@@ -439,7 +447,6 @@ def main():
                 fmt(fnum(gl[0]["f_init"]) + 1.4079456086518722 - 1.0 if gl else float("nan"), 4),
                 fmt(fnum(gl[0]["f_init"]) if gl else float("nan"), 4)))
         R.w()
-
     # ---------------------------------------------------------------- energy
     R.w("## 4. HMC gradient of E for C chains x T = 120 frames")
     R.w()
@@ -596,11 +603,17 @@ def main():
                "" if conv else " (the 1000-iteration cap, not a convergence test)",
                "met" if conv and fnum(r["median_s"]) < 30 else
                ("time met, but not converged" if fnum(r["median_s"]) < 30 else "not met")))
-    if gpy and gl:
+    for r in learn:  # issue 14: the 130-frame workload (07_01 frames 1-260 at 60 fps, 1000 SCG)
+        if r["clip"] == "07_01@1-260/2" and r["mode"] == "gpdm":
+            t = fnum(r["median_s"])
+            R.w("- The 130-frame workload (07_01@1-260/2, %s SCG iterations) in <= 0.7 s, %s: "
+                "%s s (median of `gpdm_learn_run`; the process adds ~0.01 s) -> %s." % (
+                    r["iters"], r["_key"], fmt(t, 3), "met" if t <= 0.7 else "not met"))
+    for clip, g, gl in gpys:
         for r in gl:
-            ratio = fnum(gpy[0]["median_s"]) / fnum(r["median_s"])
-            R.w("- At least 20x faster than GPy's GPLVM for the same iterations, %s: %.1fx -> %s."
-                % (r["_key"], ratio, "met" if ratio >= 20 else "not met"))
+            ratio = fnum(g["median_s"]) / fnum(r["median_s"])
+            R.w("- At least 20x faster than GPy's GPLVM for the same iterations, %s (N %s), %s: "
+                "%.1fx -> %s." % (clip, g["N"], r["_key"], ratio, "met" if ratio >= 20 else "not met"))
     best = [r for r in en if r["backend"] == "cl" and math.isfinite(r["gemm_stage_frac"])]
     if best:
         bb = max(best, key=lambda r: r["gemm_stage_frac"])
