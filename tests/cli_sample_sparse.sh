@@ -38,6 +38,8 @@ if form == "sparse":
     if len(sys.argv) > 8:
         assert p["rule"] == sys.argv[8], p
         assert sys.argv[8] != "auto" or p["placement"] == "spread", p
+    if len(sys.argv) > 9:
+        assert p["placement"] == sys.argv[9], p
 else:
     pairs, frames = (int(sys.argv[4]), int(sys.argv[5])) if len(sys.argv) > 5 else (77, 79)
     assert "inducing" not in p and "rule" not in p and p["pairs"] == pairs and p["frames"] == frames, p
@@ -89,7 +91,8 @@ grep -q "predictor sparse dtc, M 157 (157 pairs, 157 frames; auto: 314 pairs >= 
 "$GPDM" sample "$T/big.gpdm" -o "$T/bx" "${S[@]}" --predictor exact -q 2>"$T/e" \
   && pred "$T/bx/sample.json" settings exact 314 316 && ok || { bad "--predictor exact overrides the AUTO RULE"; cat "$T/e"; }
 "$GPDM" sample "$T/big.gpdm" -o "$T/bm" "${S[@]}" --inducing 60 -q 2>"$T/e" \
-  && pred "$T/bm/sample.json" settings sparse dtc 60 60 60 asked && ok || { bad "--inducing 60 beats the rule's M"; cat "$T/e"; }
+  && pred "$T/bm/sample.json" settings sparse dtc 60 60 60 asked spread && ok ||
+  { bad "--inducing 60 beats the rule's M, placed by the poses on an exact model"; cat "$T/e"; }
 cmp -s "$T/ba/chain_001.bvh" "$T/bx/chain_001.bvh" && bad "the AUTO RULE's motions equal the exact predictor's" || ok
 pred "$T/a/sample.json" settings sparse dtc 20 20 20 model && ok || bad "a sparse model's own predictor: rule model"
 

@@ -12,15 +12,17 @@
  *     of all 77 pairs is numerically singular without noise, so its jitter (the learning's)
  *     moves the predictive in its near-null directions (docs/sparse.md states the figures).
  *  2. M < N_d, as learned: |E_sparse - E_exact| / |E_exact| at the training path for M = 10,
- *     20, 40 printed and bounded (DTC: 0.2, 1e-2, 1e-4; measured 4.2e-2 / 4.8e-2, 1.2e-3 /
- *     2.3e-4, 1.4e-6 / 5.6e-7 joint / markov), and falling from M 10 to M 40.
+ *     20, 40 printed and bounded (DTC: 0.2, 1e-2, 1e-4; measured with the points spread by
+ *     the poses, an exact model's placement: 4.9e-2 / 3.8e-2, 3.6e-4 / 7.1e-4, 6.5e-6 /
+ *     1.4e-5 joint / markov; evenly spaced they were 4.2e-2 / 4.8e-2, 1.2e-3 / 2.3e-4,
+ *     1.4e-6 / 5.6e-7), and falling from M 10 to M 40.
  *  3. The gradient of the sparse energy (M 12 < N_d, DTC and FITC, joint and markov) against
  *     central finite differences: |g - g_fd| / max(1, |g|, |g_fd|) <= 1e-5 per component
  *     (house style; h = 1e-6 max(1, |x|)).
  *  4. Reconstruction: the sparse pose predictor at M >= N gives the exact poses and sigma_Y^2
  *     (1e-9 relative to the largest with b3 50 and floor 0, 1e-6 as learned) and at M 20 < N
  *     the error is printed and bounded (as learned: poses 1e-2 of the largest, sigma^2 0.2
- *     relative; measured 9.5e-4, 2.8e-2); the OpenCL reconstruction on the sparse predictor
+ *     relative; measured 3.3e-3, 1.7e-2; even: 9.5e-4, 2.8e-2); the OpenCL reconstruction on the sparse predictor
  *     matches its reference (1e-10).
  *  5. The OpenCL energy (gen_cl.h) on the sparse predictor (M 20) matches the reference on
  *     it, joint and markov: E to 1e-9 relative, gradient components to 1e-8 of |g| + |g|_inf

@@ -74,8 +74,9 @@ int gpdm_cli_parse_predictor(const char *cmd, int c, const char *arg, gpdm_gen_p
     "                        " PAD "from a sparse model\")\n" \
     "      --inducing M      " PAD "inducing points of the sparse predictor, >= 2q + 1 (default:\n" \
     "                        " PAD "the model's learn.inducing); selects the sparse predictor, also\n" \
-    "                        " PAD "for an exact model: each energy evaluation then costs O(M) per\n" \
-    "                        " PAD "frame instead of O(N)\n" \
+    "                        " PAD "for an exact model (its M points then placed by the poses, as\n" \
+    "                        " PAD "the auto rule's): each energy evaluation costs O(M) per frame\n" \
+    "                        " PAD "instead of O(N)\n" \
     "      --sparse K        " PAD "the sparse predictor's kind, dtc or fitc (default: the\n" \
     "                        " PAD "model's; dtc for an exact model); selects the sparse predictor\n"
 

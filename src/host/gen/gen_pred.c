@@ -95,8 +95,12 @@ int gpdm_gen_pred_resolve(const gpdm_model *m, const gpdm_gen_pred_opts *p, gpdm
         c->o.kind = (gpdm_sparse_kind)p->kind;
     else if (m->settings.inducing > 0)
         gpdm_sparse_kind_parse(m->settings.sparse, &c->o.kind);
-    if (m->settings.inducing > 0) gpdm_sparse_place_parse(m->settings.inducing_place, &c->o.place);
-    if (c->by_rule) c->o.place = GPDM_SPARSE_PLACE_SPREAD;
+    /* a sparse model: its learning's own sets; an exact model (the rule, or --inducing M):
+     * placed by the poses - on 10_01 at M 100, spread against even: jitter x2.46 vs x5.70 */
+    if (m->settings.inducing > 0)
+        gpdm_sparse_place_parse(m->settings.inducing_place, &c->o.place);
+    else
+        c->o.place = GPDM_SPARSE_PLACE_SPREAD;
     c->m_x = imin(M, Nd);
     c->m_y = imin(M, m->N);
     return GPDM_OK;

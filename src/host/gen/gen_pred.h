@@ -36,8 +36,10 @@
  * predictor (on an exact model too: faster sampling at large N_d); form EXACT forces the exact
  * predictor, SPARSE the sparse one (an exact model then needs inducing M). The inducing sets
  * are gpdm_sparse_place_sets' with the placement of a model learned with --inducing (its
- * learn.inducing_placement: the learning's own sets; even for an old model) and evenly spaced
- * on an exact model, so the predictor is deterministic: m_X = min(M, N_d) pairs,
+ * learn.inducing_placement: the learning's own sets; even for an old model) and placed by the
+ * poses (spread) on an exact model, by the rule or with --inducing M alike (on 10_01 at full
+ * rate, M 100: jitter x2.46 spread vs x5.70 even; docs/sparse.md section 13), so the
+ * predictor is deterministic: m_X = min(M, N_d) pairs,
  * m_Y = min(M, N) frames; the K_mm jitter floor is GPDM_SPARSE_JITTER_REL (the learning's).
  *
  * OWNERSHIP. The model is borrowed during each call; gpdm_dyn / gpdm_recon own what they get
