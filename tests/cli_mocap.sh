@@ -23,6 +23,22 @@ PY
 "$GPDM" convert -a "$D/cmu/07.asf" -m "$D/cmu/07_01.amc" -o "$T/w.amc" 2>"$T/e" && grep -q "wrote" "$T/e" && ok || bad "convert to amc"
 "$GPDM" info -a "$D/cmu/07.asf" "$T/w.amc" | grep -q "frames      316" && ok || bad "re-read amc"
 "$GPDM" convert -q -a "$D/cmu/07.asf" -m "$D/cmu/07_01.amc" -o "$T/m.bvh" --units m && ok || bad "convert --units m"
+# a BVH states no unit: info guesses it as preview does (metres here, cm for the data's BVH)
+"$GPDM" info --json "$T/m.bvh" >"$T/jm" && python3 - "$T/jm" <<'PY' && ok || bad "info guesses a BVH's unit (m)"
+import json,sys
+j=json.load(open(sys.argv[1]))
+assert j["unit_guessed"] == "m" and j["unit_m"] == 1 and 1.4 < j["height_m"] < 2.0, j
+PY
+if [ -f "$D/bvh/10_01.bvh" ]; then
+  "$GPDM" info --json "$D/bvh/10_01.bvh" >"$T/jb" && python3 - "$T/jb" <<'PY' && ok || bad "info guesses a BVH's unit (cm)"
+import json,sys
+j=json.load(open(sys.argv[1]))
+assert j["unit_guessed"] == "cm" and abs(j["unit_m"] - 0.01) < 1e-12 and 1.4 < j["height_m"] < 1.8, j
+assert 1.0 < j["root_travel_m"] < 2.5, j
+PY
+  "$GPDM" info "$D/bvh/10_01.bvh" | grep -q "cm guessed from the figure's size" && ok || bad "info text names the guessed unit"
+fi
+"$GPDM" info --json -a "$D/cmu/07.asf" "$D/cmu/07_01.amc" | python3 -c 'import json,sys; j=json.load(sys.stdin); assert "unit_guessed" not in j' && ok || bad "an ASF's unit is not guessed"
 "$GPDM" --help | grep -q convert && ok || bad "--help"
 # commands that need no OpenCL work without any OpenCL platform
 mkdir -p "$T/novendors"

@@ -17,7 +17,9 @@ static void usage(FILE *f)
             "Describes FILE: an ASF skeleton (bones, DOFs, height), an AMC motion (with its\n"
             "ASF), a BVH motion (joints, channels, frames, fps, duration, height, root\n"
             "travel) or a .gpdm model (sizes, settings, hyperparameters and every term of\n"
-            "the objective L).\n"
+            "the objective L). Lengths also in metres: an ASF's own unit, and for a BVH,\n"
+            "which states none, the unit guessed from the figure's size as `gpdm preview`\n"
+            "guesses it (JSON: unit_guessed).\n"
             "\n"
             "  -a, --skeleton SKEL  ASF skeleton of an AMC file (default: SUBJECT.asf beside\n"
             "                       SUBJECT_TRIAL.amc)\n"
@@ -45,10 +47,20 @@ static int count_bones(const gpdm_skel *s)
     return n;
 }
 
+/* Metres per file unit: the ASF's own, or for a BVH (which states none) the UNIT GUESS of
+ * mocap.h from the figure's size, its name in *guess (NULL when not guessed). */
+static double unit_of(const gpdm_skel *s, const char **guess)
+{
+    *guess = NULL;
+    double um = gpdm_skel_unit_m(s);
+    return um > 0 ? um : gpdm_skel_guess_unit_m(s, guess);
+}
+
 static void print_text(const char *path, const gpdm_skel *s, const gpdm_motion *m,
                        const gpdm_motion_summary *sum)
 {
-    double um = gpdm_skel_unit_m(s);
+    const char *guess;
+    double um = unit_of(s, &guess);
     printf("file        %s\n", path);
     printf("skeleton    %s (%s)%s%s\n", s->name[0] ? s->name : "-",
            s->kind == GPDM_SKEL_ASF ? "ASF" : "BVH", m ? ", from " : "", m ? s->source : "");
@@ -56,7 +68,11 @@ static void print_text(const char *path, const gpdm_skel *s, const gpdm_motion *
            s->njoints - count_bones(s));
     printf("channels    %d\n", s->nchan);
     double h = gpdm_skel_height(s);
-    if (um > 0)
+    if (guess)
+        printf("height      %.4g units = %.3f m (1 unit = %.6g m: a BVH states no unit, %s "
+               "guessed from the figure's size, as gpdm preview does)\n",
+               h, h * um, um, guess);
+    else if (um > 0)
         printf("height      %.4g units = %.3f m (1 unit = %.6g m)\n", h, h * um, um);
     else
         printf("height      %.4g units\n", h);
@@ -92,7 +108,8 @@ static void print_text(const char *path, const gpdm_skel *s, const gpdm_motion *
 static void print_json(const char *path, const gpdm_skel *s, const gpdm_motion *m,
                        const gpdm_motion_summary *sum)
 {
-    double um = gpdm_skel_unit_m(s);
+    const char *guess;
+    double um = unit_of(s, &guess);
     gpdm_json j;
     gpdm_json_init(&j, stdout);
     gpdm_json_obj_begin(&j, NULL);
@@ -106,6 +123,7 @@ static void print_json(const char *path, const gpdm_skel *s, const gpdm_motion *
     gpdm_json_num(&j, "height", gpdm_skel_height(s));
     if (um > 0) {
         gpdm_json_num(&j, "unit_m", um);
+        if (guess) gpdm_json_str(&j, "unit_guessed", guess); /* a BVH: from its size */
         gpdm_json_num(&j, "height_m", gpdm_skel_height(s) * um);
     }
     gpdm_json_arr_begin(&j, "dofs");
