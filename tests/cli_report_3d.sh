@@ -148,9 +148,17 @@ chrome --screenshot="$T/t0.png" -- "t=0&pause" >/dev/null 2>"$T/t0.err"
 chrome --screenshot="$T/t1.png" -- "t=1&pause" >/dev/null 2>"$T/t1.err"
 python3 "$CHECK" shot "$T/t0.png" "$T/t1.png" "$X" "$Y" "$W" "$H" && ok ||
   bad "the canvas is drawn and changes with the time"
-WIN=640,480 BUDGET=3000 chrome --dump-dom -- "" >"$T/play.html" 2>"$T/play.err"
-python3 "$CHECK" status "$T/play.html" "$T/play.err" playing=True picked=None 'renders=>2' >"$T/st2.json" && ok ||
-  { bad "played, the view keeps drawing"; cat "$T/st2.json"; }
+# playing, it renders frame after frame: more than 2 renders in the budget. SwiftShader draws
+# each frame on the CPU, so on a loaded machine (ctest -j, CI) 3 s of virtual time can hold
+# only 2; a second try gets 10 s (a view that stopped drawing stays at 2 however long).
+drawn=0
+for b in 3000 10000; do
+  WIN=640,480 BUDGET=$b chrome --dump-dom -- "" >"$T/play.html" 2>"$T/play.err"
+  if python3 "$CHECK" status "$T/play.html" "$T/play.err" playing=True picked=None 'renders=>2' >"$T/st2.json"; then
+    drawn=1; break
+  fi
+done
+[ $drawn = 1 ] && ok || { bad "played, the view keeps drawing"; cat "$T/st2.json"; }
 F=$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["frames"])' "$C/crowd.json")
 chrome --dump-dom -- "frame=200&pause&pick=nobody" >"$T/none.html" 2>"$T/none.err"
 python3 "$CHECK" status "$T/none.html" "$T/none.err" picked=None pick.tries=0 frames="$F" \
