@@ -12,10 +12,12 @@
  *     of all 77 pairs is numerically singular without noise, so its jitter (the learning's)
  *     moves the predictive in its near-null directions (docs/sparse.md states the figures).
  *  2. M < N_d, as learned: |E_sparse - E_exact| / |E_exact| at the training path for M = 10,
- *     20, 40 printed and bounded (DTC: 0.2, 1e-2, 1e-4; measured with the points spread by
- *     the poses, an exact model's placement: 4.9e-2 / 3.8e-2, 3.6e-4 / 7.1e-4, 6.5e-6 /
- *     1.4e-5 joint / markov; evenly spaced they were 4.2e-2 / 4.8e-2, 1.2e-3 / 2.3e-4,
- *     1.4e-6 / 5.6e-7), and falling from M 10 to M 40.
+ *     20, 40 printed and bounded, for both placements, and falling from M 10 to M 40: evenly
+ *     spaced DTC 0.2, 1e-2, 1e-4 (measured 4.2e-2 / 4.8e-2, 1.2e-3 / 2.3e-4, 1.4e-6 /
+ *     5.6e-7 joint / markov); spread by the poses, an exact model's placement since
+ *     session 8, 0.2, 2e-2, 2e-3 (measured 4.9e-2 / 3.8e-2, 3.6e-4 / 7.1e-4, 6.5e-6 /
+ *     1.4e-5; GPDM_TEST_QUICK's 100 learning iterations 4.8e-2 / 0.105, 5.0e-3 / 6.8e-3,
+ *     3.0e-4 / 3.6e-4).
  *  3. The gradient of the sparse energy (M 12 < N_d, DTC and FITC, joint and markov) against
  *     central finite differences: |g - g_fd| / max(1, |g|, |g_fd|) <= 1e-5 per component
  *     (house style; h = 1e-6 max(1, |x|)).
@@ -223,7 +225,12 @@ static void test_full_m(const gpdm_model *learned, const gpdm_model *calm)
 static void test_error_vs_m(const gpdm_model *m)
 {
     static const int Ms[3] = {10, 20, 40};
-    static const double bound[3] = {0.2, 1e-2, 1e-4};
+    /* per placement: even (the bounds this test was written with), spread (an exact model's
+     * default since session 8: at these M on a 77-pair model not uniformly closer at the
+     * training path - its gain is on long varied clips, docs/sparse.md section 13 - and
+     * after the quick run's 100 learning iterations 3e-4 at M 40) */
+    static const double bound[2][3] = {{0.2, 1e-2, 1e-4}, {0.2, 2e-2, 2e-3}};
+    static const gpdm_sparse_place places[2] = {GPDM_SPARSE_PLACE_EVEN, GPDM_SPARSE_PLACE_SPREAD};
     double *Xh = malloc((size_t)CHAINS * T_LEN * m->q * sizeof *Xh);
     make_paths(m, Xh);
     gpdm_dyn de;
@@ -231,26 +238,35 @@ static void test_error_vs_m(const gpdm_model *m)
         free(Xh);
         return;
     }
-    for (int mode = 0; mode < 2; mode++) {
-        double prev = INFINITY, first = 0, last = 0;
-        printf("error against M (%s, DTC, as learned, N_d %d):", mode ? "markov" : "joint", de.Nd);
-        for (int i = 0; i < 3; i++) {
-            gpdm_dyn ds;
-            if (build_dyn(m, Ms[i], GPDM_SPARSE_DTC, -1, &ds)) continue;
-            double eE, eg;
-            energy_errors(&de, &ds, (gpdm_dyn_mode)mode, Xh, &eE, &eg);
-            printf("  M %d: E %.3g (grad %.3g)", Ms[i], eE, eg);
-            CHECK(eE <= bound[i], "M %d (%s): |dE|/|E| %.3g > %.0e", Ms[i],
-                  mode ? "markov" : "joint", eE, bound[i]);
-            if (i == 0) first = eE;
-            last = eE;
-            prev = eE;
-            gpdm_dyn_free(&ds);
+    for (int pl = 0; pl < 2; pl++)
+        for (int mode = 0; mode < 2; mode++) {
+            const char *pn = gpdm_sparse_place_name(places[pl]);
+            double prev = INFINITY, first = 0, last = 0;
+            printf("error against M (%s, DTC, %s, as learned, N_d %d):", mode ? "markov" : "joint",
+                   pn, de.Nd);
+            for (int i = 0; i < 3; i++) {
+                gpdm_gen_pred_choice c = choice_of(m, Ms[i], GPDM_SPARSE_DTC, -1);
+                c.o.place = places[pl];
+                gpdm_dyn ds;
+                gpdm_err err;
+                gpdm_err_clear(&err);
+                if (!CHECK(gpdm_gen_pred_build(m, &c, &ds, NULL, &err) == GPDM_OK,
+                           "build dyn M %d %s: %s", Ms[i], pn, err.msg))
+                    continue;
+                double eE, eg;
+                energy_errors(&de, &ds, (gpdm_dyn_mode)mode, Xh, &eE, &eg);
+                printf("  M %d: E %.3g (grad %.3g)", Ms[i], eE, eg);
+                CHECK(eE <= bound[pl][i], "M %d (%s, %s): |dE|/|E| %.3g > %.0e", Ms[i],
+                      mode ? "markov" : "joint", pn, eE, bound[pl][i]);
+                if (i == 0) first = eE;
+                last = eE;
+                prev = eE;
+                gpdm_dyn_free(&ds);
+            }
+            printf("\n");
+            CHECK(isfinite(prev) && last < first, "%s: error falls from M 10 (%.3g) to M 40 (%.3g)",
+                  pn, first, last);
         }
-        printf("\n");
-        CHECK(isfinite(prev) && last < first, "error falls from M 10 (%.3g) to M 40 (%.3g)", first,
-              last);
-    }
     gpdm_dyn_free(&de);
     free(Xh);
 }
