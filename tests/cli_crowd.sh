@@ -411,6 +411,20 @@ import json, sys; j = json.load(open(sys.argv[1])); q = j['quality']
 assert q['agents'] == 3 and q['subsample'] == 4 and q['jitter']['ratio'] > 0 and 0 <= q['coverage']['share'] <= 1, q
 assert all(a['quality']['nearest_mean_cm'] >= 0 for a in j['agents']), 'per agent'" "$T/qq/crowd.json" &&
   ok || { bad "quality in the summary and the manifest"; cat "$T/o" "$T/e"; }
+# a model learned from a BVH (no unit stated) in centimetres: the scene takes its unit as the
+# guess of its figure's size (cm), so the agents keep the clip's height (1.51 m), not 1.7 m
+"$GPDM" convert -q -a "$D/cmu/07.asf" -m "$D/cmu/07_01.amc" -o "$T/cm.bvh" --units cm &&
+  "$GPDM" learn -m "$T/cm.bvh" --fps 120 --subsample 8 --iters 2 -o "$T/cm.gpdm" -q &&
+  "$GPDM" crowd "$T/cm.gpdm" -o "$T/cmc" -n 2 -T 20 --warmup 2 --iters 2 --leapfrog 3 --no-previews -q 2>/dev/null &&
+  "$GPDM" info --json "$T/cmc/agents/agent_000.bvh" >"$T/cmi" && "$GPDM" info --json "$T/cm.bvh" >"$T/cmb" &&
+  python3 -c "
+import json, sys
+c, a, b = (json.load(open(p)) for p in sys.argv[1:4])
+assert abs(c['unit_m'] - 0.01) < 1e-12, c['unit_m']
+assert b['unit_guessed'] == 'cm' and a['unit_guessed'] == 'm', (a, b)
+assert abs(a['height_m'] / b['height_m'] - 1) < 0.01, (a['height_m'], b['height_m'])" \
+    "$T/cmc/crowd.json" "$T/cmi" "$T/cmb" &&
+  ok || bad "a centimetre BVH model's crowd is in metres at the clip's own height"
 for args in "--smooth -1" "--init x" "--foot-contact 0" "--foot-lock-smooth -2"; do
   "$GPDM" crowd "$MODEL" -o "$T/x" $args >"$T/o" 2>"$T/e"
   [ $? -eq 2 ] && grep -q "^gpdm: crowd: " "$T/e" && ok || bad "bad option '$args'"

@@ -40,8 +40,10 @@ static void usage(FILE *f)
                "                       (default for both: the lowest frame rate among the\n"
                "                       training clip and the agents, so nothing is upsampled)\n"
                "      --unit-m M       metres per file unit of TRAIN (default: from the ASF,\n"
-               "                       0.056444 for CMU; a BVH TRAIN without -a: 1.7 m / its\n"
-               "                       height). Agents' units follow from their skeletons' size\n"
+               "                       0.056444 for CMU; a BVH TRAIN without -a: m, CMU's, in,\n"
+               "                       cm or mm, whichever makes its figure closest to 1.7 m,\n"
+               "                       as gpdm info shows it). Agents' units follow from their\n"
+               "                       skeletons' size\n"
                "      --json FILE      write every figure, the per-agent list, the rate, counts\n"
                "                       and the definitions' parameters to FILE (default: none)\n"
                "  -q, --quiet          no progress lines on stderr\n"
@@ -203,7 +205,8 @@ int gpdm_cli_quality(int argc, char **argv)
     gpdm_quality_opts qo;
     gpdm_quality_opts_default(&qo);
     double unit_m = 0;
-    int quiet = 0, guessed = 0, c, rc = 0;
+    int quiet = 0, c, rc = 0;
+    const char *guess = NULL; /* a BVH TRAIN's unit, guessed (mocap.h UNIT GUESS) */
     optind = 1;
     opterr = 0;
     while ((c = getopt_long(argc, argv, "m:a:qh", opts, NULL)) != -1) {
@@ -306,9 +309,7 @@ int gpdm_cli_quality(int argc, char **argv)
                 goto fail;
             unit_m = gpdm_skel_unit_m(&asf) / scale;
         } else {
-            const double h = gpdm_skel_height(&ts);
-            unit_m = h > 0 ? 1.7 / h : 1.0;
-            guessed = 1;
+            unit_m = gpdm_skel_guess_unit_m(&ts, &guess);
         }
     }
     for (int i = 0; i < n; i++) {
@@ -322,11 +323,11 @@ int gpdm_cli_quality(int argc, char **argv)
     print_table(&res, train);
     if (json && write_json(json, &res, &ts, train, &files, &err)) goto fail;
     if (!quiet) {
-        if (guessed)
+        if (guess)
             fprintf(stderr,
-                    "gpdm: %s carries no length unit: took %.6g m per unit (1.7 m / its "
-                    "height; -a SKEL.asf or --unit-m sets it)\n",
-                    train, unit_m);
+                    "gpdm: %s carries no length unit: took %s, %.6g m per unit (guessed from "
+                    "its figure's size; -a SKEL.asf or --unit-m sets it)\n",
+                    train, guess, unit_m);
         fprintf(stderr, "gpdm: measured %d agent%s in %.2f s\n", n, n == 1 ? "" : "s", res.seconds);
         if (json) fprintf(stderr, "gpdm: wrote %s\n", json);
     }

@@ -505,9 +505,7 @@ static double scene_unit(const gpdm_skel *skel, double given)
 {
     if (given > 0) return given;
     double u = gpdm_skel_unit_m(skel);
-    if (u > 0) return u;
-    double h = gpdm_skel_height(skel);
-    return h > 0 ? 1.7 / h : 1.0;
+    return u > 0 ? u : gpdm_skel_guess_unit_m(skel, NULL);
 }
 
 static gpdm_sample_stat stat_of(const double *v, size_t n)

@@ -8,7 +8,8 @@
  * UNITS AND AXES. The scene is in METRES, y up, the floor is the x-z plane, and the crowd
  * walks towards +z (glTF's "front" of an asset): the model's file units are converted with
  * unit_m (gpdm_skel_unit_m: 0.0254 / 0.45 m for CMU ASF; a BVH skeleton carries no units,
- * then unit_m = 1.7 m / skeleton height unless given). Headings are degrees about +y,
+ * then unit_m is the UNIT GUESS of mocap.h - m, CMU's, in, cm or mm, whichever makes the
+ * figure closest to 1.7 m: a figure keeps its own size - unless given). Headings are degrees about +y,
  * right-handed (gpdm_rot_axis(1, h)): a direction of yaw a (angle from +z towards +x)
  * becomes yaw a + h.
  *
