@@ -152,4 +152,23 @@ sed '3s/.*/bogus 1/' "$T/model.gpdm" >"$T/badmodel.gpdm"
 "${INFO[@]}" "$T/badmodel.gpdm" >"$T/o" 2>"$T/e"; rc=$?
 [ $rc -eq 1 ] && [ "$(wc -l <"$T/e")" -eq 1 ] && grep -q "^gpdm: $T/badmodel.gpdm:3: unknown key 'bogus'" "$T/e" && ok || { bad "info on a bad model"; cat "$T/e"; }
 
+# a clip that begins with a rest pose (bvh/10_01.bvh: a T-pose and a 4-frame blend out of it,
+# mocap.h LEAD REST): learn leaves those frames out and says so; --keep-first-frame keeps them;
+# info reports them; quality measures against the clip without them
+if [ -f "$D/bvh/10_01.bvh" ]; then
+  "$GPDM" learn -m "$D/bvh/10_01.bvh" --subsample 8 --iters 1 -o "$T/lr.gpdm" 2>"$T/e" &&
+    grep -q "^gpdm: note: left out 4 leading frame(s): a rest pose" "$T/e" && grep -qx "lead_rest 4" "$T/lr.gpdm" &&
+    grep -qx "learn.keep_first 0" "$T/lr.gpdm" && grep -qx "N 100" "$T/lr.gpdm" && ok ||
+    { bad "learn leaves a leading rest pose out"; cat "$T/e"; }
+  "$GPDM" learn -m "$D/bvh/10_01.bvh" --subsample 8 --iters 1 --keep-first-frame -o "$T/lk.gpdm" 2>"$T/e" &&
+    ! grep -q "leading frame" "$T/e" && grep -qx "lead_rest 0" "$T/lk.gpdm" && grep -qx "learn.keep_first 1" "$T/lk.gpdm" &&
+    grep -qx "N 101" "$T/lk.gpdm" && ok || { bad "--keep-first-frame keeps it"; cat "$T/e"; }
+  "$GPDM" learn -a "$A" -m "$M" --subsample 8 --iters 1 -o "$T/la.gpdm" 2>"$T/e" &&
+    ! grep -q "leading frame" "$T/e" && grep -qx "lead_rest 0" "$T/la.gpdm" && ok || bad "a CMU clip loses no frame"
+  "$GPDM" info "$D/bvh/10_01.bvh" | grep -q "^lead rest   frames 1-4" && ok || bad "info reports the rest pose"
+  "$GPDM" quality --agent "$D/bvh/10_01.bvh" -m "$D/bvh/10_01.bvh" --subsample 2 2>"$T/e" >"$T/o" &&
+    grep -q "its first 4 frame(s) are left out" "$T/e" && grep -q "training 798 -> 399 frames" "$T/o" && ok ||
+    { bad "quality leaves them out of the training clip"; cat "$T/e" "$T/o"; }
+fi
+
 finish

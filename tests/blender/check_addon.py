@@ -26,6 +26,7 @@ import json
 import math
 import os
 import re
+import subprocess
 import sys
 import time
 
@@ -259,7 +260,13 @@ def check_crowd(coll, n, frames_expected, what):
 with open(opt["bvh"], encoding="utf-8") as f:
     text = f.read()
 orig = bvh_axes.parse(text)
-CLIP_FRAMES = (len(orig.frames) + 7) // 8   # gpdm crowd's default for a clip that is not cyclic
+# gpdm crowd's default for a clip that is not cyclic: the clip's frames at --subsample 8, less
+# a leading rest pose gpdm learn leaves out (mocap.h LEAD REST; bvh/10_01.bvh: 4 frames), as
+# gpdm info counts it on the same file
+_info = json.loads(subprocess.run([opt["gpdm"], "info", "--json", opt["bvh"]], check=True,
+                                  capture_output=True, text=True).stdout)
+LEAD = _info.get("lead_rest_frames", 0)
+CLIP_FRAMES = (len(orig.frames) - LEAD + 7) // 8
 
 small(props, source='BVH', bvh_path=opt["bvh"])
 t0 = time.time()

@@ -90,6 +90,11 @@ static void print_text(const char *path, const gpdm_skel *s, const gpdm_motion *
         return;
     }
     printf("frames      %d\n", sum->nframes);
+    int lead = gpdm_motion_lead_rest(s, m, NULL);
+    if (lead > 0)
+        printf("lead rest   frames 1-%d: a rest pose and the blend out of it (gpdm learn and\n"
+               "            gpdm quality leave them out; --keep-first-frame keeps them)\n",
+               lead);
     printf("fps         %.6g\n", sum->fps);
     printf("duration    %.3f s\n", sum->duration_s);
     printf("root start  %.4g %.4g %.4g\n", sum->root_start[0], sum->root_start[1], sum->root_start[2]);
@@ -143,6 +148,7 @@ static void print_json(const char *path, const gpdm_skel *s, const gpdm_motion *
     gpdm_json_arr_end(&j);
     if (m) {
         gpdm_json_int(&j, "frames", sum->nframes);
+        gpdm_json_int(&j, "lead_rest_frames", gpdm_motion_lead_rest(s, m, NULL));
         gpdm_json_num(&j, "fps", sum->fps);
         gpdm_json_num(&j, "duration_s", sum->duration_s);
         gpdm_json_arr_begin(&j, "root_start");

@@ -10,6 +10,7 @@
 #include <string.h>
 
 #include "cli/cli.h"
+#include "mocap/mocap.h"
 #include "model/learn.h"
 #include "model/learn_ckpt.h"
 #include "model/model_io.h"
@@ -42,6 +43,11 @@ static void usage(FILE *f)
             "                        no hands/fingers/thumbs/toes), 'all', 'default,-lfemur',\n"
             "                        'root,lfemur.rx,...' (default: default)\n"
             "      --subsample K     keep every K-th frame (default 1)\n"
+            "      --keep-first-frame  learn a motion's first frames even when they are a rest\n"
+            "                        or bind pose (default: such a frame - a jump of more than\n"
+            "                        4x any later step, the T-pose many BVH exports begin\n"
+            "                        with - and the blend out of it are left out, and a note\n"
+            "                        says so; mocap.h LEAD REST)\n"
             "      --lambda L        dynamics weight: 'balanced' = D/q (B-GPDM, default),\n"
             "                        1 (GPDM), 0 (GP-LVM, a held fixed) or any number >= 0\n"
             "      --no-w            no per-dimension scales W (the paper's model exactly;\n"
@@ -417,6 +423,12 @@ static int report_finished(const learn_job *job, const gpdm_model *m, const gpdm
         if (res->n_failed > 0)
             fprintf(stderr, "gpdm: note: %d evaluation(s) failed and were rejected as steps\n",
                     res->n_failed);
+        if (!job->resume && m->lead_rest > 0)
+            fprintf(stderr,
+                    "gpdm: note: left out %d leading frame(s): a rest pose at the start (a jump "
+                    "of more than %gx any later step to the next frame) and the blend out of "
+                    "it (--keep-first-frame keeps them)\n",
+                    m->lead_rest, GPDM_LEAD_REST_RATIO);
         for (int i = 1; !job->resume && i < job->nmot; i++)
             if (job->scale[i] != 1.0)
                 fprintf(stderr,
@@ -479,6 +491,7 @@ enum { GO_ON = -1, NOT_MINE = -2 };
 enum {
     O_DOFS = 256,
     O_SUB,
+    O_KEEPFIRST,
     O_LAMBDA,
     O_NOW,
     O_WEVERY,
@@ -511,6 +524,7 @@ static const struct option opts[] = {{"skeleton", required_argument, 0, 'a'},
                                      {"q-dim", required_argument, 0, 'd'},
                                      {"dofs", required_argument, 0, O_DOFS},
                                      {"subsample", required_argument, 0, O_SUB},
+                                     {"keep-first-frame", no_argument, 0, O_KEEPFIRST},
                                      {"lambda", required_argument, 0, O_LAMBDA},
                                      {"no-w", no_argument, 0, O_NOW},
                                      {"w-every", required_argument, 0, O_WEVERY},
@@ -622,6 +636,9 @@ static int parse_model_option(int c, const char *arg, gpdm_learn_settings *s)
         if (!gpdm_cli_parse_int(arg, 1, 1000000, &s->subsample))
             return gpdm_cli_usage_error("learn", "--subsample needs an integer >= 1, got '%s'",
                                         arg);
+        return GO_ON;
+    case O_KEEPFIRST:
+        s->keep_first = 1;
         return GO_ON;
     case O_LAMBDA:
         if (strcmp(arg, "balanced") && (!gpdm_parse_double(arg, &v) || v < 0))

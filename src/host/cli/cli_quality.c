@@ -44,6 +44,9 @@ static void usage(FILE *f)
                "                       cm or mm, whichever makes its figure closest to 1.7 m,\n"
                "                       as gpdm info shows it). Agents' units follow from their\n"
                "                       skeletons' size\n"
+               "      --keep-first-frame  measure against TRAIN's first frames even when they are a\n"
+               "                       rest pose and the blend out of it (default: left out, as\n"
+               "                       gpdm learn leaves them out; mocap.h LEAD REST)\n"
                "      --json FILE      write every figure, the per-agent list, the rate, counts\n"
                "                       and the definitions' parameters to FILE (default: none)\n"
                "  -q, --quiet          no progress lines on stderr\n"
@@ -186,7 +189,7 @@ static int write_json(const char *path, const gpdm_quality_result *r, const gpdm
     return gpdm_afile_commit(&f, err);
 }
 
-enum { O_AGENT = 256, O_SUBSAMPLE, O_FPS, O_UNIT, O_JSON };
+enum { O_AGENT = 256, O_SUBSAMPLE, O_FPS, O_UNIT, O_JSON, O_KEEPFIRST };
 
 int gpdm_cli_quality(int argc, char **argv)
 {
@@ -196,6 +199,7 @@ int gpdm_cli_quality(int argc, char **argv)
                                          {"subsample", required_argument, 0, O_SUBSAMPLE},
                                          {"fps", required_argument, 0, O_FPS},
                                          {"unit-m", required_argument, 0, O_UNIT},
+                                         {"keep-first-frame", no_argument, 0, O_KEEPFIRST},
                                          {"json", required_argument, 0, O_JSON},
                                          {"quiet", no_argument, 0, 'q'},
                                          {"help", no_argument, 0, 'h'},
@@ -205,7 +209,7 @@ int gpdm_cli_quality(int argc, char **argv)
     gpdm_quality_opts qo;
     gpdm_quality_opts_default(&qo);
     double unit_m = 0;
-    int quiet = 0, c, rc = 0;
+    int quiet = 0, keep_first = 0, lead = 0, c, rc = 0;
     const char *guess = NULL; /* a BVH TRAIN's unit, guessed (mocap.h UNIT GUESS) */
     optind = 1;
     opterr = 0;
@@ -238,6 +242,9 @@ int gpdm_cli_quality(int argc, char **argv)
                                           optarg);
                 goto done;
             }
+            break;
+        case O_KEEPFIRST:
+            keep_first = 1;
             break;
         case O_UNIT:
             unit_m = strtod(optarg, &end);
@@ -299,6 +306,12 @@ int gpdm_cli_quality(int argc, char **argv)
         goto fail;
     }
     if (gpdm_mocap_load(skel_path, train, &ts, &tm, &err)) goto fail;
+    /* the clip as gpdm learn learns it: without a leading rest pose (mocap.h LEAD REST) */
+    if (!keep_first && (lead = gpdm_motion_lead_rest(&ts, &tm, NULL)) > 0) {
+        memmove(tm.data, tm.data + (size_t)lead * (size_t)tm.nchan,
+                (size_t)(tm.nframes - lead) * (size_t)tm.nchan * sizeof *tm.data);
+        tm.nframes -= lead;
+    }
     if (!(unit_m > 0) && !(gpdm_skel_unit_m(&ts) > 0)) {
         if (skel_path && gpdm_mocap_format_of(skel_path) == GPDM_FMT_ASF) {
             /* a BVH training clip with an ASF: its units are the ASF's, times the size ratio */
@@ -323,6 +336,11 @@ int gpdm_cli_quality(int argc, char **argv)
     print_table(&res, train);
     if (json && write_json(json, &res, &ts, train, &files, &err)) goto fail;
     if (!quiet) {
+        if (lead > 0)
+            fprintf(stderr,
+                    "gpdm: %s begins with a rest pose: its first %d frame(s) are left out, as "
+                    "gpdm learn leaves them out (--keep-first-frame keeps them)\n",
+                    train, lead);
         if (guess)
             fprintf(stderr,
                     "gpdm: %s carries no length unit: took %s, %.6g m per unit (guessed from "

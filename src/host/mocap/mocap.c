@@ -164,3 +164,48 @@ int gpdm_motion_summarise(const gpdm_skel *s, const gpdm_motion *m, gpdm_motion_
     free(pos);
     return GPDM_OK;
 }
+
+int gpdm_motion_lead_rest(const gpdm_skel *s, const gpdm_motion *m, double *ratio)
+{
+    if (ratio) *ratio = 0.0;
+    if (!s || !m || !m->data || m->nframes < 4 || s->njoints < 2 || m->nchan != s->nchan) return 0;
+    const int n = m->nframes;
+    int W = (int)ceil(0.25 / (m->frame_time > 0 ? m->frame_time : 1.0 / 120));
+    if (W > (n - 1) / 4) W = (n - 1) / 4;
+    if (W < 2) W = 2;
+    if (n - 1 <= W) return 0;
+    const size_t J = (size_t)s->njoints;
+    double *a = malloc(J * 3 * sizeof *a), *b = malloc(J * 3 * sizeof *b);
+    double *step = malloc((size_t)n * sizeof *step);
+    int drop = 0;
+    if (a && b && step) {
+        double *prev = a, *cur = b, M = 0.0;
+        for (int f = 0; f < n; f++) {
+            gpdm_skel_fk(s, m->data + (size_t)f * (size_t)m->nchan, cur, NULL);
+            for (size_t j = J; j-- > 0;) /* root-relative (joint 0 is the root) */
+                for (int k = 0; k < 3; k++) cur[3 * j + k] -= cur[k];
+            step[f] = 0.0;
+            for (size_t j = 1; f > 0 && j < J; j++) {
+                double dx = cur[3 * j] - prev[3 * j], dy = cur[3 * j + 1] - prev[3 * j + 1],
+                       dz = cur[3 * j + 2] - prev[3 * j + 2];
+                step[f] = fmax(step[f], sqrt(dx * dx + dy * dy + dz * dz));
+            }
+            if (f > W) M = fmax(M, step[f]);
+            double *t = prev;
+            prev = cur;
+            cur = t;
+        }
+        if (M > 0.0 && isfinite(M) && isfinite(step[1])) {
+            if (ratio) *ratio = step[1] / M;
+            if (step[1] > GPDM_LEAD_REST_RATIO * M) {
+                drop = 1;
+                for (int f = 2; f <= W; f++)
+                    if (step[f] > GPDM_LEAD_REST_BLEND * M) drop = f;
+            }
+        }
+    }
+    free(a);
+    free(b);
+    free(step);
+    return drop;
+}

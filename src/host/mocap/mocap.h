@@ -48,6 +48,26 @@ double gpdm_skel_size(const gpdm_skel *s);
 #define GPDM_UNIT_HUMAN_M 1.7
 double gpdm_skel_guess_unit_m(const gpdm_skel *s, const char **name /* OUT, may be NULL */);
 
+/* LEAD REST. Many exported clips begin with one frame of the rig's rest or bind pose, often
+ * followed by a few frames of a blend out of it (data/bvh/10_01.bvh, a CMU conversion: the
+ * left finger tips move 60, 24, 22 and 16 cm in its first four steps at 120 fps, where
+ * nothing after the first quarter second moves more than 8.7 cm a step: 6.9x less - the
+ * kick's foot). A clip that starts mid-motion has a first step of at most ~1-2x its later
+ * largest (0.01 - 0.52 on the eight CMU clips).
+ * Learned as part of the motion those frames are jumps the dynamics must explain, and where
+ * every crowd agent would start. gpdm_motion_lead_rest returns how many leading frames of m
+ * (on s) to leave out: with step(f) the largest root-relative displacement of any joint from
+ * frame f-1 to f (every joint's position minus the root's, so a clip that starts walking
+ * does not count), the lead window the first W = max(2, min((n-1)/4, 0.25 s)) steps and
+ * M the largest step after it, frame 0 is a rest pose when step(1) > GPDM_LEAD_REST_RATIO M,
+ * and then the frames before the last step of the window above GPDM_LEAD_REST_BLEND M are
+ * left out too (10_01.bvh: 4 frames). 0 when frame 0 is no rest pose, or when the clip has
+ * no steps after the window. Limit: a rest pose held for several frames is not caught (the
+ * first step is then 0); `gpdm info` shows what the rule finds. *ratio (may be NULL): step(1) / M (0 when not computed). */
+#define GPDM_LEAD_REST_RATIO 4.0
+#define GPDM_LEAD_REST_BLEND 1.5
+int gpdm_motion_lead_rest(const gpdm_skel *s, const gpdm_motion *m, double *ratio /* OUT */);
+
 /* Metres per unit of a unit name as above ("m", "cm", "mm", "in", "cmu" = 1/0.45 inch, the
  * CMU ASF unit; any case) or of a number in (0, 1e6] (itself: metres per unit). 0 if not one
  * of them. */

@@ -60,6 +60,8 @@ typedef struct gpdm_learn_settings {
     int q;                           /* latent dimension (default 3) */
     char dofs[GPDM_MODEL_STR_MAX];   /* DOF set spec, pose.h syntax (default "default") */
     int subsample;                   /* keep every k-th frame (default 1) */
+    int keep_first;                  /* 1: learn a leading rest pose too; 0 (default): leave
+                                        it out (mocap.h LEAD REST) */
     char lambda_spec[64];            /* "balanced" (D/q, default), "1", "0" or a number */
     int use_w;                       /* 1: per-dimension scales W learned (default), 0: off */
     int w_every;                     /* 0 (default): ln w in the gradient; k > 0: W by the
@@ -116,6 +118,7 @@ typedef struct gpdm_model {
     double objective_init; /* L at the PCA start */
     double gnorm_inf;      /* |g|_inf at the end */
     int iterations;
+    int lead_rest;             /* leading rest-pose frames left out, all sequences (LEAD REST) */
     char stop_reason[32];      /* gpdm_opt_strstatus names */
     double jitter_y, jitter_x; /* largest jitter any accepted evaluation used */
     /* learning curve (see LEARNING CURVE; owned; may be empty) */

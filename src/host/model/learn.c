@@ -283,13 +283,32 @@ int gpdm_learn_init(gpdm_model *m, const gpdm_skel *s, const gpdm_motion *const 
     gpdm_pose_data pd;
     gpdm_pose_data_init(&pd);
     double *var = NULL;
+    gpdm_motion *views = NULL;
+    const gpdm_motion **vp = NULL;
     rc = gpdm_pose_dofset_parse(s, set->dofs[0] ? set->dofs : "default", &ds, err);
     if (rc) goto done;
     gpdm_pose_config cfg;
     gpdm_pose_config_init(&cfg);
     cfg.dofset = &ds;
     cfg.step = set->subsample;
-    rc = gpdm_pose_encode(s, motions, n, &cfg, &m->codec, &pd, err);
+    /* a leading rest pose and the blend out of it (mocap.h LEAD REST) are left out unless
+     * keep_first: the sequence is viewed from its first frame after them (no copy) */
+    views = malloc((size_t)(n > 0 ? n : 1) * sizeof *views);
+    vp = malloc((size_t)(n > 0 ? n : 1) * sizeof *vp);
+    if (!views || !vp) {
+        rc = gpdm_err_set(err, GPDM_ERR_NOMEM, "out of memory");
+        goto done;
+    }
+    int lead = 0;
+    for (int i = 0; i < n; i++) {
+        views[i] = *motions[i];
+        int k = set->keep_first ? 0 : gpdm_motion_lead_rest(s, motions[i], NULL);
+        views[i].nframes -= k;
+        views[i].data += (size_t)k * (size_t)views[i].nchan;
+        lead += k;
+        vp[i] = &views[i];
+    }
+    rc = gpdm_pose_encode(s, vp, n, &cfg, &m->codec, &pd, err);
     if (rc) goto done;
     for (int i = 0; i < pd.nseq; i++)
         if (pd.starts[i + 1] - pd.starts[i] < 2) {
@@ -311,6 +330,7 @@ int gpdm_learn_init(gpdm_model *m, const gpdm_skel *s, const gpdm_motion *const 
         m->codec = keep;
     }
     if (rc) goto done;
+    m->lead_rest = lead;
     if (m->settings.inducing >= pd.N) m->settings.inducing = 0; /* M >= N: the exact L */
     if (m->settings.inducing == 0) /* no inducing points were placed */
         snprintf(m->settings.inducing_place, sizeof m->settings.inducing_place, "even");
@@ -349,6 +369,8 @@ int gpdm_learn_init(gpdm_model *m, const gpdm_skel *s, const gpdm_motion *const 
     m->jitter_x = t.jitter_x;
     snprintf(m->stop_reason, sizeof m->stop_reason, "not-run");
 done:
+    free(views);
+    free(vp);
     free(var);
     gpdm_pose_data_free(&pd);
     gpdm_pose_dofset_free(&ds);

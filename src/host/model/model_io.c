@@ -51,6 +51,7 @@ static int build_table(gpdm_model *m, kv *tab)
     ADD("objective_init", T_DBL, &m->objective_init, 1, -HUGE_VAL, 0);
     ADD("gnorm_inf", T_DBL, &m->gnorm_inf, 1, 0, 0);
     ADD("iterations", T_INT, &m->iterations, 1, 0, 0);
+    ADD_OPT("lead_rest", T_INT, &m->lead_rest, 1, 0, 0);
     ADD("stop_reason", T_STR, m->stop_reason, (int)sizeof m->stop_reason, 0, 0);
     ADD("jitter_y", T_DBL, &m->jitter_y, 1, 0, 0);
     ADD("jitter_x", T_DBL, &m->jitter_x, 1, 0, 0);
@@ -78,15 +79,18 @@ static int build_table(gpdm_model *m, kv *tab)
     ADD_OPT("learn.sparse", T_STR, st->sparse, (int)sizeof st->sparse, 0, 0);
     ADD_OPT("learn.inducing_placement", T_STR, st->inducing_place, (int)sizeof st->inducing_place,
             0, 0);
+    ADD_OPT("learn.keep_first", T_INT, &st->keep_first, 1, 0, 0);
     return n;
 }
 #undef ADD
 #undef ADD_OPT
 
 /* What a file without an optional key was learned with: SCG, no plateau rule, the exact
- * objective, evenly spaced inducing points. */
+ * objective, evenly spaced inducing points, every frame (no leading rest pose left out). */
 static void set_pre_key_values(gpdm_model *m)
 {
+    m->settings.keep_first = 1;
+    m->lead_rest = 0;
     snprintf(m->settings.optimizer, sizeof m->settings.optimizer, "scg");
     m->settings.plateau_k = 0;
     m->settings.plateau_tol = 0;
