@@ -345,6 +345,22 @@ static int prefix_err(gpdm_err *err, int st, const char *what)
 #define HOT_LOOPS
 #endif
 
+/* r2[i] = |x_i - x_j|^2 for i = j+1 .. N-1 (X N x q, column-major), the coordinates
+ * outermost so every loop is contiguous in i; inlined into each caller's clone, so K_Y's
+ * build and its gradient see the same values bit for bit. */
+static inline void sqdist_column(int N, int q, const double *X, int j, double *r2)
+{
+    for (int i = j + 1; i < N; i++) r2[i] = 0.0;
+    for (int d = 0; d < q; d++) {
+        const double *xd = X + IDX(0, d, N);
+        const double xj = xd[j];
+        for (int i = j + 1; i < N; i++) {
+            double df = xd[i] - xj;
+            r2[i] += df * df;
+        }
+    }
+}
+
 /* K_Y from X and b; factor, K_Y^-1 (lower triangle, into w->Gy: y_grad takes it from there),
  * K_Y^-1 Y as one dsymm with it, diag(Y^T K_Y^-1 Y). *ldet = ln|K_Y|. The gradient needs
  * K_Y^-1 anyway, and the dsymm takes 2/3 of the time of dpotrs's two triangular solves with D
@@ -361,15 +377,7 @@ HOT_LOOPS static int build_ky(const gpdm_obj_problem *p, const double *X, const 
         double *rc = R + IDX(0, j, N), *kc = K + IDX(0, j, N);
         rc[j] = b1;
         kc[j] = b1 + noise;
-        for (int i = j + 1; i < N; i++) rc[i] = 0.0; /* r^2, d outermost (contiguous in i) */
-        for (int d = 0; d < q; d++) {
-            const double *xd = X + IDX(0, d, N);
-            const double xj = xd[j];
-            for (int i = j + 1; i < N; i++) {
-                double df = xd[i] - xj;
-                rc[i] += df * df;
-            }
-        }
+        sqdist_column(N, q, X, j, rc);
         for (int i = j + 1; i < N; i++) rc[i] = -hb2 * rc[i];
         gpdm_vexp_scaled(N - j - 1, rc + j + 1, b1);
         for (int i = j + 1; i < N; i++) kc[i] = K[IDX(j, i, N)] = rc[i];
@@ -440,15 +448,7 @@ HOT_LOOPS static void y_grad(const gpdm_obj_problem *p, const gpdm_obj_layout *l
         double gjj = G[IDX(j, j, N)];
         trG += gjj;
         sumM += gjj * R[IDX(j, j, N)];
-        for (int i = j + 1; i < N; i++) r2[i] = 0.0;
-        for (int d = 0; d < q; d++) {
-            const double *xd = X + IDX(0, d, N);
-            const double xj = xd[j];
-            for (int i = j + 1; i < N; i++) {
-                double df = xd[i] - xj;
-                r2[i] += df * df;
-            }
-        }
+        sqdist_column(N, q, X, j, r2);
         double *gc = G + IDX(0, j, N);
         const double *rc = R + IDX(0, j, N);
         double rsj = 0.0;
