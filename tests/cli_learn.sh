@@ -166,6 +166,9 @@ if [ -f "$D/bvh/10_01.bvh" ]; then
   "$GPDM" learn -a "$A" -m "$M" --subsample 8 --iters 1 -o "$T/la.gpdm" 2>"$T/e" &&
     ! grep -q "leading frame" "$T/e" && grep -qx "lead_rest 0" "$T/la.gpdm" && ok || bad "a CMU clip loses no frame"
   "$GPDM" info "$D/bvh/10_01.bvh" | grep -q "^lead rest   frames 1-4" && ok || bad "info reports the rest pose"
+  "$GPDM" crowd "$T/lr.gpdm" -n 2 -T 20 --warmup 2 --iters 2 --leapfrog 3 --no-previews -q -o "$T/lrc" 2>/dev/null &&
+    python3 -c "import json, sys; q = json.load(open(sys.argv[1]))['quality']; assert q['train_frames'] == 798, q" \
+      "$T/lrc/crowd.json" && ok || bad "the crowd is measured against the clip without its rest pose"
   "$GPDM" quality --agent "$D/bvh/10_01.bvh" -m "$D/bvh/10_01.bvh" --subsample 2 2>"$T/e" >"$T/o" &&
     grep -q "its first 4 frame(s) are left out" "$T/e" && grep -q "training 798 -> 399 frames" "$T/o" && ok ||
     { bad "quality leaves them out of the training clip"; cat "$T/e" "$T/o"; }

@@ -669,6 +669,17 @@ static void print_summary(const crowd_cli *o, const gpdm_crowd *cr, double t_pre
  * prints the summary. Returns the exit status. */
 /* The agents against the model's (first) training clip (crowd/quality.h), into cr's
  * manifest; a clip that cannot be read or measured gets one warning line and no figures. */
+/* The training clip as the model learned it: without a leading rest pose the learning left
+ * out (mocap.h LEAD REST; learn.keep_first 0), so the crowd is measured against those frames. */
+static void lead_out(const gpdm_model *m, const gpdm_skel *s, gpdm_motion *tm)
+{
+    int k = m->settings.keep_first ? 0 : gpdm_motion_lead_rest(s, tm, NULL);
+    if (k <= 0) return;
+    memmove(tm->data, tm->data + (size_t)k * (size_t)tm->nchan,
+            (size_t)(tm->nframes - k) * (size_t)tm->nchan * sizeof *tm->data);
+    tm->nframes -= k;
+}
+
 static void measure_crowd(const crowd_cli *o, const gpdm_model *m, gpdm_crowd *cr)
 {
     if (m->nmotion < 1) return;
@@ -681,8 +692,11 @@ static void measure_crowd(const crowd_cli *o, const gpdm_model *m, gpdm_crowd *c
     if (gpdm_mocap_load(asf, m->motion_path[0], &ts, &tm, &e) &&
         (!m->skel_abspath[0] || gpdm_mocap_load(m->skel_abspath, m->motion_path[0], &ts, &tm, &e)))
         fprintf(stderr, "gpdm: warning: no quality figures: %s\n", e.msg);
-    else if (gpdm_crowd_measure(cr, m, &ts, &tm, m->motion_path[0], &e))
-        fprintf(stderr, "gpdm: warning: no quality figures: %s\n", e.msg);
+    else {
+        lead_out(m, &ts, &tm);
+        if (gpdm_crowd_measure(cr, m, &ts, &tm, m->motion_path[0], &e))
+            fprintf(stderr, "gpdm: warning: no quality figures: %s\n", e.msg);
+    }
     (void)o;
     gpdm_skel_free(&ts);
     gpdm_motion_free(&tm);
